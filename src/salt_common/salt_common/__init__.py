@@ -1,0 +1,1 @@
+"""Shared core of SALT-ROS. Modules here import no rclpy unless their name says ``ros``."""

@@ -1,0 +1,109 @@
+"""Reading and writing rosbag2 (MCAP or sqlite3) without ROS, through rosbags."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+from rosbags.highlevel import AnyReader
+from rosbags.rosbag2 import StoragePlugin, Writer
+
+from salt_common.typestore import get_typestore
+
+
+SINGLE_FILE_SUFFIXES = {".mcap": "mcap", ".db3": "sqlite3"}
+
+
+class BagWriter:
+    """rosbag2 writer that adds a connection the first time a topic is written.
+
+    A path ending in ``.mcap`` or ``.db3`` gives a single storage file (written in a
+    temporary rosbag2 folder beside it and renamed into place on close, so a killed
+    writer never leaves a half-written file under the final name); any other path
+    gives a rosbag2 folder with metadata.yaml.
+    """
+
+    def __init__(self, path: str | Path, storage: str | None = None):
+        self.path = Path(path)
+        implied = SINGLE_FILE_SUFFIXES.get(self.path.suffix)
+        storage = storage or implied or "mcap"
+        if storage not in ("mcap", "sqlite3"):
+            raise ValueError(f"storage must be 'mcap' or 'sqlite3', got {storage!r}")
+        if implied and implied != storage:
+            raise ValueError(f"{self.path}: suffix {self.path.suffix} does not match storage {storage}")
+        self._single_file = implied is not None
+        self._folder = self.path.with_name(self.path.name + ".partial") if self._single_file else self.path
+        if self._single_file and self._folder.exists():
+            shutil.rmtree(self._folder)
+        plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+        self._writer = Writer(self._folder, version=9, storage_plugin=plugin)
+        self._connections: dict[str, Any] = {}
+        self._store = get_typestore()
+        self._closed = False
+
+    def __enter__(self) -> BagWriter:
+        self._writer.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._writer.close()
+        if self._single_file:
+            (storage_file,) = [p for p in self._folder.iterdir() if p.suffix in SINGLE_FILE_SUFFIXES]
+            os.replace(storage_file, self.path)
+            shutil.rmtree(self._folder)
+
+    def write(self, topic: str, msgtype: str, stamp_ns: int, msg: Any) -> None:
+        self.write_raw(topic, msgtype, stamp_ns, self._store.serialize_cdr(msg, msgtype))
+
+    def write_raw(self, topic: str, msgtype: str, stamp_ns: int, cdr: bytes | memoryview) -> None:
+        connection = self._connections.get(topic)
+        if connection is None:
+            connection = self._writer.add_connection(topic, msgtype, typestore=self._store)
+            self._connections[topic] = connection
+        elif connection.msgtype != msgtype:
+            raise ValueError(f"topic '{topic}' already written as {connection.msgtype}, not {msgtype}")
+        self._writer.write(connection, int(stamp_ns), bytes(cdr))
+
+
+def open_reader(path: str | Path) -> AnyReader:
+    """An opened AnyReader for a rosbag2 folder or a single .mcap/.db3 file."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"bag not found: {path}")
+    reader = AnyReader([path], default_typestore=get_typestore())
+    reader.open()
+    return reader
+
+
+def list_topics(path: str | Path) -> dict[str, str]:
+    """topic -> message type of a bag."""
+    reader = open_reader(path)
+    try:
+        return {c.topic: c.msgtype for c in reader.connections}
+    finally:
+        reader.close()
+
+
+def read_messages(path: str | Path, topics: list[str] | None = None,
+                  raw: bool = False) -> Iterator[tuple[str, str, int, Any]]:
+    """(topic, msgtype, log time in ns, message) in log-time order.
+
+    With ``raw`` the message is the CDR bytes, which rclpy publishers accept unchanged.
+    """
+    reader = open_reader(path)
+    try:
+        connections = [c for c in reader.connections if topics is None or c.topic in topics]
+        for connection, stamp_ns, data in reader.messages(connections=connections):
+            msg = data if raw else reader.deserialize(data, connection.msgtype)
+            yield connection.topic, connection.msgtype, stamp_ns, msg
+    finally:
+        reader.close()

@@ -1,0 +1,1 @@
+"""Ground split (Patchwork++) and ground clustering (fuzzy c-means on intensity distributions)."""
