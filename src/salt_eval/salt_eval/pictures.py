@@ -1,0 +1,168 @@
+"""Pictures for the report, drawn with OpenCV (BGR uint8 images, no ROS, no matplotlib).
+
+Bird's-eye views colour points by predicted segment (a stable colour per id) or by
+ground-truth class (:data:`salt_eval.classes.CLASS_COLOURS_BGR`); per-class bars show PQ
+and IoU. Drawing is vectorised: pixel indices are computed for all points at once and
+points are written in height order, so the top surface is what one sees from above.
+"""
+
+from __future__ import annotations
+
+import base64
+
+import cv2
+import numpy as np
+
+from salt_eval.classes import CLASS_COLOURS_BGR, ClassMap
+
+BACKGROUND = (24, 24, 28)
+UNLABELLED = (90, 90, 90)
+IGNORED = (70, 70, 70)
+TEXT = (235, 235, 235)
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+
+def segment_colours(segment_ids: np.ndarray) -> np.ndarray:
+    """(N, 3) BGR colours: a well-spread, stable colour per id (golden-ratio hues), 0 grey."""
+    ids = np.asarray(segment_ids, dtype=np.uint64)
+    uniques, inverse = np.unique(ids, return_inverse=True)
+    mixed = (uniques * np.uint64(2654435761)) & np.uint64(0xFFFFFFFF)  # Knuth hash spreads neighbours
+    hue = ((mixed % np.uint64(1000)).astype(np.float64) / 1000.0 * 180.0).astype(np.uint8)
+    sat = (150 + (mixed >> np.uint64(10)) % np.uint64(106)).astype(np.uint8)
+    val = (170 + (mixed >> np.uint64(20)) % np.uint64(86)).astype(np.uint8)
+    hsv = np.stack([hue, sat, val], axis=-1).reshape(-1, 1, 3)
+    lut = cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR).reshape(-1, 3)
+    lut[uniques == 0] = UNLABELLED
+    return lut[inverse.reshape(-1)]
+
+
+def class_colour_table(class_map: ClassMap) -> np.ndarray:
+    """(n_classes, 3) BGR colour per dense class; class 0 is the 'ignored' grey."""
+    table = np.array([CLASS_COLOURS_BGR.get(name, (200, 200, 200)) for name in class_map.names],
+                     dtype=np.uint8)
+    table[0] = IGNORED
+    return table
+
+
+def bev_bounds(xyz: np.ndarray, centre: np.ndarray | None = None, max_half_extent: float = 60.0,
+               percentile: float = 99.0) -> tuple[float, float, float]:
+    """(centre x, centre y, half extent) of a square view covering most points."""
+    finite = xyz[np.isfinite(xyz).all(axis=1)]
+    if finite.shape[0] == 0:
+        return 0.0, 0.0, 10.0
+    if centre is None:
+        centre = np.median(finite[:, :2], axis=0)
+    offsets = np.abs(finite[:, :2] - centre[:2]).max(axis=1)
+    half = float(np.clip(np.percentile(offsets, percentile), 5.0, max_half_extent))
+    return float(centre[0]), float(centre[1]), half
+
+
+def render_bev(xyz: np.ndarray, colours: np.ndarray, bounds: tuple[float, float, float],
+               size: int = 560, title: str = "", point_radius: int = 1) -> np.ndarray:
+    """Top view (x right, y up) of ``xyz`` coloured by ``colours`` inside ``bounds``."""
+    image = np.full((size, size, 3), BACKGROUND, dtype=np.uint8)
+    cx, cy, half = bounds
+    finite = np.isfinite(xyz).all(axis=1)
+    xyz, colours = xyz[finite], colours[finite]
+    scale = size / (2.0 * half)
+    u = ((xyz[:, 0] - cx + half) * scale).astype(np.int64)
+    v = ((cy + half - xyz[:, 1]) * scale).astype(np.int64)
+    inside = (u >= 0) & (u < size) & (v >= 0) & (v < size)
+    u, v, z, colours = u[inside], v[inside], xyz[inside, 2], colours[inside]
+    order = np.argsort(z, kind="stable")  # higher points drawn last
+    u, v, colours = u[order], v[order], colours[order]
+    for du in range(-point_radius + 1, point_radius):
+        for dv in range(-point_radius + 1, point_radius):
+            uu, vv = np.clip(u + du, 0, size - 1), np.clip(v + dv, 0, size - 1)
+            image[vv, uu] = colours
+    _scale_bar(image, scale)
+    if title:
+        _label(image, title, (10, 24))
+    return image
+
+
+def _label(image: np.ndarray, text: str, origin: tuple[int, int], scale: float = 0.55) -> None:
+    (w, h), _ = cv2.getTextSize(text, FONT, scale, 1)
+    x, y = origin
+    cv2.rectangle(image, (x - 4, y - h - 6), (x + w + 4, y + 6), BACKGROUND, -1)
+    cv2.putText(image, text, (x, y), FONT, scale, TEXT, 1, cv2.LINE_AA)
+
+
+def _scale_bar(image: np.ndarray, pixels_per_metre: float) -> None:
+    size = image.shape[0]
+    metres = next((m for m in (1, 2, 5, 10, 20, 50, 100) if m * pixels_per_metre >= size * 0.12), 100)
+    length = int(metres * pixels_per_metre)
+    x0, y0 = size - length - 16, size - 18
+    cv2.line(image, (x0, y0), (x0 + length, y0), TEXT, 2, cv2.LINE_AA)
+    cv2.putText(image, f"{metres} m", (x0, y0 - 8), FONT, 0.45, TEXT, 1, cv2.LINE_AA)
+
+
+def side_by_side(images: list[np.ndarray], gap: int = 8) -> np.ndarray:
+    """Images of equal height next to each other with a light gap."""
+    height = max(img.shape[0] for img in images)
+    spacer = np.full((height, gap, 3), 255, dtype=np.uint8)
+    parts: list[np.ndarray] = []
+    for index, img in enumerate(images):
+        if index:
+            parts.append(spacer)
+        parts.append(img)
+    return np.concatenate(parts, axis=1)
+
+
+def class_legend(class_map: ClassMap, class_indices: list[int], width: int) -> np.ndarray:
+    """A strip of colour swatches with class names (wrapped to ``width``)."""
+    table = class_colour_table(class_map)
+    row_h, pad, x, y = 24, 10, 10, 0
+    entries = []
+    for c in class_indices:
+        name = class_map.names[c]
+        (w, _), _ = cv2.getTextSize(name, FONT, 0.45, 1)
+        item_w = 18 + 6 + w + 18
+        if x + item_w > width - pad:
+            x, y = 10, y + row_h
+        entries.append((x, y, c, name))
+        x += item_w
+    image = np.full((y + row_h + 8, width, 3), 255, dtype=np.uint8)
+    for x, y, c, name in entries:
+        colour = tuple(int(v) for v in table[c])
+        cv2.rectangle(image, (x, y + 8), (x + 16, y + 22), colour, -1)
+        cv2.putText(image, name, (x + 22, y + 20), FONT, 0.45, (40, 40, 40), 1, cv2.LINE_AA)
+    return image
+
+
+def class_bars(rows: list[dict], class_map: ClassMap, width: int = 760) -> np.ndarray:
+    """Horizontal bars per class: PQ (filled, class colour) and IoU (thin, grey), 0-100."""
+    table = class_colour_table(class_map)
+    row_h, left, right, top = 30, 150, 70, 34
+    height = top + row_h * max(len(rows), 1) + 30
+    image = np.full((height, width, 3), 255, dtype=np.uint8)
+    plot_w = width - left - right
+    for tick in range(0, 101, 20):
+        x = left + int(plot_w * tick / 100)
+        cv2.line(image, (x, top - 6), (x, height - 26), (225, 225, 225), 1)
+        cv2.putText(image, str(tick), (x - 8, height - 8), FONT, 0.4, (120, 120, 120), 1, cv2.LINE_AA)
+    cv2.putText(image, "PQ per class (bar)  /  IoU (thin line)", (left, 20), FONT, 0.5, (40, 40, 40), 1,
+                cv2.LINE_AA)
+    for i, row in enumerate(rows):
+        y = top + i * row_h
+        colour = tuple(int(v) for v in table[row["index"]])
+        kind = "th" if row["thing"] else "st"
+        cv2.putText(image, f"{row['class']} ({kind})", (8, y + 19), FONT, 0.45, (40, 40, 40), 1, cv2.LINE_AA)
+        pq = row.get("PQ")
+        pq_w = int(plot_w * (pq or 0.0) / 100)
+        cv2.rectangle(image, (left, y + 4), (left + max(pq_w, 1), y + 20), colour, -1)
+        cv2.rectangle(image, (left, y + 4), (left + max(pq_w, 1), y + 20), (90, 90, 90), 1)
+        iou = row.get("IoU")
+        if iou is not None:
+            cv2.line(image, (left, y + 25), (left + int(plot_w * iou / 100), y + 25), (110, 110, 110), 2)
+        text = "-" if pq is None else f"{pq:.1f}"
+        cv2.putText(image, text, (left + pq_w + 6, y + 18), FONT, 0.45, (40, 40, 40), 1, cv2.LINE_AA)
+    return image
+
+
+def png_base64(image: np.ndarray) -> str:
+    """PNG bytes of a BGR image as base64 text for a data: URI."""
+    ok, buffer = cv2.imencode(".png", image)
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return base64.b64encode(buffer.tobytes()).decode("ascii")
