@@ -13,7 +13,6 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 
 from salt_common.typestore import get_typestore
 
-
 SINGLE_FILE_SUFFIXES = {".mcap": "mcap", ".db3": "sqlite3"}
 
 

@@ -119,7 +119,10 @@ def fields_from_dtype(dtype: np.dtype) -> list[FieldSpec]:
     specs = []
     for name in dtype.names:
         field_dtype, offset = dtype.fields[name][:2]
-        base, count = (field_dtype.subdtype[0], int(np.prod(field_dtype.subdtype[1]))) if field_dtype.subdtype else (field_dtype, 1)
+        if field_dtype.subdtype:
+            base, count = field_dtype.subdtype[0], int(np.prod(field_dtype.subdtype[1]))
+        else:
+            base, count = field_dtype, 1
         key = base.str[1:]
         if key not in NUMPY_TO_DATATYPE:
             raise TypeError(f"field '{name}': numpy type {base} has no PointField datatype")

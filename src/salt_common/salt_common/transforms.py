@@ -12,7 +12,8 @@ def matrix_to_quaternion(rotation: np.ndarray) -> tuple[float, float, float, flo
     return float(x), float(y), float(z), float(w)
 
 
-def pose_to_matrix(position: tuple[float, float, float], quaternion_xyzw: tuple[float, float, float, float]) -> np.ndarray:
+def pose_to_matrix(position: tuple[float, float, float],
+                   quaternion_xyzw: tuple[float, float, float, float]) -> np.ndarray:
     matrix = np.eye(4)
     q = np.asarray(quaternion_xyzw, dtype=float)
     if np.linalg.norm(q) < 1e-9:

@@ -1,0 +1,1 @@
+"""Odometry, keyframes and superframes."""

@@ -1,0 +1,48 @@
+"""Pose estimation with KISS-ICP (pure core)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class OdometryConfig:
+    backend: str = "kiss_icp"  # "kiss_icp", or "none" for identity poses (static rigs, debugging)
+    max_range_m: float = 100.0
+    min_range_m: float = 0.5
+    voxel_size_m: float = 0.0  # 0 = KISS-ICP's own choice from max range
+    min_points: int = 100
+
+
+class Odometry:
+    """Frame-to-map registration; returns the base frame's pose in the odometry frame."""
+
+    def __init__(self, config: OdometryConfig):
+        self.config = config
+        self._pipeline = None
+        self._last_pose = np.eye(4)
+        if config.backend == "kiss_icp":
+            from kiss_icp.config import load_config
+            from kiss_icp.kiss_icp import KissICP
+
+            kiss_config = load_config(None)
+            kiss_config.data.max_range = config.max_range_m
+            kiss_config.data.min_range = config.min_range_m
+            kiss_config.data.deskew = False
+            kiss_config.mapping.voxel_size = (config.voxel_size_m if config.voxel_size_m > 0
+                                              else config.max_range_m / 100.0)
+            self._pipeline = KissICP(config=kiss_config)
+        elif config.backend != "none":
+            raise ValueError(f"unknown odometry backend {config.backend!r}")
+
+    def register(self, xyz: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(pose 4x4, valid). Too few points keep the last pose and report it invalid."""
+        if self._pipeline is None:
+            return self._last_pose.copy(), True
+        if len(xyz) < self.config.min_points:
+            return self._last_pose.copy(), False
+        self._pipeline.register_frame(np.asarray(xyz, dtype=np.float64), np.zeros(len(xyz)))
+        self._last_pose = np.asarray(self._pipeline.last_pose, dtype=np.float64).copy()
+        return self._last_pose.copy(), True

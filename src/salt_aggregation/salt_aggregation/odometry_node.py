@@ -1,0 +1,177 @@
+"""Odometry node: merges 1..N LiDAR topics into one salt_msgs/Scan with a KISS-ICP pose."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry as OdometryMsg
+from nav_msgs.msg import Path
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+
+from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_clouds
+from salt_aggregation.odometry import Odometry, OdometryConfig
+from salt_aggregation.sync import FrameSynchroniser, PendingFrame
+from salt_common.params import ParamSpec, declare_parameters
+from salt_common.pointcloud import PointCloudError, pointcloud2_to_array
+from salt_common.ros_msgs import matrix_to_pose, ns_to_time, stamp_to_ns, to_ros_pointcloud2
+from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
+from salt_common.stream import EndOfStream
+from salt_common.transforms import xyzquat_to_matrix
+from salt_msgs.msg import Scan, StreamEnd
+
+PARAMS = [
+    ParamSpec("lidar_topics", ["/lidar/points"], "PointCloud2 topics to merge; the first is the primary "
+              "LiDAR whose clouds define the frames"),
+    ParamSpec("lidar_extrinsics", [0.0], "pose of each LiDAR in the base frame, 7 numbers per topic "
+              "[x_m, y_m, z_m, qx, qy, qz, qw] in lidar_topics order; [0.0] = identity for all"),
+    ParamSpec("intensity_scales", [0.0], "intensity that maps to 1.0 for each LiDAR, in lidar_topics "
+              "order; 0 = the 99th percentile of its first cloud", min_value=0.0),
+    ParamSpec("base_frame", "base_link", "frame of the merged cloud"),
+    ParamSpec("odom_frame", "odom", "frame the poses are expressed in"),
+    ParamSpec("sync_tolerance_ms", 50.0, "largest stamp difference between clouds of one frame, ms",
+              min_value=0.0, max_value=1000.0),
+    ParamSpec("max_pending_frames", 2, "newer primary clouds after which a frame is released without "
+              "the LiDARs that have not delivered", min_value=1, max_value=100),
+    ParamSpec("odometry_backend", "kiss_icp", "pose estimator", choices=("kiss_icp", "none")),
+    ParamSpec("max_range_m", 100.0, "KISS-ICP maximum range, m", min_value=1.0, max_value=1000.0),
+    ParamSpec("min_range_m", 0.5, "KISS-ICP minimum range, m", min_value=0.0, max_value=100.0),
+    ParamSpec("voxel_size_m", 0.0, "KISS-ICP map voxel size, m; 0 = max_range_m / 100",
+              min_value=0.0, max_value=10.0),
+    ParamSpec("input_end_topic", "/salt/player/end", "StreamEnd topic of the input"),
+    ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for clouds still in "
+              "flight before flushing", min_value=0.0, max_value=3600.0),
+]
+
+
+class OdometryNode(Node):
+    def __init__(self) -> None:
+        super().__init__("odometry")
+        self.params = declare_parameters(self, PARAMS)
+        topics = list(self.params["lidar_topics"])
+        self.topics = topics
+        self.extrinsics = self._parse_extrinsics(topics, list(self.params["lidar_extrinsics"]))
+        scales = list(self.params["intensity_scales"])
+        fixed = {t: float(s) for t, s in zip(topics, scales, strict=False) if s > 0}
+        self.normaliser = IntensityNormaliser(fixed_scales=fixed)
+        self.sync = FrameSynchroniser(topics, int(self.params["sync_tolerance_ms"] * 1e6),
+                                      self.params["max_pending_frames"])
+        self.odometry = Odometry(OdometryConfig(
+            backend=self.params["odometry_backend"], max_range_m=self.params["max_range_m"],
+            min_range_m=self.params["min_range_m"], voxel_size_m=self.params["voxel_size_m"]))
+        self.frame_index = 0
+        self.end = EndOfStream()
+        self.stage_ms: list[float] = []
+        self.scan_pub = self.create_publisher(Scan, "/salt/scan", data_qos())
+        self.end_pub = self.create_publisher(StreamEnd, end_topic("/salt/scan"), control_qos())
+        self.odom_pub = self.create_publisher(OdometryMsg, "/salt/odometry", data_qos())
+        self.path_pub = self.create_publisher(Path, "/salt/path", data_qos(4))
+        self.path = Path()
+        self.path.header.frame_id = self.params["odom_frame"]
+        for topic in topics:
+            self.create_subscription(PointCloud2, topic, lambda msg, t=topic: self.on_cloud(t, msg), data_qos())
+        self.create_subscription(StreamEnd, self.params["input_end_topic"], self.on_end, control_qos())
+        self.create_timer(0.2, self.check_end)
+        self.get_logger().info(f"merging {topics} into /salt/scan ({self.params['odometry_backend']})")
+
+    def _parse_extrinsics(self, topics: list[str], flat: list[float]) -> dict[str, np.ndarray]:
+        if flat == [0.0] or not flat:
+            return {}
+        if len(flat) != 7 * len(topics):
+            raise ValueError(f"parameter 'odometry.lidar_extrinsics': expected 7 numbers per topic "
+                             f"({7 * len(topics)} for {len(topics)} topics), got {len(flat)}")
+        return {t: xyzquat_to_matrix(flat[7 * i: 7 * i + 7]) for i, t in enumerate(topics)}
+
+    def on_cloud(self, topic: str, msg: PointCloud2) -> None:
+        self.end.count(topic)
+        for frame in self.sync.add(topic, stamp_to_ns(msg.header.stamp), msg):
+            self.publish_frame(frame)
+        self._report_unmatched()
+
+    def on_end(self, msg: StreamEnd) -> None:
+        counts = stream_end_counts(msg)
+        self.end.announce({t: counts.get(t, 0) for t in self.topics})
+
+    def check_end(self) -> None:
+        if self.end.ready(self.params["end_timeout_s"]):
+            for topic, n in self.end.missing().items():
+                self.get_logger().error(f"end of stream: {n} clouds of '{topic}' never arrived")
+            for frame in self.sync.flush():
+                self.publish_frame(frame)
+            self._report_unmatched()
+            self.end_pub.publish(make_stream_end(self, {"/salt/scan": self.frame_index}, self.frame_index,
+                                                 "end_of_stream", self.stage_ms))
+            median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
+            self.get_logger().info(f"end of stream after {self.frame_index} frames; median {median:.1f} ms/frame")
+
+    def _report_unmatched(self) -> None:
+        while self.sync.unmatched:
+            self.get_logger().warning(self.sync.unmatched.pop(0))
+
+    def publish_frame(self, frame: PendingFrame) -> None:
+        started = time.perf_counter()
+        index = self.frame_index
+        self.frame_index += 1
+        sources, warnings = [], []
+        scan = Scan()
+        for topic in self.topics:
+            if topic not in frame.clouds:
+                warnings.append(f"frame {index}: topic '{topic}': no cloud within the sync tolerance; "
+                                "frame goes on without it")
+                continue
+            stamp_ns, msg = frame.clouds[topic]
+            try:
+                points = pointcloud2_to_array(msg, topic)
+            except PointCloudError as error:
+                warnings.append(f"frame {index}: {error}")
+                points = np.zeros(0, dtype=[("x", np.float32), ("y", np.float32), ("z", np.float32)])
+            sources.append(SourceCloud(topic, points, stamp_ns))
+            scan.source_topics.append(topic)
+            scan.source_stamps.append(ns_to_time(stamp_ns))
+            scan.source_point_counts.append(int(msg.width) * int(msg.height))
+            scan.raw_clouds.append(msg)
+        merged = merge_clouds(sources, self.extrinsics, self.normaliser, index)
+        warnings.extend(merged.warnings)
+        xyz = np.stack([merged.points["x"], merged.points["y"], merged.points["z"]], axis=1)
+        pose, valid = self.odometry.register(xyz)
+        if not valid:
+            warnings.append(f"frame {index}: only {len(xyz)} points; pose kept from the previous frame")
+        scan.header.stamp = ns_to_time(frame.stamp_ns)
+        scan.header.frame_id = self.params["base_frame"]
+        scan.frame_index = index
+        scan.cloud = to_ros_pointcloud2(merged.points, scan.header)
+        scan.pose = matrix_to_pose(pose)
+        scan.odom_frame_id = self.params["odom_frame"]
+        scan.pose_valid = valid
+        scan.warnings = warnings
+        for warning in warnings:
+            self.get_logger().warning(warning)
+        self.scan_pub.publish(scan)
+        self._publish_odometry(scan)
+        self.stage_ms.append((time.perf_counter() - started) * 1e3)
+
+    def _publish_odometry(self, scan: Scan) -> None:
+        odom = OdometryMsg()
+        odom.header.stamp = scan.header.stamp
+        odom.header.frame_id = scan.odom_frame_id
+        odom.child_frame_id = scan.header.frame_id
+        odom.pose.pose = scan.pose
+        self.odom_pub.publish(odom)
+        stamped = PoseStamped()
+        stamped.header = odom.header
+        stamped.pose = scan.pose
+        self.path.poses.append(stamped)
+        self.path.poses = self.path.poses[-2000:]  # bounded: RViz needs the recent track only
+        self.path.header.stamp = scan.header.stamp
+        self.path_pub.publish(self.path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(OdometryNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

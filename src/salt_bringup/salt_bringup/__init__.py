@@ -1,0 +1,1 @@
+"""The `salt` command, graph orchestration, bag player and output writer."""

@@ -1,0 +1,83 @@
+"""The `salt` command."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import os
+import sys
+from pathlib import Path
+
+SUBCOMMANDS = {
+    "sim": ("salt_sim.cli", "make a simulated bag with ground truth"),
+    "eval": ("salt_eval.cli", "score a run against ground truth"),
+    "report": ("salt_eval.report", "write an HTML report of a run"),
+    "ui": ("salt_ui.cli", "refine a run's labels in the browser"),
+    "train-metric": ("salt_alignment.metric_cli", "train the texture metric network"),
+    "convert-kitti": ("salt_bringup.convert", "turn a folder of KITTI .bin scans into a bag"),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="salt", description="SALT-ROS: 4D presegmentation of LiDAR bags.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    label = sub.add_parser("label", help="replay a bag through the graph and write labels")
+    label.add_argument("bag", type=Path, help="rosbag2: .mcap or .db3 file, or a bag folder")
+    label.add_argument("--out", type=Path, required=True, help="run folder for the outputs")
+    _graph_options(label)
+    label.add_argument("--rate", type=float, help="replay speed (1.0 = recorded); default: lockstep as fast "
+                       "as the graph goes")
+    label.add_argument("--no-lockstep", action="store_true", help="replay at --rate without waiting for the "
+                       "graph (frames may queue up; none are dropped while queues last)")
+    label.add_argument("--lidar-topics", nargs="+", help="LiDAR topics, primary first (default: all "
+                       "PointCloud2 topics of the bag, sorted)")
+    label.add_argument("--force", action="store_true", help="replace the outputs of an earlier run in --out")
+    live = sub.add_parser("live", help="run the graph on live topics until Ctrl-C")
+    live.add_argument("--out", type=Path, required=True, help="run folder for the outputs")
+    _graph_options(live)
+    for name, (_, help_text) in SUBCOMMANDS.items():
+        sub.add_parser(name, help=help_text, add_help=False)
+    return parser
+
+
+def _graph_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--params", type=Path, help="YAML with ros__parameters per node (overrides defaults)")
+    parser.add_argument("--graph", default="baseline", help="which graph to run (default: baseline)")
+    parser.add_argument("--single-process", action="store_true", help="all nodes in one process "
+                        "(multi-threaded executor) instead of one process per node")
+    parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID to use (default: a free one)")
+    parser.add_argument("--stall-timeout", type=float, default=600.0, help="give up when no frame "
+                        "finishes for this many seconds (default 600)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in SUBCOMMANDS:
+        module = importlib.import_module(SUBCOMMANDS[argv[0]][0])
+        return int(module.main(argv[1:]) or 0)
+    args = build_parser().parse_args(argv)
+    from salt_bringup.label import run_label, run_live
+
+    try:
+        return run_label(args) if args.command == "label" else run_live(args)
+    except (FileNotFoundError, ValueError, RuntimeError) as error:
+        print(f"salt {args.command}: error: {error}", file=sys.stderr)
+        return 2
+
+
+def print_summary(run_dir: Path) -> None:
+    summary_path = run_dir / "run.json"
+    if not summary_path.exists():
+        return
+    summary = json.loads(summary_path.read_text())
+    print(f"frames in {summary['frames_in']}, labels out {summary['frames_out']}; outputs in {run_dir}"
+          f" (labels.mcap, semantic_kitti/sequences/00, run.json)", file=sys.stderr)
+    if summary["problems"]:
+        print(f"{len(summary['problems'])} problems reported in run.json, first: {summary['problems'][0]}",
+              file=sys.stderr)
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    sys.exit(main())

@@ -1,0 +1,48 @@
+"""Pick a free ROS_DOMAIN_ID on this machine and hold it for the run (pure core)."""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import random
+from pathlib import Path
+
+LOCK_DIR = Path(os.environ.get("SALT_DOMAIN_LOCK_DIR", "/tmp/salt-ros-domains"))
+# 0 is the default every ROS tool uses; 101-232 avoids the ranges other tools pick first.
+DOMAIN_RANGE = range(101, 233)
+
+
+class DomainLease:
+    """An flock on LOCK_DIR/<id>.lock: held while the run lives, released by the OS if it dies."""
+
+    def __init__(self, requested: int | None = None):
+        LOCK_DIR.mkdir(parents=True, exist_ok=True)
+        candidates = [requested] if requested is not None else random.sample(list(DOMAIN_RANGE), len(DOMAIN_RANGE))
+        for domain in candidates:
+            if not 0 <= domain <= 232:
+                raise ValueError(f"ROS_DOMAIN_ID must be within 0..232, got {domain}")
+            handle = open(LOCK_DIR / f"{domain}.lock", "w")  # noqa: SIM115 - held for the run
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                if requested is not None:
+                    raise RuntimeError(f"ROS_DOMAIN_ID {domain} is in use by another salt run") from None
+                continue
+            self.domain_id = domain
+            self._handle = handle
+            return
+        raise RuntimeError("no free ROS_DOMAIN_ID left in 101..232")
+
+    def release(self) -> None:
+        self._handle.close()
+
+
+def ros_environment(domain_id: int) -> dict[str, str]:
+    """Environment of every process `salt` starts: loopback-only discovery, own domain."""
+    env = dict(os.environ)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env

@@ -1,0 +1,53 @@
+"""The node graphs `salt` runs: which nodes, their modules, and the topics between them."""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+CONFIG_DIR = Path(__file__).resolve().parent / "config"
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    name: str  # ROS node name = section of the parameter file
+    module: str  # python -m module runs it; module.NODE_CLASS builds it in-process
+    node_class: str
+    inputs: tuple[str, ...] = ()  # topics it subscribes to that the graph must connect before replay
+    end_topic: str = ""  # its StreamEnd topic, for the timing table
+
+    def load_class(self) -> type:
+        return getattr(importlib.import_module(self.module), self.node_class)
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    name: str
+    nodes: tuple[NodeSpec, ...]
+    default_params: Path
+    notes: list[str] = field(default_factory=list)
+
+    def ready_topics(self) -> list[str]:
+        """'topic=N' for each data topic with N subscribing nodes (the player waits for them)."""
+        counts: dict[str, int] = {}
+        for node in self.nodes:
+            for topic in node.inputs:
+                counts[topic] = counts.get(topic, 0) + 1
+        return [f"{t}={n}" for t, n in sorted(counts.items())]
+
+    def stage_end_topics(self) -> list[str]:
+        return [n.end_topic for n in self.nodes if n.end_topic]
+
+
+PLAYER = NodeSpec("player", "salt_bringup.player_node", "PlayerNode")
+ODOMETRY = NodeSpec("odometry", "salt_aggregation.odometry_node", "OdometryNode",
+                    inputs=("/salt/player/end",), end_topic="/salt/scan/end")
+BASELINE = NodeSpec("baseline_labeler", "salt_segmentation.baseline_node", "BaselineLabelerNode",
+                    inputs=("/salt/scan", "/salt/scan/end"), end_topic="/salt/labels/end")
+WRITER = NodeSpec("writer", "salt_bringup.writer_node", "WriterNode",
+                  inputs=("/salt/scan", "/salt/labels", "/salt/scan/end", "/salt/labels/end", "/salt/player/end"))
+
+GRAPHS = {
+    "baseline": GraphSpec("baseline", (ODOMETRY, BASELINE, WRITER), CONFIG_DIR / "baseline.yaml"),
+}

@@ -1,0 +1,75 @@
+"""Resolve the graph's parameter file for one run (pure core)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from salt_bringup.bag_index import BagSummary
+from salt_bringup.graph import GraphSpec
+from salt_common.transforms import matrix_to_quaternion
+
+
+def load_params(path: Path) -> dict[str, dict[str, Any]]:
+    """{node: {param: value}} from a ros__parameters YAML file."""
+    data = yaml.safe_load(Path(path).read_text()) or {}
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a mapping of node names")
+    out = {}
+    for node, section in data.items():
+        if not isinstance(section, dict) or "ros__parameters" not in section:
+            raise ValueError(f"{path}: section '{node}' has no ros__parameters")
+        out[node] = dict(section["ros__parameters"] or {})
+    return out
+
+
+def merge_params(base: dict, override: dict) -> dict:
+    merged = {node: dict(values) for node, values in base.items()}
+    for node, values in override.items():
+        merged.setdefault(node, {}).update(values)
+    return merged
+
+
+class _NoAliasDumper(yaml.SafeDumper):
+    """rcl's YAML parser refuses anchors/aliases, which PyYAML emits for shared lists."""
+
+    def ignore_aliases(self, data: Any) -> bool:
+        return True
+
+
+def dump_params(params: dict[str, dict[str, Any]], path: Path) -> None:
+    text = yaml.dump({node: {"ros__parameters": values} for node, values in params.items()},
+                     Dumper=_NoAliasDumper, sort_keys=True)
+    path.write_text(text)
+
+
+def extrinsics_param(summary: BagSummary, topics: list[str]) -> list[float]:
+    """Flat [x, y, z, qx, qy, qz, qw] per topic from the bag's /tf_static ([0.0] if none)."""
+    if not any(t in summary.extrinsics for t in topics):
+        return [0.0]
+    flat: list[float] = []
+    for topic in topics:
+        matrix = summary.extrinsics.get(topic)
+        if matrix is None:
+            flat += [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+        else:
+            flat += [float(v) for v in matrix[:3, 3]] + list(matrix_to_quaternion(matrix[:3, :3]))
+    return flat
+
+
+def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | None, bag: Path | None,
+                         out_dir: Path, lidar_topics: list[str] | None) -> dict:
+    """Defaults of the graph < facts of the bag < the user's file."""
+    params = load_params(graph.default_params)
+    facts: dict[str, dict[str, Any]] = {
+        "writer": {"out_dir": str(out_dir), "stage_end_topics": graph.stage_end_topics() or [""]},
+    }
+    if summary is not None and bag is not None:
+        topics = lidar_topics or summary.lidar_topics
+        facts["player"] = {"bag_path": str(bag), "lidar_topics": topics, "ready_topics": graph.ready_topics()}
+        facts["odometry"] = {"lidar_topics": topics, "lidar_extrinsics": extrinsics_param(summary, topics),
+                             "base_frame": summary.base_frame}
+    params = merge_params(params, facts)
+    return merge_params(params, user)

@@ -1,0 +1,162 @@
+"""Bag player: replays rosbag2 (MCAP or sqlite3) clouds, IMU and camera topics with their
+original stamps, at a rate or in lockstep with the graph, then signals end of stream."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import threading
+import time
+
+from rclpy.node import Node
+
+from salt_bringup.bag_index import REPLAYED_TYPES, summarise_bag
+from salt_common.bag import read_messages
+from salt_common.params import ParamSpec, declare_parameters
+from salt_common.ros_stage import control_qos, data_qos, make_stream_end, run_node
+from salt_msgs.msg import FrameAck, StreamEnd
+
+PARAMS = [
+    ParamSpec("bag_path", "", "rosbag2 to replay: an .mcap or .db3 file or a bag folder"),
+    ParamSpec("lidar_topics", [""], "LiDAR topics; the first one counts the frames ([''] = all "
+              "PointCloud2 topics of the bag, sorted)"),
+    ParamSpec("rate", 1.0, "replay speed, 1.0 = recorded speed, 0 = as fast as possible",
+              min_value=0.0, max_value=1000.0),
+    ParamSpec("lockstep", True, "wait for the writer's acknowledgement so no frame is ever dropped"),
+    ParamSpec("window_frames", 8, "lockstep: frames in flight at most (larger than the stages' "
+              "windows summed, else the graph deadlocks)", min_value=1, max_value=10000),
+    ParamSpec("ready_topics", [""], "'topic=N' entries: wait until each topic has N subscribers "
+              "before replaying (the graph is up)"),
+    ParamSpec("ready_timeout_s", 60.0, "longest wait for the graph to come up, s", min_value=0.0,
+              max_value=3600.0),
+    ParamSpec("ack_timeout_s", 300.0, "lockstep: longest wait for one acknowledgement, s",
+              min_value=1.0, max_value=86400.0),
+    ParamSpec("start_delay_s", 0.5, "settling time after the graph is up, s", min_value=0.0, max_value=60.0),
+]
+ACK_TOPIC = "/salt/ack"
+END_TOPIC = "/salt/player/end"
+
+
+def message_class(msgtype: str) -> type:
+    package, _, name = msgtype.split("/")
+    return getattr(importlib.import_module(f"{package}.msg"), name)
+
+
+class PlayerNode(Node):
+    def __init__(self) -> None:
+        super().__init__("player")
+        self.params = declare_parameters(self, PARAMS)
+        if not self.params["bag_path"]:
+            raise ValueError("parameter 'player.bag_path' is empty: give the bag to replay")
+        self.summary = summarise_bag(self.params["bag_path"])
+        lidar = [t for t in self.params["lidar_topics"] if t] or self.summary.lidar_topics
+        if not lidar:
+            raise ValueError(f"bag {self.params['bag_path']} has no PointCloud2 (LiDAR) topic; "
+                             f"its topics: {sorted(self.summary.topics)}")
+        missing = [t for t in lidar if t not in self.summary.topics]
+        if missing:
+            raise ValueError(f"parameter 'player.lidar_topics': {missing} not in bag {self.params['bag_path']}")
+        self.lidar_topics = lidar
+        for note in self.summary.notes:
+            self.get_logger().info(f"{note} (ignored)")
+        self.publishers_by_topic = {}
+        for topic in self.summary.replayed_topics:
+            self.publishers_by_topic[topic] = self.create_publisher(
+                message_class(self.summary.topics[topic]), topic, data_qos())
+        self.end_pub = self.create_publisher(StreamEnd, END_TOPIC, control_qos())
+        self.frames_done = 0
+        self.ack_event = threading.Condition()
+        self.create_subscription(FrameAck, ACK_TOPIC, self.on_ack, data_qos())
+        self.sent: dict[str, int] = {t: 0 for t in self.publishers_by_topic}
+        self.finished = threading.Event()
+        self.failed: str | None = None
+        self.thread = threading.Thread(target=self._replay_guarded, name="replay", daemon=True)
+        self.thread.start()
+
+    @property
+    def frames_total(self) -> int:
+        return self.summary.counts.get(self.lidar_topics[0], 0)
+
+    def on_ack(self, msg: FrameAck) -> None:
+        with self.ack_event:
+            self.frames_done = max(self.frames_done, int(msg.frames_done))
+            self.ack_event.notify_all()
+
+    def _wait_for_graph(self) -> None:
+        deadline = time.monotonic() + self.params["ready_timeout_s"]
+        wanted = {}
+        for entry in self.params["ready_topics"]:
+            if entry:
+                topic, _, count = entry.partition("=")
+                wanted[topic] = int(count or 1)
+        for topic in self.lidar_topics:
+            wanted.setdefault(topic, 1)
+        while True:
+            short = {t: n for t, n in wanted.items() if self.count_subscribers(t) < n}
+            if not short:
+                break
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"graph not up after {self.params['ready_timeout_s']} s: "
+                                   f"topics without enough subscribers: {short}")
+            time.sleep(0.05)
+        time.sleep(self.params["start_delay_s"])
+
+    def _replay_guarded(self) -> None:
+        try:
+            self._replay()
+        except Exception as error:
+            self.failed = f"{type(error).__name__}: {error}"
+            self.get_logger().error(f"replay of {self.params['bag_path']} failed: {self.failed}")
+            self.end_pub.publish(make_stream_end(self, self.sent, self.sent.get(self.lidar_topics[0], 0),
+                                                 "error"))
+        finally:
+            self.finished.set()
+
+    def _replay(self) -> None:
+        self._wait_for_graph()
+        primary = self.lidar_topics[0]
+        rate, lockstep, window = self.params["rate"], self.params["lockstep"], self.params["window_frames"]
+        self.get_logger().info(f"replaying {self.frames_total} frames of {self.params['bag_path']} "
+                               f"({'lockstep' if lockstep else f'rate {rate}'})")
+        first_stamp, wall_start = None, time.monotonic()
+        topics = list(self.publishers_by_topic)
+        for topic, msgtype, stamp_ns, raw in read_messages(self.params["bag_path"], topics, raw=True):
+            if msgtype not in REPLAYED_TYPES:
+                continue
+            if rate > 0:
+                first_stamp = stamp_ns if first_stamp is None else first_stamp
+                delay = (stamp_ns - first_stamp) / 1e9 / rate - (time.monotonic() - wall_start)
+                if delay > 0:
+                    time.sleep(delay)
+            if lockstep and topic == primary:
+                self._wait_for_window(self.sent[primary] - window + 1)
+            self.publishers_by_topic[topic].publish(bytes(raw))
+            self.sent[topic] += 1
+        self.end_pub.publish(make_stream_end(self, self.sent, self.sent.get(primary, 0), "end_of_bag"))
+        self.get_logger().info(f"end of bag: sent {self.sent}")
+        if lockstep:
+            self._wait_for_window(self.sent.get(primary, 0))
+        for publisher in self.publishers_by_topic.values():
+            publisher.wait_for_all_acked()
+
+    def _wait_for_window(self, frames_needed: int) -> None:
+        """Block until at least ``frames_needed`` frames have been acknowledged."""
+        timeout = self.params["ack_timeout_s"]
+        with self.ack_event:
+            last_progress, last_done = time.monotonic(), self.frames_done
+            while self.frames_done < frames_needed:
+                self.ack_event.wait(0.5)
+                if self.frames_done != last_done:
+                    last_progress, last_done = time.monotonic(), self.frames_done
+                elif time.monotonic() - last_progress > timeout:
+                    raise TimeoutError(f"no acknowledgement on {ACK_TOPIC} for {timeout} s "
+                                       f"(frames done {self.frames_done}, waiting for {frames_needed})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(PlayerNode, argv, until=lambda node: node.finished.is_set(),
+                    exit_code=lambda node: 1 if node.failed else 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""Run a node graph: one OS process per node (default) or all in one process."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from salt_bringup.graph import PLAYER, GraphSpec, NodeSpec
+
+
+@dataclass
+class NodeProcess:
+    spec: NodeSpec
+    process: subprocess.Popen
+    log_path: Path
+
+    def tail(self, lines: int = 15) -> str:
+        try:
+            with open(self.log_path, errors="replace") as handle:
+                return "".join(deque(handle, maxlen=lines))
+        except OSError:
+            return ""
+
+
+@dataclass
+class ProcessGraph:
+    """Starts each node as `python -m module --ros-args --params-file F` in its own session,
+    so Ctrl-C at the terminal reaches only `salt`, which then stops the nodes in order."""
+
+    params_file: Path
+    env: dict[str, str]
+    log_dir: Path
+    processes: dict[str, NodeProcess] = field(default_factory=dict)
+
+    def start(self, spec: NodeSpec) -> NodeProcess:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        log_path = self.log_dir / f"{spec.name}.log"
+        log = open(log_path, "w")  # noqa: SIM115 - the child owns it
+        command = [sys.executable, "-m", spec.module, "--ros-args", "--params-file", str(self.params_file)]
+        process = subprocess.Popen(command, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                   stdin=subprocess.DEVNULL, start_new_session=True)
+        log.close()
+        node = NodeProcess(spec, process, log_path)
+        self.processes[spec.name] = node
+        return node
+
+    def exited(self) -> list[NodeProcess]:
+        return [p for p in self.processes.values() if p.process.poll() is not None]
+
+    def stop_all(self, grace_s: float = 10.0) -> None:
+        """SIGINT, then SIGTERM, then SIGKILL to whatever is left: never an orphan."""
+        for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            alive = [p for p in self.processes.values() if p.process.poll() is None]
+            if not alive:
+                return
+            for p in alive:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.process.pid, sig)
+            deadline = time.monotonic() + wait
+            while time.monotonic() < deadline and any(p.process.poll() is None for p in alive):
+                time.sleep(0.05)
+
+
+def describe_exit(node: NodeProcess) -> str:
+    code = node.process.returncode
+    how = f"killed by signal {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
+    return f"node '{node.spec.name}' ({node.spec.module}) stopped: {how}; log {node.log_path}"
+
+
+def nodes_to_start(graph: GraphSpec, with_player: bool) -> list[NodeSpec]:
+    return list(graph.nodes) + ([PLAYER] if with_player else [])

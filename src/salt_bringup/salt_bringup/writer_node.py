@@ -1,0 +1,214 @@
+"""Writer node: joins /salt/scan with /salt/labels by frame index and writes the outputs:
+per-LiDAR PointLabels, the labeled PointCloud2, the output MCAP, the SemanticKITTI
+folder and run.json; acknowledges every frame for the lockstep player."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from rclpy.node import Node
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import PointCloud2
+
+from salt_bringup.writer_core import SemanticKittiWriter, split_labels, write_run_summary
+from salt_common.bag import BagWriter
+from salt_common.params import ParamSpec, declare_parameters
+from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, structured
+from salt_common.ros_msgs import as_u32, stamp_to_ns, to_ros_pointcloud2, u32_array
+from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
+from salt_common.stream import EndOfStream
+from salt_common.transforms import pose_msg_to_matrix
+from salt_msgs.msg import FrameAck, PointLabels, Scan, StreamEnd
+
+PARAMS = [
+    ParamSpec("out_dir", "", "run folder to write into"),
+    ParamSpec("labels_topic", "/salt/labels", "segment ids aligned with the merged /salt/scan cloud"),
+    ParamSpec("write_mcap", True, "write RUN/labels.mcap"),
+    ParamSpec("write_kitti", True, "write RUN/semantic_kitti/sequences/00"),
+    ParamSpec("stage_end_topics", [""], "StreamEnd topics of the stages, for the timing table"),
+    ParamSpec("end_timeout_s", 120.0, "after the end of stream, how long to wait for frames in flight, s",
+              min_value=0.0, max_value=86400.0),
+]
+PLAYER_END = "/salt/player/end"
+
+
+def lidar_name(topic: str) -> str:
+    parts = [p for p in topic.split("/") if p]
+    return parts[1] if len(parts) >= 3 and parts[0] == "lidar" else "_".join(parts) or "lidar"
+
+
+class WriterNode(Node):
+    def __init__(self) -> None:
+        super().__init__("writer")
+        self.params = declare_parameters(self, PARAMS)
+        if not self.params["out_dir"]:
+            raise ValueError("parameter 'writer.out_dir' is empty")
+        self.run_dir = Path(self.params["out_dir"])
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.labels_topic = self.params["labels_topic"]
+        self.kitti = SemanticKittiWriter(self.run_dir) if self.params["write_kitti"] else None
+        self.bag = BagWriter(self.run_dir / "labels.mcap").__enter__() if self.params["write_mcap"] else None
+        self.scans: dict[int, Scan] = {}
+        self.labels: dict[int, PointLabels] = {}
+        self.frames_done = 0
+        self.frame_report: list[dict] = []
+        self.problems: list[str] = []
+        self.stage_times: dict[str, float] = {}
+        self.player_counts: dict[str, int] = {}
+        self.end = EndOfStream(required=("/salt/scan", self.labels_topic))
+        self.finished = False
+        self.started = time.monotonic()
+        self.label_pubs: dict[str, object] = {}
+        self.ack_pub = self.create_publisher(FrameAck, "/salt/ack", data_qos())
+        self.cloud_pub = self.create_publisher(PointCloud2, "/salt/labeled_cloud", data_qos(8))
+        self.end_pub = self.create_publisher(StreamEnd, "/salt/writer/end", control_qos())
+        self.create_subscription(Scan, "/salt/scan", self.on_scan, data_qos())
+        self.create_subscription(PointLabels, self.labels_topic, self.on_labels, data_qos())
+        self.create_subscription(StreamEnd, end_topic("/salt/scan"), self.on_scan_end, control_qos())
+        self.create_subscription(StreamEnd, end_topic(self.labels_topic), self.on_labels_end, control_qos())
+        self.create_subscription(StreamEnd, PLAYER_END, self.on_player_end, control_qos())
+        for topic in [t for t in self.params["stage_end_topics"] if t]:
+            self.create_subscription(StreamEnd, topic, self.on_stage_end, control_qos())
+        self.create_timer(0.2, self.check_end)
+
+    # --- inputs -------------------------------------------------------------------------
+    def on_scan(self, scan: Scan) -> None:
+        self.end.count("/salt/scan")
+        self.scans[scan.frame_index] = scan
+        self._try_write(scan.frame_index)
+
+    def on_labels(self, labels: PointLabels) -> None:
+        self.end.count(self.labels_topic)
+        self.labels[labels.frame_index] = labels
+        self._try_write(labels.frame_index)
+
+    def on_scan_end(self, msg: StreamEnd) -> None:
+        self.end.announce({"/salt/scan": int(msg.frames_sent)})
+
+    def on_labels_end(self, msg: StreamEnd) -> None:
+        self.end.announce({self.labels_topic: int(msg.frames_sent)})
+
+    def on_player_end(self, msg: StreamEnd) -> None:
+        self.player_counts = stream_end_counts(msg)
+
+    def on_stage_end(self, msg: StreamEnd) -> None:
+        self.stage_times[msg.sender] = float(msg.stage_ms_median)
+
+    # --- output -------------------------------------------------------------------------
+    def _try_write(self, index: int) -> None:
+        if index in self.scans and index in self.labels:
+            self._write_frame(self.scans.pop(index), self.labels.pop(index))
+
+    def _write_frame(self, scan: Scan, labels_msg: PointLabels) -> None:
+        index = scan.frame_index
+        problems = list(scan.warnings)
+        try:
+            points = pointcloud2_to_array(scan.cloud, "/salt/scan")
+        except PointCloudError as error:
+            problems.append(f"frame {index}: {error}")
+            points = np.zeros(0, dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("intensity", "f4"),
+                                        ("lidar_id", "u1"), ("point_index", "u4")])
+        labels = as_u32(labels_msg.labels)
+        if len(labels) != len(points):
+            problems.append(f"frame {index}: topic '{self.labels_topic}', field 'labels': {len(labels)} labels "
+                            f"for {len(points)} points; frame written unlabelled")
+            labels = np.zeros(len(points), np.uint32)
+        for problem in problems:
+            self.get_logger().warning(problem)
+        per_cloud = split_labels(labels, points["lidar_id"], points["point_index"],
+                                 list(scan.source_point_counts))
+        stamp_ns = stamp_to_ns(scan.header.stamp)
+        for topic, stamp, raw, cloud_labels in zip(scan.source_topics, scan.source_stamps, scan.raw_clouds,
+                                                   per_cloud, strict=True):
+            out = PointLabels()
+            out.header = raw.header
+            out.frame_index = index
+            out.source_topic = topic
+            out.source_stamp = stamp
+            out.encoding = "segment_id"
+            out.labels = u32_array(cloud_labels)
+            label_topic = f"/salt/labels/{lidar_name(topic)}"
+            publisher = self.label_pubs.get(label_topic)
+            if publisher is None:
+                publisher = self.label_pubs[label_topic] = self.create_publisher(PointLabels, label_topic,
+                                                                                 data_qos())
+            publisher.publish(out)
+            if self.bag:
+                source_ns = stamp_to_ns(stamp)
+                self.bag.write_raw(topic, "sensor_msgs/msg/PointCloud2", source_ns, serialize_message(raw))
+                self.bag.write_raw(label_topic, "salt_msgs/msg/PointLabels", source_ns, serialize_message(out))
+        labeled = structured(x=points["x"], y=points["y"], z=points["z"], intensity=points["intensity"],
+                             label=labels)
+        cloud = to_ros_pointcloud2(labeled, scan.header)
+        self.cloud_pub.publish(cloud)
+        pose = pose_msg_to_matrix(scan.pose)
+        if self.bag:
+            self.bag.write_raw("/salt/labeled_cloud", "sensor_msgs/msg/PointCloud2", stamp_ns,
+                               serialize_message(cloud))
+        if self.kitti:
+            xyzi = np.stack([points["x"], points["y"], points["z"], points["intensity"]], axis=1)
+            self.kitti.write_frame(index, xyzi, labels, pose, stamp_ns / 1e9)
+        self.frames_done += 1
+        self.problems.extend(problems)
+        self.frame_report.append({"frame": index, "points": int(len(points)),
+                                  "segments": int(len(np.unique(labels[labels > 0]))),
+                                  "clouds": {t: int(n) for t, n in zip(scan.source_topics,
+                                                                        scan.source_point_counts, strict=True)},
+                                  "warnings": problems})
+        ack = FrameAck()
+        ack.header = scan.header
+        ack.frame_index = index
+        ack.frames_done = self.frames_done
+        ack.source_topics = list(scan.source_topics)
+        ack.source_stamps = list(scan.source_stamps)
+        self.ack_pub.publish(ack)
+
+    def check_end(self) -> None:
+        if self.finished or not self.end.ready(self.params["end_timeout_s"]):
+            return
+        expected = self.end.expected["/salt/scan"] if self.end.expected else 0
+        missing_frames = sorted(set(self.scans) | set(self.labels))
+        for index in missing_frames:
+            what = "labels" if index in self.scans else "scan"
+            self.problems.append(f"frame {index}: no {what} arrived before the end of stream; not written")
+        if self.frames_done != expected:
+            self.problems.append(f"{self.frames_done} frames written, {expected} frames in the stream")
+        self.finish(expected)
+
+    def finish(self, frames_expected: int) -> None:
+        self.finished = True
+        if self.kitti:
+            self.kitti.finish()
+        if self.bag:
+            self.bag.close()
+        primary_in = max(self.player_counts.values(), default=frames_expected) if self.player_counts else None
+        summary = {
+            "frames_in": frames_expected,
+            "frames_out": self.frames_done,
+            "player_messages": self.player_counts,
+            "clouds_in_primary": primary_in,
+            "stage_ms_median": self.stage_times,
+            "wall_s": round(time.monotonic() - self.started, 3),
+            "problems": self.problems,
+            "frames": self.frame_report,
+        }
+        write_run_summary(self.run_dir / "run.json", summary)
+        self.end_pub.publish(make_stream_end(self, {"frames": self.frames_done}, self.frames_done,
+                                             "complete" if self.ok else "incomplete"))
+        self.get_logger().info(f"wrote {self.frames_done}/{frames_expected} frames to {self.run_dir}")
+
+    @property
+    def ok(self) -> bool:
+        return self.finished and self.frames_done == (self.end.expected or {}).get("/salt/scan", -1)
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(WriterNode, argv, until=lambda node: node.finished,
+                    exit_code=lambda node: 0 if node.ok else 1)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""Declared, described and validated ROS parameters.
+
+``ParamSpec`` lists are pure data (testable without ROS); ``declare_parameters``
+declares them on a node with descriptions and ranges and refuses a bad value at
+start with the parameter's name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+class ParameterValueError(ValueError):
+    """A parameter out of range or of the wrong type; the message names it."""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    default: Any
+    description: str
+    min_value: float | None = None
+    max_value: float | None = None
+    choices: tuple[Any, ...] = field(default_factory=tuple)
+
+    def validate(self, value: Any, node_name: str = "?") -> Any:
+        where = f"parameter '{node_name}.{self.name}'"
+        expected = type(self.default)
+        if expected is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if isinstance(self.default, list):
+            if not isinstance(value, (list, tuple)):
+                raise ParameterValueError(f"{where}: expected a list, got {type(value).__name__} {value!r}")
+            value = list(value)
+        elif not isinstance(value, expected) or (expected is int and isinstance(value, bool)):
+            raise ParameterValueError(
+                f"{where}: expected {expected.__name__}, got {type(value).__name__} {value!r}")
+        numbers = value if isinstance(value, list) else [value]
+        for number in numbers:
+            if isinstance(number, (int, float)) and not isinstance(number, bool):
+                if self.min_value is not None and number < self.min_value:
+                    raise ParameterValueError(f"{where}: {number} is below the minimum {self.min_value}")
+                if self.max_value is not None and number > self.max_value:
+                    raise ParameterValueError(f"{where}: {number} is above the maximum {self.max_value}")
+        if self.choices and value not in self.choices:
+            raise ParameterValueError(f"{where}: {value!r} is not one of {list(self.choices)}")
+        return value
+
+
+def declare_parameters(node: Any, specs: list[ParamSpec]) -> dict[str, Any]:
+    """Declare every spec on ``node`` and return the validated values by name."""
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+    from rclpy.parameter import Parameter
+
+    values: dict[str, Any] = {}
+    for spec in specs:
+        descriptor = ParameterDescriptor(description=spec.description, dynamic_typing=True)
+        if spec.choices:
+            descriptor.additional_constraints = f"one of {list(spec.choices)}"
+        if isinstance(spec.default, float) and spec.min_value is not None and spec.max_value is not None:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(spec.min_value), to_value=float(spec.max_value))]
+        elif (isinstance(spec.default, int) and not isinstance(spec.default, bool)
+              and spec.min_value is not None and spec.max_value is not None):
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(spec.min_value), to_value=int(spec.max_value))]
+        default = spec.default
+        if isinstance(default, list) and not default:
+            default = Parameter.Type.STRING_ARRAY  # an empty list has no type of its own
+        try:
+            node.declare_parameter(spec.name, default, descriptor)
+        except (InvalidParameterTypeException, ParameterException) as error:
+            raise ParameterValueError(f"parameter '{node.get_name()}.{spec.name}': {error}") from error
+        raw = node.get_parameter(spec.name).value
+        if raw is None and isinstance(spec.default, list):
+            raw = []
+        values[spec.name] = spec.validate(raw, node.get_name())
+    return values

@@ -1,0 +1,1 @@
+"""Segmentation: the baseline labeler now; SALT's prompts, segmenters and NMS next."""
