@@ -1,32 +1,175 @@
-"""Ground / object split of one scan with Patchwork++ (pure core, no ROS)."""
+"""Ground / object (/ ceiling) split of one scan with Patchwork++ (pure core, no ROS).
+
+``split_ground`` gives the ground mask; ``classify_ground`` also takes the ceiling out in
+indoor mode, as the SALT code does: the object points are mirrored in z and split again,
+so the ceiling becomes the "ground" of the mirrored cloud.
+
+Patchwork++ estimators are built once per configuration and reused: building one is cheap,
+but the estimator keeps adaptive elevation / flatness thresholds across scans (its
+temporal ground revert), which only works when the same estimator sees the whole stream.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass, field, replace
 
 import numpy as np
 import pypatchworkpp
 
+OBJECT, GROUND, CEILING = 0, 1, 2
+
 
 @dataclass
 class GroundSplitConfig:
-    sensor_height_m: float = 1.73  # height of the base frame origin above the ground
+    """Patchwork++ settings; defaults are Patchwork++'s own (tuned for 64-beam HDL-64E)."""
+
+    sensor_height_m: float = 1.73  # height of the frame origin above the ground (0 for base_footprint)
     min_range_m: float = 0.5
     max_range_m: float = 80.0
+    indoor: bool = False  # also split off the ceiling (label CEILING)
+    ceiling_height_m: float = 1.5  # height of the ceiling above the base frame origin (indoor)
+    num_min_pts: int = 10  # fewest points a patch needs to be fitted
+    th_dist_m: float = 0.125  # largest distance of a ground point to its patch plane
+    th_seeds_m: float = 0.125  # seed selection threshold above the lowest points of a patch
+    uprightness_thr: float = 0.707  # cos of the steepest patch normal still counted as ground
+    num_rings_each_zone: tuple[int, ...] = (2, 4, 4, 4)
+    num_sectors_each_zone: tuple[int, ...] = (16, 32, 54, 32)
+    # Patchwork++ needs its origin well above the ground (seed selection and elevation
+    # thresholds are relative to the sensor height): a cloud whose origin is lower (base
+    # frame on the ground) is shifted down so the origin sits this high for the fit.
+    min_origin_height_m: float = 1.0
+    extra: dict[str, float] = field(default_factory=dict)  # any other Parameters() attribute
+
+    @classmethod
+    def for_beams(cls, beams: int, **overrides: object) -> GroundSplitConfig:
+        """Settings for a sensor with ``beams`` vertical channels (16, 32, 64, 128).
+
+        Sparse sensors put few points in each concentric-zone patch: fewer, larger patches
+        and a lower point minimum keep the patches fittable, a larger distance threshold
+        copes with the larger ring spacing, and the useful range is shorter.
+        """
+        if beams <= 16:
+            base = cls(
+                max_range_m=50.0,
+                num_min_pts=5,
+                th_dist_m=0.15,
+                th_seeds_m=0.2,
+                num_rings_each_zone=(2, 3, 3, 3),
+                num_sectors_each_zone=(8, 16, 27, 16),
+            )
+        elif beams <= 32:
+            base = cls(max_range_m=70.0, num_min_pts=7, num_sectors_each_zone=(12, 24, 40, 24))
+        else:
+            base = cls()
+        return replace(base, **overrides)  # type: ignore[arg-type]
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad setting."""
+        checks = [
+            ("sensor_height_m", -10.0 <= self.sensor_height_m <= 10.0, "must be in [-10, 10] m"),
+            ("min_range_m", self.min_range_m >= 0.0, "must be >= 0"),
+            ("max_range_m", self.max_range_m > self.min_range_m, "must be > min_range_m"),
+            ("ceiling_height_m", 0.1 <= self.ceiling_height_m <= 20.0, "must be in [0.1, 20] m"),
+            ("min_origin_height_m", 0.1 <= self.min_origin_height_m <= 10.0, "must be in [0.1, 10] m"),
+            ("num_min_pts", self.num_min_pts >= 3, "must be >= 3"),
+            ("th_dist_m", 0.0 < self.th_dist_m <= 1.0, "must be in (0, 1] m"),
+            ("th_seeds_m", 0.0 < self.th_seeds_m <= 2.0, "must be in (0, 2] m"),
+            ("uprightness_thr", 0.0 < self.uprightness_thr < 1.0, "must be in (0, 1)"),
+            ("num_rings_each_zone", len(self.num_rings_each_zone) == 4
+             and min(self.num_rings_each_zone) >= 1, "needs 4 values >= 1"),
+            ("num_sectors_each_zone", len(self.num_sectors_each_zone) == 4
+             and min(self.num_sectors_each_zone) >= 1, "needs 4 values >= 1"),
+        ]
+        for name, ok, reason in checks:
+            if not ok:
+                raise ValueError(f"{name}={getattr(self, name)!r}: {reason}")
+
+
+def _parameters(config: GroundSplitConfig, sensor_height_m: float) -> pypatchworkpp.Parameters:
+    params = pypatchworkpp.Parameters()
+    params.sensor_height = float(sensor_height_m)
+    params.min_range = float(config.min_range_m)
+    params.max_range = float(config.max_range_m)
+    params.num_min_pts = int(config.num_min_pts)
+    params.th_dist = float(config.th_dist_m)
+    params.th_seeds = float(config.th_seeds_m)
+    params.uprightness_thr = float(config.uprightness_thr)
+    params.num_rings_each_zone = [int(v) for v in config.num_rings_each_zone]
+    params.num_sectors_each_zone = [int(v) for v in config.num_sectors_each_zone]
+    params.enable_RNR = False  # xyz-only input: reflected-noise removal needs raw intensities
+    params.intensity_thr = 0.2  # unused without RNR, but the binding leaves it uninitialised
+    params.verbose = False
+    for name, value in config.extra.items():
+        if not hasattr(params, name):
+            raise ValueError(f"extra: Patchwork++ has no parameter '{name}'")
+        setattr(params, name, value)
+    return params
+
+
+class GroundSplitter:
+    """Reusable Patchwork++ estimators (ground, and ceiling when indoor) for one config."""
+
+    def __init__(self, config: GroundSplitConfig):
+        config.validate()
+        self.config = config
+        # Patchwork++ sees z - shift: the ground (z = -sensor_height) at -fit_height
+        self._ground_height = max(config.sensor_height_m, config.min_origin_height_m)
+        self._ground_shift = self._ground_height - config.sensor_height_m
+        self._ground = pypatchworkpp.patchworkpp(_parameters(config, self._ground_height))
+        self._ceiling = None
+        if config.indoor:
+            # mirrored cloud: the ceiling (z = +ceiling_height) becomes a floor at -ceiling_height
+            self._ceiling_height = max(config.ceiling_height_m, config.min_origin_height_m)
+            self._ceiling_shift = self._ceiling_height - config.ceiling_height_m
+            self._ceiling = pypatchworkpp.patchworkpp(_parameters(config, self._ceiling_height))
+
+    @staticmethod
+    def _indices(estimator: pypatchworkpp.patchworkpp, xyz: np.ndarray, z_scale: float,
+                 z_shift: float) -> np.ndarray:
+        points = np.array(xyz, dtype=np.float64, order="C")
+        if z_scale != 1.0 or z_shift:
+            points[:, 2] *= z_scale
+            points[:, 2] -= z_shift
+        estimator.estimateGround(points)
+        return np.asarray(estimator.getGroundIndices(), dtype=np.int64)
+
+    def ground_mask(self, xyz: np.ndarray) -> np.ndarray:
+        mask = np.zeros(len(xyz), dtype=bool)
+        if len(xyz) >= 10:
+            mask[self._indices(self._ground, xyz, 1.0, self._ground_shift)] = True
+        return mask
+
+    def classify(self, xyz: np.ndarray) -> np.ndarray:
+        """uint8 (N,): OBJECT 0, GROUND 1, CEILING 2 (only when indoor)."""
+        labels = self.ground_mask(xyz).view(np.uint8).copy()
+        if self._ceiling is None:
+            return labels
+        objects = np.flatnonzero(labels == OBJECT)
+        if len(objects) >= 10:
+            found = self._indices(self._ceiling, np.asarray(xyz)[objects], -1.0, self._ceiling_shift)
+            labels[objects[found]] = CEILING
+        return labels
+
+
+_SPLITTERS: dict[tuple, GroundSplitter] = {}
+
+
+def splitter_for(config: GroundSplitConfig) -> GroundSplitter:
+    """The shared splitter of ``config`` (built on first use)."""
+    key = astuple(config)[:-1] + (tuple(sorted(config.extra.items())),)
+    splitter = _SPLITTERS.get(key)
+    if splitter is None:
+        if len(_SPLITTERS) >= 8:  # a handful of configs per process; don't grow without bound
+            _SPLITTERS.clear()
+        splitter = _SPLITTERS[key] = GroundSplitter(config)
+    return splitter
 
 
 def split_ground(xyz: np.ndarray, config: GroundSplitConfig) -> np.ndarray:
     """Boolean mask (N,), True for ground points. ``xyz`` is (N, 3) in a z-up frame."""
-    mask = np.zeros(len(xyz), dtype=bool)
-    if len(xyz) < 10:
-        return mask
-    params = pypatchworkpp.Parameters()
-    params.sensor_height = config.sensor_height_m
-    params.min_range = config.min_range_m
-    params.max_range = config.max_range_m
-    params.enable_RNR = False  # xyz-only input: reflected-noise removal needs real intensities
-    params.verbose = False
-    estimator = pypatchworkpp.patchworkpp(params)
-    estimator.estimateGround(np.ascontiguousarray(xyz, dtype=np.float64))
-    mask[np.asarray(estimator.getGroundIndices(), dtype=np.int64)] = True
-    return mask
+    return splitter_for(config).ground_mask(xyz)
+
+
+def classify_ground(xyz: np.ndarray, config: GroundSplitConfig) -> np.ndarray:
+    """uint8 (N,): 0 object, 1 ground, 2 ceiling (ceiling only with ``config.indoor``)."""
+    return splitter_for(config).classify(xyz)

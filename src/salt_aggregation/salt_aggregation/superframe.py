@@ -1,0 +1,228 @@
+"""Superframes: object points of neighbouring frames, moved into the centre frame and
+voxelised (SALT Sec. 3.2; pure core).
+
+The superframe of frame i holds the object points of frames i - h .. i + h
+(h = floor(sn / 2)), moved into the base frame of frame i with the odometry poses, in
+voxels of ``voxel_size_m`` (max intensity and point count per voxel). It keeps, for every
+member frame, the voxel of each of that frame's points, so labels found on voxels can be
+carried back to every original point.
+
+``SuperframeBuilder`` is the streaming form: the superframe of frame t is complete when
+frame t + h has arrived; ``flush`` emits the tail with shorter windows. It buffers at most
+sn frames of object points.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from salt_aggregation.keyframes import KeyframeConfig, KeyframeSelector
+
+NO_VOXEL = np.uint32(0xFFFFFFFF)
+
+
+@dataclass
+class SuperframeConfig:
+    window_frames: int = 7  # sn: the superframe of i spans i +/- floor(sn / 2)
+    voxel_size_m: float = 0.2
+    keyframe_translation_m: float = 10.0
+    keyframe_rotation_deg: float = 45.0
+
+    @property
+    def half_window(self) -> int:
+        return self.window_frames // 2
+
+    def keyframe_config(self) -> KeyframeConfig:
+        return KeyframeConfig(self.keyframe_translation_m, self.keyframe_rotation_deg, self.window_frames)
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad setting."""
+        if not 1 <= self.window_frames <= 101:
+            raise ValueError(f"window_frames={self.window_frames!r}: must be in [1, 101]")
+        if not 0.01 <= self.voxel_size_m <= 10.0:
+            raise ValueError(f"voxel_size_m={self.voxel_size_m!r}: must be in [0.01, 10] m")
+        self.keyframe_config().validate()
+
+
+@dataclass
+class Voxels:
+    """Voxelised points: integer keys, centres, max intensity, counts, and point -> voxel."""
+
+    keys: np.ndarray  # (V, 3) int64 voxel coordinates (floor(p / size))
+    centres: np.ndarray  # (V, 3) float32, metres
+    intensity: np.ndarray  # (V,) float32, max over the voxel's points
+    count: np.ndarray  # (V,) uint32
+    point_voxel: np.ndarray  # (N,) uint32 voxel index of each input point
+
+
+def voxelise(xyz: np.ndarray, intensity: np.ndarray, voxel_size_m: float, transposed: bool = False) -> Voxels:
+    """Voxel grid of points (N, 3), or (3, N) with ``transposed``, sorted by voxel key;
+    vectorised (one sort of packed keys)."""
+    xyz_t = np.asarray(xyz) if transposed else np.asarray(xyz).T
+    n = xyz_t.shape[1]
+    if n == 0:
+        empty = np.zeros(0, dtype=np.uint32)
+        return Voxels(np.zeros((0, 3), np.int64), np.zeros((0, 3), np.float32), np.zeros(0, np.float32),
+                      empty, empty)
+    # (3, N) layout: per-axis reductions over contiguous rows are ~10x faster than axis-0
+    # reductions of an (N, 3) array
+    # computed in the input's precision: float32 is exact enough within a superframe
+    # (hundreds of metres), float64 input keeps kilometre-scale clouds exact
+    xyz_t = np.ascontiguousarray(xyz_t, dtype=np.float64 if xyz_t.dtype == np.float64 else np.float32)
+    cells = np.floor(xyz_t / xyz_t.dtype.type(voxel_size_m)).astype(np.int64)
+    low = cells.min(axis=1, keepdims=True)
+    cells -= low
+    bits = [max(int(v).bit_length(), 1) for v in cells.max(axis=1)]
+    index_bits = max(int(n - 1).bit_length(), 1)
+    cx, cy, cz = cells
+    if sum(bits) + index_bits <= 63:
+        # key and point index in one int64: a plain sort (much faster than argsort) gives both
+        packed = (((cx << bits[1]) | cy) << bits[2]) | cz
+        packed <<= index_bits
+        packed |= np.arange(n, dtype=np.int64)
+        packed.sort()
+        order = packed & ((1 << index_bits) - 1)
+        sorted_key = packed >> index_bits
+    elif sum(bits) <= 63:
+        key = (((cx << bits[1]) | cy) << bits[2]) | cz
+        order = np.argsort(key, kind="stable")
+        sorted_key = key[order]
+    else:  # a cloud kilometres across at a fine voxel size: lexicographic sort
+        order = np.lexsort((cz, cy, cx))
+        changed = np.any(np.diff(cells[:, order], axis=1) != 0, axis=0)
+        sorted_key = np.concatenate([[0], np.cumsum(changed)])
+    is_start = np.empty(n, dtype=bool)
+    is_start[0] = True
+    np.not_equal(sorted_key[1:], sorted_key[:-1], out=is_start[1:])
+    starts = np.flatnonzero(is_start)
+    point_voxel = np.empty(n, dtype=np.uint32)
+    point_voxel[order] = np.cumsum(is_start, dtype=np.uint32) - 1
+    values = np.asarray(intensity, dtype=np.float32)[order]
+    keys = (cells[:, order[starts]] + low).T
+    return Voxels(
+        keys=keys,
+        centres=((keys + 0.5) * voxel_size_m).astype(np.float32),
+        intensity=np.maximum.reduceat(values, starts),
+        count=np.diff(np.append(starts, n)).astype(np.uint32),
+        point_voxel=point_voxel,
+    )
+
+
+@dataclass
+class Superframe:
+    frame_index: int
+    is_keyframe: bool
+    keyframe_index: int
+    member_frames: list[int]
+    voxel_size_m: float
+    pose: np.ndarray  # 4x4, centre frame's base in odom
+    voxels: Voxels
+    # per member frame: uint32 voxel index of each point of that frame's cloud (cloud order),
+    # NO_VOXEL for points that are not object points
+    point_voxel: dict[int, np.ndarray]
+    meta: Any = None  # whatever the caller pushed with the centre frame (e.g. a header)
+
+    @property
+    def centre_point_voxel(self) -> np.ndarray:
+        return self.point_voxel[self.frame_index]
+
+
+@dataclass
+class _Frame:
+    index: int
+    pose: np.ndarray
+    inverse_pose: np.ndarray
+    object_index: np.ndarray  # indices of the object points in the frame's cloud
+    xyz_t: np.ndarray  # (3, M) float32 object points, base frame (transposed for speed)
+    intensity: np.ndarray  # (M,) float32
+    n_points: int
+    is_keyframe: bool
+    keyframe_index: int
+    meta: Any = None
+
+
+@dataclass
+class SuperframeBuilder:
+    """Streaming superframes; frames must be pushed in increasing frame_index order."""
+
+    config: SuperframeConfig = field(default_factory=SuperframeConfig)
+
+    def __post_init__(self) -> None:
+        self.config.validate()
+        self._keyframes = KeyframeSelector(self.config.keyframe_config())
+        self._frames: dict[int, _Frame] = {}
+        self._pending: deque[int] = deque()
+        self._last_index: int | None = None
+
+    @property
+    def buffered_frames(self) -> int:
+        return len(self._frames)
+
+    def push(self, frame_index: int, pose: np.ndarray, xyz: np.ndarray, intensity: np.ndarray,
+             is_object_mask: np.ndarray, meta: Any = None) -> list[Superframe]:
+        """Add one frame (pose 4x4 base in odom; xyz (N, 3) base frame; intensity (N,);
+        is_object_mask (N,) bool) and return the superframes completed by it."""
+        frame_index = int(frame_index)
+        if self._last_index is not None and frame_index <= self._last_index:
+            raise ValueError(f"frame {frame_index} pushed after frame {self._last_index}: "
+                             "frames must arrive in increasing order")
+        self._last_index = frame_index
+        pose = np.asarray(pose, dtype=np.float64)
+        mask = np.asarray(is_object_mask, dtype=bool)
+        if not (len(xyz) == len(intensity) == len(mask)):
+            raise ValueError(f"frame {frame_index}: xyz, intensity and mask lengths differ "
+                             f"({len(xyz)}, {len(intensity)}, {len(mask)})")
+        object_index = np.flatnonzero(mask)
+        is_key, key_index = self._keyframes.push(frame_index, pose)
+        self._frames[frame_index] = _Frame(
+            index=frame_index, pose=pose, inverse_pose=np.linalg.inv(pose), object_index=object_index,
+            xyz_t=np.ascontiguousarray(np.asarray(xyz, dtype=np.float32)[object_index].T),
+            intensity=np.asarray(intensity, dtype=np.float32)[object_index],
+            n_points=len(mask), is_keyframe=is_key, keyframe_index=key_index, meta=meta)
+        self._pending.append(frame_index)
+        half = self.config.half_window
+        out = []
+        while self._pending and self._pending[0] + half <= frame_index:
+            out.append(self._build(self._pending.popleft()))
+        self._evict(self._pending[0] if self._pending else frame_index + 1)
+        return out
+
+    def flush(self) -> list[Superframe]:
+        """End of stream: emit every pending superframe (windows cut at the end)."""
+        out = [self._build(index) for index in self._pending]
+        self._pending.clear()
+        self._frames.clear()
+        return out
+
+    def _evict(self, next_centre: int) -> None:
+        oldest_needed = next_centre - self.config.half_window
+        for index in [i for i in self._frames if i < oldest_needed]:
+            del self._frames[index]
+
+    def _build(self, centre_index: int) -> Superframe:
+        half = self.config.half_window
+        centre = self._frames[centre_index]
+        members = sorted(i for i in self._frames if abs(i - centre_index) <= half)
+        moved, values, lengths = [], [], []
+        for index in members:
+            frame = self._frames[index]
+            relative = (centre.inverse_pose @ frame.pose).astype(np.float32)
+            moved.append(relative[:3, :3] @ frame.xyz_t + relative[:3, 3:])
+            values.append(frame.intensity)
+            lengths.append(frame.xyz_t.shape[1])
+        voxels = voxelise(np.concatenate(moved, axis=1), np.concatenate(values), self.config.voxel_size_m,
+                          transposed=True)
+        point_voxel = {}
+        for index, part in zip(members, np.split(voxels.point_voxel, np.cumsum(lengths)[:-1]), strict=True):
+            frame = self._frames[index]
+            full = np.full(frame.n_points, NO_VOXEL, dtype=np.uint32)
+            full[frame.object_index] = part
+            point_voxel[index] = full
+        return Superframe(
+            frame_index=centre_index, is_keyframe=centre.is_keyframe, keyframe_index=centre.keyframe_index,
+            member_frames=members, voxel_size_m=self.config.voxel_size_m, pose=centre.pose, voxels=voxels,
+            point_voxel=point_voxel, meta=centre.meta)

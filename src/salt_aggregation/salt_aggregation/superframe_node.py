@@ -1,0 +1,154 @@
+"""Superframe node: split Scans in, salt_msgs/Superframe out (keyframes + voxelised windows).
+
+The superframe of frame t goes out once frame t + floor(sn/2) has arrived; at the end of
+stream the tail is flushed with shorter windows, then `<output>/end` is published.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+
+from salt_aggregation.superframe import Superframe, SuperframeBuilder, SuperframeConfig
+from salt_common.params import ParamSpec, declare_parameters
+from salt_common.pointcloud import (
+    PointCloudError,
+    field_as,
+    pointcloud2_to_array,
+    structured,
+    xyz_of,
+)
+from salt_common.ros_msgs import matrix_to_pose, to_ros_pointcloud2, u32_array
+from salt_common.ros_stage import (
+    control_qos,
+    data_qos,
+    end_topic,
+    make_stream_end,
+    run_node,
+    stream_end_counts,
+)
+from salt_common.stream import EndOfStream
+from salt_common.transforms import pose_msg_to_matrix
+from salt_msgs.msg import Scan, StreamEnd
+from salt_msgs.msg import Superframe as SuperframeMsg
+
+OBJECT = 0  # value of the Scan's 'ground' field on object points
+
+PARAMS = [
+    ParamSpec("input_topic", "/salt/scan_split", "salt_msgs/Scan with the uint8 field 'ground'"),
+    ParamSpec("output_topic", "/salt/superframe", "salt_msgs/Superframe output"),
+    ParamSpec("window_frames", 7, "sn: frames in a superframe (centre +/- floor(sn/2)); also the "
+              "largest keyframe spacing", min_value=1, max_value=101),
+    ParamSpec("voxel_size_m", 0.2, "voxel edge, m", min_value=0.01, max_value=10.0),
+    ParamSpec("keyframe_translation_m", 10.0, "translation since the last keyframe that makes a new "
+              "keyframe, m", min_value=0.01, max_value=10000.0),
+    ParamSpec("keyframe_rotation_deg", 45.0, "rotation since the last keyframe that makes a new "
+              "keyframe, degrees", min_value=0.01, max_value=180.0),
+    ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
+              "flight before flushing", min_value=0.0, max_value=3600.0),
+]
+
+
+def config_from_params(values: dict[str, Any]) -> SuperframeConfig:
+    """Superframe config from validated parameter values; ValueError names a bad one."""
+    config = SuperframeConfig(
+        window_frames=int(values["window_frames"]), voxel_size_m=float(values["voxel_size_m"]),
+        keyframe_translation_m=float(values["keyframe_translation_m"]),
+        keyframe_rotation_deg=float(values["keyframe_rotation_deg"]))
+    try:
+        config.validate()
+    except ValueError as error:
+        raise ValueError(f"superframe parameters: {error}") from error
+    return config
+
+
+def to_message(superframe: Superframe) -> SuperframeMsg:
+    header = superframe.meta
+    msg = SuperframeMsg()
+    msg.header = header
+    msg.frame_index = superframe.frame_index
+    msg.is_keyframe = superframe.is_keyframe
+    msg.keyframe_index = superframe.keyframe_index
+    msg.member_frames = u32_array(np.asarray(superframe.member_frames))
+    msg.voxel_size_m = float(superframe.voxel_size_m)
+    voxels = superframe.voxels
+    msg.voxels = to_ros_pointcloud2(structured(
+        x=voxels.centres[:, 0], y=voxels.centres[:, 1], z=voxels.centres[:, 2],
+        intensity=voxels.intensity, count=voxels.count), header)
+    msg.point_voxel = u32_array(superframe.centre_point_voxel)
+    msg.pose = matrix_to_pose(superframe.pose)
+    return msg
+
+
+class SuperframeNode(Node):
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("superframe", **node_kwargs)
+        self.params = declare_parameters(self, PARAMS)
+        self.builder = SuperframeBuilder(config_from_params(self.params))
+        self.input_topic = self.params["input_topic"]
+        self.output_topic = self.params["output_topic"]
+        self.published = 0
+        self.keyframes = 0
+        self.stage_ms: list[float] = []
+        self.end = EndOfStream()
+        self.pub = self.create_publisher(SuperframeMsg, self.output_topic, data_qos(50))
+        self.end_pub = self.create_publisher(StreamEnd, end_topic(self.output_topic), control_qos())
+        self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos(50))
+        self.create_subscription(StreamEnd, end_topic(self.input_topic), self.on_end, control_qos())
+        self.create_timer(0.2, self.check_end)
+        self.get_logger().info(f"{self.input_topic} -> {self.output_topic} "
+                               f"(sn={self.params['window_frames']}, voxel {self.params['voxel_size_m']} m)")
+
+    def on_scan(self, msg: Scan) -> None:
+        self.end.count(self.input_topic)
+        started = time.perf_counter()
+        try:
+            points = pointcloud2_to_array(msg.cloud, self.input_topic)
+            is_object = field_as(points, "ground", np.uint8, self.input_topic, kinds="u") == OBJECT
+            xyz = xyz_of(points, self.input_topic)
+            intensity = field_as(points, "intensity", np.float32, self.input_topic)
+            if not msg.pose_valid:
+                self.get_logger().warning(f"frame {msg.frame_index}: pose not valid; using it anyway")
+            completed = self.builder.push(msg.frame_index, pose_msg_to_matrix(msg.pose), xyz, intensity,
+                                          is_object, meta=msg.header)
+        except (PointCloudError, ValueError) as error:
+            self.get_logger().error(f"frame {msg.frame_index}: {error}; scan left out")
+            return
+        self._publish(completed)
+        self.stage_ms.append((time.perf_counter() - started) * 1e3)
+
+    def _publish(self, superframes: list[Superframe]) -> None:
+        for superframe in superframes:
+            self.pub.publish(to_message(superframe))
+            self.published += 1
+            self.keyframes += int(superframe.is_keyframe)
+
+    def on_end(self, msg: StreamEnd) -> None:
+        counts = stream_end_counts(msg)
+        self.end.announce({self.input_topic: counts.get(self.input_topic, int(msg.frames_sent))})
+
+    def check_end(self) -> None:
+        if not self.end.ready(self.params["end_timeout_s"]):
+            return
+        for topic, n in self.end.missing().items():
+            self.get_logger().error(f"end of stream: {n} scans of '{topic}' never arrived")
+        self._publish(self.builder.flush())
+        self.end_pub.publish(make_stream_end(self, {self.output_topic: self.published}, self.published,
+                                             "end_of_stream", self.stage_ms))
+        self.get_logger().info(f"end of stream after {self.published} superframes "
+                               f"({self.keyframes} keyframes)")
+
+
+NODE_CLASS = SuperframeNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(SuperframeNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

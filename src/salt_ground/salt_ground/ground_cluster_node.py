@@ -1,0 +1,150 @@
+"""Ground clustering node: split Scans in, ground segment ids (salt_msgs/PointLabels) out.
+
+Labels are aligned 1:1 with the Scan cloud: 0 for object points, 1..clusters for ground
+points (fuzzy c-means on a world-frame BEV grid, ground_cluster.GroundClusterer; the same
+patch keeps its id in every frame), and clusters + 1 for ceiling points (indoor mode),
+which form one segment of their own.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import numpy as np
+from rclpy.node import Node
+
+from salt_common.params import ParamSpec, declare_parameters
+from salt_common.pointcloud import (
+    PointCloudError,
+    field_as,
+    pointcloud2_to_array,
+    xyz_of,
+)
+from salt_common.ros_msgs import u32_array
+from salt_common.ros_stage import (
+    control_qos,
+    data_qos,
+    end_topic,
+    make_stream_end,
+    run_node,
+    stream_end_counts,
+)
+from salt_common.stream import EndOfStream
+from salt_common.transforms import pose_msg_to_matrix
+from salt_ground.ground_cluster import (
+    GroundClusterConfig,
+    GroundClusterer,
+    transform_points,
+)
+from salt_ground.ground_split import CEILING, GROUND
+from salt_msgs.msg import PointLabels, Scan, StreamEnd
+
+PARAMS = [
+    ParamSpec("input_topic", "/salt/scan_split", "salt_msgs/Scan with the uint8 field 'ground'"),
+    ParamSpec("output_topic", "/salt/ground_labels", "salt_msgs/PointLabels (segment_id) per Scan"),
+    ParamSpec("cell_size_m", 0.2, "BEV grid cell edge, m (the superframe voxel size)",
+              min_value=0.01, max_value=10.0),
+    ParamSpec("clusters", 20, "fuzzy c-means clusters; ground ids are 1..clusters", min_value=2, max_value=1000),
+    ParamSpec("window_cells", 5, "side of the intensity-histogram window, cells (odd)", min_value=1, max_value=129),
+    ParamSpec("bins", 10, "equal-frequency intensity bins of the histogram", min_value=2, max_value=256),
+    ParamSpec("fuzziness", 2.0, "c-means exponent m", min_value=1.01, max_value=10.0),
+    ParamSpec("refit_every_frames", 50, "refit the centres every this many frames (0 = never)",
+              min_value=0, max_value=1_000_000),
+    ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
+              "flight before flushing", min_value=0.0, max_value=3600.0),
+]
+
+
+def config_from_params(values: dict[str, Any]) -> GroundClusterConfig:
+    """Clustering config from validated parameter values; ValueError names a bad one."""
+    config = GroundClusterConfig(
+        cell_size_m=float(values["cell_size_m"]), clusters=int(values["clusters"]),
+        window=int(values["window_cells"]), bins=int(values["bins"]), fuzziness=float(values["fuzziness"]),
+        refit_every_frames=int(values["refit_every_frames"]))
+    config.min_fit_cells = max(config.min_fit_cells, 10 * config.clusters)
+    config.reservoir_cells = max(config.reservoir_cells, config.min_fit_cells)
+    config.fit_sample_cells = max(config.fit_sample_cells, config.min_fit_cells)
+    try:
+        config.validate()
+    except ValueError as error:
+        raise ValueError(f"ground_cluster parameters: {error}") from error
+    return config
+
+
+def segment_labels(ground: np.ndarray, ground_ids: np.ndarray, clusters: int) -> np.ndarray:
+    """uint32 label per point: ground ids on ground points, clusters + 1 on ceiling, 0 else."""
+    labels = np.zeros(len(ground), dtype=np.uint32)
+    labels[ground == GROUND] = ground_ids
+    labels[ground == CEILING] = clusters + 1
+    return labels
+
+
+class GroundClusterNode(Node):
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("ground_cluster", **node_kwargs)
+        self.params = declare_parameters(self, PARAMS)
+        self.clusterer = GroundClusterer(config_from_params(self.params))
+        self.input_topic = self.params["input_topic"]
+        self.output_topic = self.params["output_topic"]
+        self.published = 0
+        self.stage_ms: list[float] = []
+        self.end = EndOfStream()
+        self.pub = self.create_publisher(PointLabels, self.output_topic, data_qos(50))
+        self.end_pub = self.create_publisher(StreamEnd, end_topic(self.output_topic), control_qos())
+        self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos(50))
+        self.create_subscription(StreamEnd, end_topic(self.input_topic), self.on_end, control_qos())
+        self.create_timer(0.2, self.check_end)
+        self.get_logger().info(f"{self.input_topic} -> {self.output_topic} "
+                               f"({self.clusterer.config.clusters} clusters)")
+
+    def on_scan(self, msg: Scan) -> None:
+        self.end.count(self.input_topic)
+        started = time.perf_counter()
+        try:
+            points = pointcloud2_to_array(msg.cloud, self.input_topic)
+            ground = field_as(points, "ground", np.uint8, self.input_topic, kinds="u")
+            on_ground = ground == GROUND
+            xyz = xyz_of(points, self.input_topic)[on_ground]
+            intensity = field_as(points, "intensity", np.float32, self.input_topic)[on_ground]
+        except PointCloudError as error:
+            self.get_logger().error(f"frame {msg.frame_index}: {error}; scan dropped")
+            return
+        world = transform_points(pose_msg_to_matrix(msg.pose), xyz)
+        ids = self.clusterer.add_frame(world, intensity)
+        out = PointLabels()
+        out.header = msg.header
+        out.frame_index = msg.frame_index
+        out.source_topic = self.input_topic
+        out.source_stamp = msg.header.stamp
+        out.encoding = "segment_id"
+        out.labels = u32_array(segment_labels(ground, ids, self.clusterer.config.clusters))
+        self.pub.publish(out)
+        self.published += 1
+        self.stage_ms.append((time.perf_counter() - started) * 1e3)
+
+    def on_end(self, msg: StreamEnd) -> None:
+        counts = stream_end_counts(msg)
+        self.end.announce({self.input_topic: counts.get(self.input_topic, int(msg.frames_sent))})
+
+    def check_end(self) -> None:
+        if not self.end.ready(self.params["end_timeout_s"]):
+            return
+        for topic, n in self.end.missing().items():
+            self.get_logger().error(f"end of stream: {n} scans of '{topic}' never arrived")
+        self.end_pub.publish(make_stream_end(self, {self.output_topic: self.published}, self.published,
+                                             "end_of_stream", self.stage_ms))
+        self.get_logger().info(f"end of stream after {self.published} scans, "
+                               f"{self.clusterer.n_cells} ground cells")
+
+
+NODE_CLASS = GroundClusterNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(GroundClusterNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

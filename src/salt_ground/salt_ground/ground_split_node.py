@@ -1,0 +1,131 @@
+"""Ground split node: salt_msgs/Scan in, the same Scan with a uint8 `ground` field out.
+
+`ground` = 0 object, 1 ground, 2 ceiling (indoor mode). Patchwork++ on the merged cloud
+in the base frame (ground_split.GroundSplitter, one estimator for the whole stream).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+from rclpy.node import Node
+from sensor_msgs.msg import PointField
+
+from salt_common.params import ParamSpec, declare_parameters
+from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, xyz_of
+from salt_common.ros_msgs import u8_array
+from salt_common.ros_stage import (
+    control_qos,
+    data_qos,
+    end_topic,
+    make_stream_end,
+    run_node,
+    stream_end_counts,
+)
+from salt_common.stream import EndOfStream
+from salt_ground.cloud_fields import UINT8_DATATYPE, with_uint8_field
+from salt_ground.ground_split import GroundSplitConfig, GroundSplitter
+from salt_msgs.msg import Scan, StreamEnd
+
+PARAMS = [
+    ParamSpec("input_topic", "/salt/scan", "salt_msgs/Scan input"),
+    ParamSpec("output_topic", "/salt/scan_split", "salt_msgs/Scan output, with the uint8 field 'ground'"),
+    ParamSpec("beams", 64, "vertical channels of the (primary) LiDAR; picks Patchwork++ presets "
+              "(<= 16: fewer, larger patches)", min_value=1, max_value=512),
+    ParamSpec("sensor_height_m", 0.0, "height of the base frame origin above the ground, m (0: base frame "
+              "on the ground, as in the simulator; 1.73 for KITTI's Velodyne frame)",
+              min_value=-10.0, max_value=10.0),
+    ParamSpec("min_range_m", 0.5, "points nearer than this (xy, m) are never ground",
+              min_value=0.0, max_value=100.0),
+    ParamSpec("max_range_m", 0.0, "points farther than this (xy, m) are never ground; 0 = preset "
+              "(80 m for 64 beams, 50 m for 16)", min_value=0.0, max_value=1000.0),
+    ParamSpec("indoor", False, "also split off the ceiling (ground = 2)"),
+    ParamSpec("ceiling_height_m", 2.8, "height of the ceiling above the base frame origin, m (indoor)",
+              min_value=0.1, max_value=20.0),
+    ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
+              "flight before flushing", min_value=0.0, max_value=3600.0),
+]
+
+
+def config_from_params(values: dict[str, Any]) -> GroundSplitConfig:
+    """Ground split config from validated parameter values; ValueError names a bad one."""
+    overrides: dict[str, Any] = {
+        "sensor_height_m": float(values["sensor_height_m"]),
+        "min_range_m": float(values["min_range_m"]),
+        "indoor": bool(values["indoor"]),
+        "ceiling_height_m": float(values["ceiling_height_m"]),
+    }
+    if values["max_range_m"] > 0.0:
+        overrides["max_range_m"] = float(values["max_range_m"])
+    config = GroundSplitConfig.for_beams(int(values["beams"]), **overrides)
+    try:
+        config.validate()
+    except ValueError as error:
+        raise ValueError(f"ground_split parameters: {error}") from error
+    return config
+
+
+class GroundSplitNode(Node):
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("ground_split", **node_kwargs)
+        self.params = declare_parameters(self, PARAMS)
+        self.splitter = GroundSplitter(config_from_params(self.params))
+        self.input_topic = self.params["input_topic"]
+        self.output_topic = self.params["output_topic"]
+        self.published = 0
+        self.stage_ms: list[float] = []
+        self.end = EndOfStream()
+        self.pub = self.create_publisher(Scan, self.output_topic, data_qos(50))
+        self.end_pub = self.create_publisher(StreamEnd, end_topic(self.output_topic), control_qos())
+        self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos(50))
+        self.create_subscription(StreamEnd, end_topic(self.input_topic), self.on_end, control_qos())
+        self.create_timer(0.2, self.check_end)
+        mode = "ground + ceiling" if self.splitter.config.indoor else "ground"
+        self.get_logger().info(f"{self.input_topic} -> {self.output_topic} ({mode}, {self.params['beams']} beams)")
+
+    def on_scan(self, msg: Scan) -> None:
+        self.end.count(self.input_topic)
+        started = time.perf_counter()
+        try:
+            points = pointcloud2_to_array(msg.cloud, self.input_topic)
+            labels = self.splitter.classify(xyz_of(points, self.input_topic))
+            appended = with_uint8_field(points, "ground", labels)
+        except (PointCloudError, ValueError) as error:
+            self.get_logger().error(f"frame {msg.frame_index}: {error}; scan dropped")
+            return
+        cloud = msg.cloud
+        if appended.added:
+            cloud.fields = list(cloud.fields) + [
+                PointField(name="ground", offset=appended.offset, datatype=UINT8_DATATYPE, count=1)]
+        cloud.point_step = appended.point_step
+        cloud.row_step = appended.point_step * cloud.width
+        cloud.data = u8_array(appended.data)
+        self.pub.publish(msg)
+        self.published += 1
+        self.stage_ms.append((time.perf_counter() - started) * 1e3)
+
+    def on_end(self, msg: StreamEnd) -> None:
+        counts = stream_end_counts(msg)
+        self.end.announce({self.input_topic: counts.get(self.input_topic, int(msg.frames_sent))})
+
+    def check_end(self) -> None:
+        if not self.end.ready(self.params["end_timeout_s"]):
+            return
+        for topic, n in self.end.missing().items():
+            self.get_logger().error(f"end of stream: {n} scans of '{topic}' never arrived")
+        self.end_pub.publish(make_stream_end(self, {self.output_topic: self.published}, self.published,
+                                             "end_of_stream", self.stage_ms))
+        self.get_logger().info(f"end of stream after {self.published} scans")
+
+
+NODE_CLASS = GroundSplitNode
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(GroundSplitNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,55 @@
+"""Ground node parameters: declared with ranges, bad values refused with their name."""
+
+import pytest
+
+from salt_common.params import ParameterValueError
+from salt_ground import ground_cluster_node, ground_split_node
+
+
+def defaults(specs) -> dict:
+    return {spec.name: spec.default for spec in specs}
+
+
+def spec(specs, name):
+    return next(s for s in specs if s.name == name)
+
+
+def test_every_parameter_has_a_description():
+    for specs in (ground_split_node.PARAMS, ground_cluster_node.PARAMS):
+        assert all(s.description for s in specs)
+        for s in specs:
+            s.validate(s.default, "node")  # defaults are valid
+
+
+def test_split_parameters():
+    config = ground_split_node.config_from_params(defaults(ground_split_node.PARAMS))
+    assert config.max_range_m == 80.0 and not config.indoor
+    sparse = ground_split_node.config_from_params({**defaults(ground_split_node.PARAMS), "beams": 16,
+                                                   "indoor": True, "sensor_height_m": 0.8})
+    assert sparse.num_min_pts == 5 and sparse.max_range_m == 50.0 and sparse.indoor
+    with pytest.raises(ParameterValueError, match="'ground_split.beams'.*below the minimum"):
+        spec(ground_split_node.PARAMS, "beams").validate(0, "ground_split")
+    with pytest.raises(ParameterValueError, match="'ground_split.indoor': expected bool"):
+        spec(ground_split_node.PARAMS, "indoor").validate("yes", "ground_split")
+    with pytest.raises(ValueError, match="max_range_m"):
+        ground_split_node.config_from_params({**defaults(ground_split_node.PARAMS), "min_range_m": 30.0,
+                                              "max_range_m": 20.0})
+
+
+def test_cluster_parameters():
+    config = ground_cluster_node.config_from_params(defaults(ground_cluster_node.PARAMS))
+    assert (config.clusters, config.window, config.bins, config.cell_size_m) == (20, 5, 10, 0.2)
+    big = ground_cluster_node.config_from_params({**defaults(ground_cluster_node.PARAMS), "clusters": 600})
+    assert big.min_fit_cells >= 600
+    with pytest.raises(ValueError, match="window"):
+        ground_cluster_node.config_from_params({**defaults(ground_cluster_node.PARAMS), "window_cells": 4})
+    with pytest.raises(ParameterValueError, match="'ground_cluster.clusters'.*below the minimum"):
+        spec(ground_cluster_node.PARAMS, "clusters").validate(1, "ground_cluster")
+
+
+def test_segment_labels():
+    import numpy as np
+
+    ground = np.array([0, 1, 2, 1, 0], np.uint8)
+    labels = ground_cluster_node.segment_labels(ground, np.array([3, 7], np.uint32), clusters=20)
+    np.testing.assert_array_equal(labels, [0, 3, 21, 7, 0])
