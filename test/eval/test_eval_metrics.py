@@ -219,3 +219,18 @@ def test_large_sequence_runs(benchmark_points: int = 400_000):
     result = evaluate_sequence(frame, gt, pred)
     assert result.info["points"] == n
     assert 0.0 <= result.summary["PQ"] <= 100.0
+
+
+def test_metrics_do_not_depend_on_the_values_of_predicted_ids():
+    """Large, sparse uint32 ids take the sort-based paths of compact/pair_counts; same scores."""
+    scene = Scene()
+    for f in range(3):
+        scene.add(f, CAR, 1, 1, 120).add(f, CAR, 1, 2, 40).add(f, CAR, 2, 3, 90)
+        scene.add(f, ROAD, 0, 4, 300).add(f, BUILDING, 0, 5 + f, 100).add(f, 0, 0, 6, 50)
+    frame, gt, pred = scene.arrays()
+    big = np.array([0, 0xFFFFFFF0, 7, 0x80000000, 123456789, 0xDEADBEEF, 42, 0xFFFFFFFF, 99],
+                   dtype=np.uint32)
+    small = evaluate_sequence(frame, gt, pred)
+    large = evaluate_sequence(frame, gt, big[pred])
+    assert small.summary == large.summary
+    assert small.per_class == large.per_class

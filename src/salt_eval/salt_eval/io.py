@@ -79,9 +79,9 @@ def run_sequence_dir(run_dir: str | Path) -> Path:
 
 
 def gt_sequence_dir(gt: str | Path) -> Path:
-    """Accept a sequence folder, its labels/ folder, or a dataset root with sequences/00."""
+    """Accept a sequence folder, its labels/ folder, or a root with [semantic_kitti/]sequences/00."""
     gt = Path(gt)
-    for candidate in (gt, gt / "sequences" / "00"):
+    for candidate in (gt, gt / "sequences" / "00", gt / "semantic_kitti" / "sequences" / "00"):
         if (candidate / "labels").is_dir():
             return candidate
     if gt.is_dir() and any(gt.glob("*.label")):

@@ -168,7 +168,7 @@ def bev_figures(data: SequenceData, class_map: ClassMap, n_frames: int, has_gt: 
     image = panels(sel, bounds, 1, "all frames")
     if data.origins is not None and data.n_frames > 1:
         _draw_trajectory(image, data.origins, bounds, n_panels=3 if has_gt else 1)
-    sampling = "all points" if step == 1 else f"every {step}th point"
+    sampling = "all points" if step == 1 else f"1 of every {step} points"
     figures.append(_figure(image, f"Accumulated over {data.n_frames} frames ({sampling}), trajectory in white."))
     if has_gt and present:
         figures.append(_figure(class_legend(class_map, present, image.shape[1]), "Class colours"))
@@ -193,6 +193,7 @@ def _draw_trajectory(image: np.ndarray, origins: np.ndarray, bounds: tuple[float
     for panel in range(n_panels):
         offset = panel * (PANEL + 8)  # panels are PANEL wide with an 8 px gap (side_by_side)
         view = np.ascontiguousarray(image[:, offset:offset + PANEL])
+        cv2.polylines(view, [track], False, (0, 0, 0), 5, cv2.LINE_AA)
         cv2.polylines(view, [track], False, (255, 255, 255), 2, cv2.LINE_AA)
         image[:, offset:offset + PANEL] = view
 
