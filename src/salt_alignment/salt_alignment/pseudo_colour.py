@@ -1,0 +1,140 @@
+"""Pseudo-colour of rendered voxels (SALT Sec. 3.3.2, Eq. hsi).
+
+    [H, S, I] = [histeq(norm(intensity)), s, beta1 + beta2 * histeq(norm(filter(depth)))]
+
+* Property 1: the normalised intensity of one material is stable across frames, so it drives the
+  hue. Property 2: depth differences within a neighbourhood describe edges, so they drive the
+  intensity channel (SAM is edge-sensitive).
+* ``norm`` (min-max) and ``histeq`` (CDF) use statistics fitted once per keyframe batch
+  (``ColourStatistics.fit``) and reused for every image of the batch: per-image equalisation would
+  shift the hue of a material whenever the image content changes, and colours would flicker.
+* Finally HSI -> RGB (the classic sector formulas).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage
+
+from .render import EMPTY_INDEX, RenderResult
+
+
+@dataclass(frozen=True)
+class EqualisationCurve:
+    """``histeq(norm(x))`` with fixed statistics: min-max range and the CDF of normalised values."""
+
+    lo: float
+    hi: float
+    cdf: np.ndarray  # (bins,) equalised value of each bin, 0 for the lowest occupied bin, 1 at the top
+
+    @classmethod
+    def fit(cls, values: np.ndarray, bins: int = 256) -> EqualisationCurve:
+        values = np.asarray(values, dtype=np.float64).ravel()
+        values = values[np.isfinite(values)]
+        if values.size == 0:
+            return cls(0.0, 1.0, np.linspace(0.0, 1.0, bins))
+        lo, hi = float(values.min()), float(values.max())
+        hist = np.bincount(cls._bin(values, lo, hi, bins), minlength=bins).astype(np.float64)
+        cdf = np.cumsum(hist)
+        first = cdf[np.flatnonzero(hist)[0]]
+        # OpenCV-style equalisation: the lowest occupied bin maps to 0, the top to 1.
+        span = cdf[-1] - first
+        eq = np.clip((cdf - first) / span, 0.0, 1.0) if span > 0 else np.zeros(bins)
+        return cls(lo, hi, eq)
+
+    @staticmethod
+    def _bin(values: np.ndarray, lo: float, hi: float, bins: int) -> np.ndarray:
+        norm = (values - lo) / (hi - lo) if hi > lo else np.zeros_like(values)
+        return np.clip((norm * (bins - 1) + 0.5).astype(np.int64), 0, bins - 1)
+
+    def __call__(self, values: np.ndarray) -> np.ndarray:
+        """Equalised values in [0, 1] (values outside the fitted range clip to its ends)."""
+        values = np.asarray(values, dtype=np.float64)
+        return self.cdf[self._bin(values, self.lo, self.hi, self.cdf.size)].astype(np.float32)
+
+
+def depth_edges(depth: np.ndarray, filled: np.ndarray, radius: int = 1) -> np.ndarray:
+    """``filter(depth)``: the largest absolute depth difference to a filled pixel of the
+    (2 radius + 1)^2 neighbourhood, at filled pixels (0 elsewhere); empty neighbours are ignored."""
+    size = 2 * radius + 1
+    d = depth.astype(np.float32)
+    highest = ndimage.maximum_filter(np.where(filled, d, -np.inf), size=size, mode="nearest")
+    lowest = ndimage.minimum_filter(np.where(filled, d, np.inf), size=size, mode="nearest")
+    edge = np.maximum(highest - d, d - lowest)
+    return np.where(filled, edge, 0.0).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class PseudoColourConfig:
+    """Eq. hsi parameters: saturation ``s``, intensity ``beta1 + beta2 * edge`` (beta2 < 0 draws depth
+    edges dark, like outlines), hue range in degrees (below 360 so the lowest and highest intensity
+    do not share a hue), neighbourhood radius of the depth filter and histogram bins."""
+
+    saturation: float = 0.65
+    beta1: float = 0.62
+    beta2: float = -0.42
+    hue_span_deg: float = 300.0
+    edge_radius: int = 1
+    bins: int = 256
+
+
+@dataclass(frozen=True)
+class ColourStatistics:
+    """Equalisation statistics of one keyframe batch, shared by all images of the batch."""
+
+    intensity: EqualisationCurve
+    edges: EqualisationCurve
+
+    @classmethod
+    def fit(cls, voxel_intensities: Sequence[np.ndarray], renders: Sequence[RenderResult],
+            config: PseudoColourConfig = PseudoColourConfig()) -> ColourStatistics:
+        """Fit on the voxel intensities of the batch's superframes and the depth edges of the batch's
+        rendered images (filled pixels only)."""
+        parts = [np.asarray(i, dtype=np.float32).ravel() for i in voxel_intensities]
+        intensity = np.concatenate(parts) if parts else np.zeros(0, np.float32)
+        edges = [depth_edges(r.depth, r.filled, config.edge_radius)[r.filled] for r in renders]
+        all_edges = np.concatenate(edges) if edges else np.zeros(0, np.float32)
+        return cls(EqualisationCurve.fit(intensity, config.bins), EqualisationCurve.fit(all_edges, config.bins))
+
+
+def hsi_to_rgb(hue_deg: np.ndarray, saturation: np.ndarray | float, intensity: np.ndarray) -> np.ndarray:
+    """HSI (hue in degrees, S and I in [0, 1]) -> RGB float in [0, 1], shape (..., 3)."""
+    h = np.mod(np.asarray(hue_deg, dtype=np.float64), 360.0)
+    s = np.broadcast_to(np.asarray(saturation, dtype=np.float64), h.shape)
+    i = np.asarray(intensity, dtype=np.float64)
+    sector = np.minimum((h // 120.0).astype(np.int64), 2)
+    local = np.deg2rad(h - 120.0 * sector)
+    low = i * (1.0 - s)
+    high = i * (1.0 + s * np.cos(local) / np.cos(np.pi / 3.0 - local))
+    rest = 3.0 * i - (low + high)
+    # Sector 0: (high, rest, low); 1: (low, high, rest); 2: (rest, low, high).
+    channels = np.stack([low, high, rest], axis=-1)
+    pick = np.array([[1, 2, 0], [0, 1, 2], [2, 0, 1]])[sector]
+    rgb = np.take_along_axis(channels, pick, axis=-1)
+    return np.clip(rgb, 0.0, 1.0)
+
+
+def pseudo_colour(render: RenderResult, voxel_intensity: np.ndarray, stats: ColourStatistics,
+                  config: PseudoColourConfig = PseudoColourConfig()) -> np.ndarray:
+    """The pseudo-colour RGB image (H, W, 3) uint8 of a render (Eq. hsi); empty pixels stay black."""
+    filled = render.filled
+    index = render.voxel_index[filled]
+    hue = stats.intensity(np.asarray(voxel_intensity)[index]) * config.hue_span_deg
+    edges = depth_edges(render.depth, filled, config.edge_radius)[filled]
+    intensity = np.clip(config.beta1 + config.beta2 * stats.edges(edges), 0.0, 1.0)
+    rgb = np.zeros(filled.shape + (3,), dtype=np.uint8)
+    rgb[filled] = np.rint(hsi_to_rgb(hue, config.saturation, intensity) * 255.0).astype(np.uint8)
+    return rgb
+
+
+def voxel_hue(voxel_intensity: np.ndarray, stats: ColourStatistics,
+              config: PseudoColourConfig = PseudoColourConfig()) -> np.ndarray:
+    """Hue (degrees) of each voxel under the batch statistics (the colour a material gets)."""
+    return stats.intensity(voxel_intensity) * config.hue_span_deg
+
+
+__all__ = ["EMPTY_INDEX", "ColourStatistics", "EqualisationCurve", "PseudoColourConfig", "depth_edges",
+           "hsi_to_rgb", "pseudo_colour", "voxel_hue"]

@@ -1,0 +1,143 @@
+"""Voxel renderer: projection, hull fill against brute force, z-buffer."""
+
+import numpy as np
+import pytest
+from scipy.spatial import ConvexHull
+
+from salt_alignment.render import (
+    EMPTY_INDEX,
+    PinholeCamera,
+    hole_fraction,
+    render_points,
+    render_voxels,
+)
+
+K = np.array([[421.466, 0.0, 319.5], [0.0, 421.466, 239.5], [0.0, 0.0, 1.0]])
+
+
+def small_k(focal: float, width: int, height: int) -> np.ndarray:
+    return np.array([[focal, 0.0, (width - 1) / 2], [0.0, focal, (height - 1) / 2], [0.0, 0.0, 1.0]])
+
+
+def look_at(eye: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> np.ndarray:
+    """Camera-in-world pose, optical frame (z forward, x right, y down)."""
+    z = target - eye
+    z = z / np.linalg.norm(z)
+    x = np.cross(z, np.asarray(up))
+    x /= np.linalg.norm(x)
+    pose = np.eye(4)
+    pose[:3, 0], pose[:3, 1], pose[:3, 2], pose[:3, 3] = x, np.cross(z, x), z, eye
+    return pose
+
+
+def brute_force_hull(centre: np.ndarray, size: float, cam: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels whose centre lies in the convex hull of the 8 projected corners (float64), and the
+    signed distance of each pixel centre to the hull boundary (for boundary ties)."""
+    signs = np.array([[(c >> k) & 1 for k in range(3)] for c in range(8)]) - 0.5
+    corners = cam.world_to_camera(centre + size * signs)
+    u, v = cam.project(corners)
+    hull = ConvexHull(np.column_stack([u, v]))
+    cols, rows = np.meshgrid(np.arange(cam.width), np.arange(cam.height))
+    pts = np.column_stack([cols.ravel(), rows.ravel(), np.ones(cols.size)])
+    dist = (pts @ hull.equations.T).max(axis=1)  # <= 0 inside (unit normals: pixels)
+    return (dist <= 0).reshape(cam.height, cam.width), dist.reshape(cam.height, cam.width)
+
+
+def test_known_cube_lands_on_expected_pixels() -> None:
+    # Camera at the origin looking along +x (world), cube 10 m ahead, face-on: a square of
+    # f * s / (d - s/2) pixels centred on the principal point.
+    pose = look_at(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    cam = PinholeCamera(K, pose, 640, 480)
+    centre = np.array([[10.0, 0.0, 0.0]])
+    res = render_voxels(centre, 1.0, cam, np.array([[255, 0, 0]], np.uint8), rect_max_px=0)
+    rows, cols = np.nonzero(res.voxel_index == 0)
+    half = 421.466 * 0.5 / 9.5  # front face at depth 9.5 m
+    assert cols.min() == np.ceil(319.5 - half) and cols.max() == np.floor(319.5 + half)
+    assert rows.min() == np.ceil(239.5 - half) and rows.max() == np.floor(239.5 + half)
+    assert (res.voxel_index != 0).sum() == (res.voxel_index == EMPTY_INDEX).sum()
+    assert np.all(res.rgb[rows, cols] == [255, 0, 0])
+    assert np.allclose(res.depth[rows, cols], 10.0)
+    assert np.all(res.depth[res.voxel_index == EMPTY_INDEX] == 0)
+
+
+def test_cube_left_of_camera_lands_left() -> None:
+    pose = look_at(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    cam = PinholeCamera(K, pose, 640, 480)
+    # World +y is left of a camera looking along +x with z up; world +z is up (smaller v).
+    res = render_voxels(np.array([[10.0, 2.0, 1.0]]), 0.5, cam, rect_max_px=0)
+    rows, cols = np.nonzero(res.filled)
+    assert abs(cols.mean() - (319.5 - 421.466 * 2.0 / 10.0)) < 1.0
+    assert abs(rows.mean() - (239.5 - 421.466 * 1.0 / 10.0)) < 1.0
+
+
+@pytest.mark.parametrize("seed", range(16))
+def test_hull_fill_equals_brute_force(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    cam_eye = rng.uniform(-3, 3, 3)
+    centre = cam_eye + rng.uniform(2.0, 6.0) * np.array([1.0, 0.0, 0.0]) + rng.uniform(-1.5, 1.5, 3)
+    pose = look_at(cam_eye, centre + rng.normal(0, 0.1, 3))
+    cam = PinholeCamera(small_k(rng.uniform(40.0, 160.0), 96, 72), pose, 96, 72)
+    size = rng.uniform(0.3, 1.2)
+    expected, dist = brute_force_hull(centre, size, cam)
+    got = render_voxels(centre[None], size, cam, rect_max_px=0, occlusion_cull=False).filled
+    mismatch = got != expected
+    # Only pixel centres within float32 rounding of the hull boundary may differ.
+    assert np.all(np.abs(dist[mismatch]) < 1e-3), np.abs(dist[mismatch]).max()
+    assert expected.sum() > 20
+
+
+def test_hull_fill_many_voxels_matches_per_voxel_union() -> None:
+    rng = np.random.default_rng(7)
+    pose = look_at(np.array([-4.0, 1.0, 3.0]), np.array([3.0, 0.0, 0.0]))
+    cam = PinholeCamera(small_k(90.0, 120, 90), pose, 120, 90)
+    centres = rng.uniform([0, -2, -1], [6, 2, 1], size=(40, 3))
+    res = render_voxels(centres, 0.4, cam, rect_max_px=0)
+    union = np.zeros((90, 120), dtype=bool)
+    near = np.zeros((90, 120), dtype=bool)
+    for c in centres:
+        inside, dist = brute_force_hull(c, 0.4, cam)
+        union |= inside
+        near |= np.abs(dist) < 1e-3
+    assert np.all((res.filled == union) | near)
+
+
+def test_zbuffer_keeps_nearest_voxel() -> None:
+    pose = look_at(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    cam = PinholeCamera(K, pose, 640, 480)
+    # Far voxel first in the list so list order cannot fake the result.
+    centres = np.array([[20.0, 0.0, 0.0], [10.0, 0.0, 0.0], [15.0, 0.1, 0.0]])
+    colours = np.array([[0, 0, 255], [255, 0, 0], [0, 255, 0]], np.uint8)
+    for occlusion in (True, False):
+        res = render_voxels(centres, 1.0, cam, colours, chunk_size=1, occlusion_cull=occlusion)
+        assert res.voxel_index[240, 320] == 1
+        assert np.all(res.rgb[240, 320] == [255, 0, 0])
+        assert res.depth[240, 320] == pytest.approx(10.0)
+        assert set(res.visible_voxels().tolist()) == {1}  # both others entirely hidden
+
+
+def test_voxels_behind_camera_or_outside_are_culled() -> None:
+    pose = look_at(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    cam = PinholeCamera(K, pose, 640, 480)
+    centres = np.array([[-5.0, 0.0, 0.0], [5.0, 50.0, 0.0], [0.01, 0.0, 0.0]])
+    assert not render_voxels(centres, 0.2, cam).filled.any()
+
+
+def test_occlusion_culling_is_exact_on_a_dense_scene() -> None:
+    rng = np.random.default_rng(3)
+    grid = np.stack(np.meshgrid(np.arange(30), np.arange(-15, 15), np.arange(10), indexing="ij"), -1)
+    centres = (grid.reshape(-1, 3) * 0.2 + [4.0, 0.0, -1.0])[rng.random(9000) < 0.6]
+    pose = look_at(np.array([0.0, 0.5, 1.0]), np.array([6.0, 0.0, 0.0]))
+    cam = PinholeCamera(K, pose, 320, 240)
+    a = render_voxels(centres, 0.2, cam, chunk_size=256, occlusion_cull=True)
+    b = render_voxels(centres, 0.2, cam, chunk_size=256, occlusion_cull=False)
+    assert np.array_equal(a.voxel_index, b.voxel_index)
+
+
+def test_point_splat_has_more_holes_than_voxels() -> None:
+    grid = np.stack(np.meshgrid(np.arange(60), np.arange(-40, 40), indexing="ij"), -1).reshape(-1, 2) * 0.1
+    centres = np.column_stack([np.full(len(grid), 6.0), grid[:, 1], grid[:, 0] - 3.0])
+    pose = look_at(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    cam = PinholeCamera(K, pose, 640, 480)
+    voxels = render_voxels(centres, 0.1, cam)
+    points = render_points(centres, cam)
+    assert hole_fraction(voxels.filled) < 0.01 < hole_fraction(points.filled)
