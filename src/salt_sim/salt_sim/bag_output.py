@@ -1,0 +1,147 @@
+"""Writing simulated frames: rosbag2 (MCAP / sqlite3) and a SemanticKITTI sequence folder.
+
+Topics (doc/CONVENTIONS.md): ``/lidar/<name>/points`` (PointCloud2, sensor frame),
+``/gt/<name>/labels`` (salt_msgs/PointLabels, semantic_kitti encoding, 1:1 with the
+cloud), ``/gt/pose`` (PoseStamped, base_link in world), ``/tf_static`` (extrinsics,
+written once first), ``/imu`` (sensor_msgs/Imu in base_link, 100 Hz).
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from salt_common import semantic_kitti as sk
+from salt_common.bag import BagWriter
+from salt_common.transforms import matrix_to_quaternion
+from salt_common.typestore import make_header, make_point_labels, make_pointcloud2, msg_class, pose_msg
+from salt_sim.sensors import MountedLidar
+from salt_sim.simulate import START_NS, Frame
+
+POINTCLOUD2 = "sensor_msgs/msg/PointCloud2"
+POINT_LABELS = "salt_msgs/msg/PointLabels"
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+IMU = "sensor_msgs/msg/Imu"
+BASE_FRAME = "base_link"
+WORLD_FRAME = "world"
+
+
+def cloud_topic(name: str) -> str:
+    return f"/lidar/{name}/points"
+
+
+def label_topic(name: str) -> str:
+    return f"/gt/{name}/labels"
+
+
+def open_bag_writer(path: str | Path, storage: str | None, compression: str) -> BagWriter:
+    """A BagWriter; MCAP chunks are zstd compressed when ``compression == "zstd"``."""
+    params = inspect.signature(BagWriter.__init__).parameters
+    if "compression" in params:
+        return BagWriter(path, storage=storage, compression=compression)
+    writer = BagWriter(path, storage=storage)
+    if compression == "zstd" and (storage or "mcap") == "mcap" and Path(path).suffix != ".db3":
+        # salt_common.bag.BagWriter has no compression option (yet): set it on the rosbags
+        # writer before it is opened. MCAP "storage" compression = zstd chunks.
+        from rosbags.rosbag2 import CompressionFormat, CompressionMode
+
+        writer._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+    return writer
+
+
+def _vector3(values: np.ndarray):
+    return msg_class("geometry_msgs/msg/Vector3")(x=float(values[0]), y=float(values[1]), z=float(values[2]))
+
+
+def tf_static_msg(rig: list[MountedLidar], stamp_ns: int):
+    transforms = []
+    for sensor in rig:
+        qx, qy, qz, qw = matrix_to_quaternion(sensor.extrinsic[:3, :3])
+        transforms.append(msg_class("geometry_msgs/msg/TransformStamped")(
+            header=make_header(stamp_ns, BASE_FRAME), child_frame_id=sensor.name,
+            transform=msg_class("geometry_msgs/msg/Transform")(
+                translation=_vector3(sensor.extrinsic[:3, 3]),
+                rotation=msg_class("geometry_msgs/msg/Quaternion")(x=qx, y=qy, z=qz, w=qw))))
+    return msg_class(TF_MESSAGE)(transforms=transforms)
+
+
+def imu_msg(stamp_ns: int, orientation: np.ndarray, angular_velocity: np.ndarray, linear_acceleration: np.ndarray):
+    qx, qy, qz, qw = matrix_to_quaternion(orientation)
+    return msg_class(IMU)(
+        header=make_header(stamp_ns, BASE_FRAME),
+        orientation=msg_class("geometry_msgs/msg/Quaternion")(x=qx, y=qy, z=qz, w=qw),
+        orientation_covariance=np.diag([1e-4, 1e-4, 1e-4]).reshape(-1).astype(np.float64),
+        angular_velocity=_vector3(angular_velocity),
+        angular_velocity_covariance=np.diag([4e-6] * 3).reshape(-1).astype(np.float64),
+        linear_acceleration=_vector3(linear_acceleration),
+        linear_acceleration_covariance=np.diag([4e-4] * 3).reshape(-1).astype(np.float64),
+    )
+
+
+def merged_scan(frame: Frame) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 4) float32 x y z intensity in base_link and uint32 labels: LiDARs sorted by
+    name (= topic order), each cloud's points in cloud order."""
+    xyzi, labels = [], []
+    for sensor in sorted(frame.sensors, key=lambda s: s.name):
+        pts = sensor.points
+        local = np.stack([pts["x"], pts["y"], pts["z"]], axis=1).astype(np.float64)
+        base = local @ sensor.extrinsic[:3, :3].T + sensor.extrinsic[:3, 3]
+        xyzi.append(np.column_stack([base, pts["intensity"]]).astype(np.float32))
+        labels.append(sensor.labels)
+    if not xyzi:
+        return np.zeros((0, 4), np.float32), np.zeros(0, np.uint32)
+    return np.concatenate(xyzi), np.concatenate(labels)
+
+
+def write_outputs(frames: Iterable[Frame], rig: list[MountedLidar], out: str | Path | None,
+                  storage: str | None = None, kitti_dir: str | Path | None = None, compression: str = "zstd",
+                  progress=None) -> dict:
+    """Write every frame to the bag (and the SemanticKITTI folder); returns a summary."""
+    summary = {"frames": 0, "points": {s.name: 0 for s in rig}, "imu": 0}
+    poses, stamps = [], []
+    writer = open_bag_writer(out, storage, compression) if out is not None else None
+    try:
+        if writer is not None:
+            writer.__enter__()
+            writer.write("/tf_static", TF_MESSAGE, START_NS, tf_static_msg(rig, START_NS))
+        for frame in frames:
+            if writer is not None:
+                pose = msg_class(POSE_STAMPED)(header=make_header(frame.stamp_ns, WORLD_FRAME),
+                                               pose=pose_msg(frame.pose))
+                writer.write("/gt/pose", POSE_STAMPED, frame.stamp_ns, pose)
+                for sensor in frame.sensors:
+                    cloud = make_pointcloud2(sensor.points, sensor.stamp_ns, sensor.name)
+                    writer.write(cloud_topic(sensor.name), POINTCLOUD2, sensor.stamp_ns, cloud)
+                    labels = make_point_labels(sensor.labels, sensor.stamp_ns, sensor.name, frame.index,
+                                               cloud_topic(sensor.name), "semantic_kitti")
+                    writer.write(label_topic(sensor.name), POINT_LABELS, sensor.stamp_ns, labels)
+                for sample in frame.imu:
+                    writer.write("/imu", IMU, sample.stamp_ns, imu_msg(sample.stamp_ns, sample.orientation,
+                                                                       sample.angular_velocity,
+                                                                       sample.linear_acceleration))
+            if kitti_dir is not None:
+                xyzi, labels = merged_scan(frame)
+                sk.write_scan(kitti_dir, frame.index, xyzi)
+                sk.write_labels(kitti_dir, frame.index, labels)
+            poses.append(frame.pose)
+            stamps.append((frame.stamp_ns - START_NS) / 1e9)
+            summary["frames"] += 1
+            summary["imu"] += len(frame.imu)
+            for sensor in frame.sensors:
+                summary["points"][sensor.name] += len(sensor.points)
+            if progress is not None:
+                progress(frame)
+    finally:
+        if writer is not None:
+            writer.close()
+    if kitti_dir is not None and poses:
+        # KITTI convention: poses relative to the first frame (the first is the identity).
+        first_inv = np.linalg.inv(poses[0])
+        sk.write_poses(kitti_dir, np.stack([first_inv @ p for p in poses]))
+        sk.write_calib(kitti_dir)
+        sk.write_times(kitti_dir, np.asarray(stamps))
+    return summary

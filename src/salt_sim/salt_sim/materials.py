@@ -1,0 +1,102 @@
+"""Surface materials and the LiDAR intensity model.
+
+Each material has a mean reflectivity, a spatial texture (cell size and amplitude,
+so neighbouring points share a value the way real asphalt or grass patches do) and a
+per-point speckle. The returned intensity follows Velodyne/Livox conventions (0..255)
+and falls off with range and incidence angle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Material:
+    name: str
+    reflectivity: float      # mean, 0..1
+    texture_amplitude: float  # +- around the mean, spatially correlated
+    texture_cell: float       # m, size of a texture cell
+    speckle: float            # per-point standard deviation
+    retro: bool = False       # retro-reflective: little incidence falloff
+
+
+MATERIAL_LIST: tuple[Material, ...] = (
+    Material("asphalt", 0.10, 0.025, 0.6, 0.015),
+    Material("paint", 0.62, 0.05, 0.3, 0.05),
+    Material("concrete", 0.34, 0.04, 0.5, 0.03),
+    Material("grass", 0.24, 0.10, 0.35, 0.07),
+    Material("dirt", 0.18, 0.14, 0.15, 0.08),
+    Material("brick", 0.30, 0.06, 0.25, 0.04),
+    Material("plaster", 0.55, 0.03, 1.0, 0.03),
+    Material("glass", 0.06, 0.02, 1.0, 0.02),
+    Material("car_paint", 0.45, 0.05, 0.5, 0.06),
+    Material("rubber", 0.05, 0.01, 0.2, 0.01),
+    Material("foliage", 0.32, 0.12, 0.2, 0.10),
+    Material("bark", 0.20, 0.05, 0.1, 0.04),
+    Material("metal", 0.40, 0.08, 0.2, 0.05),
+    Material("sign", 0.90, 0.03, 0.3, 0.03, retro=True),
+    Material("fabric", 0.22, 0.06, 0.1, 0.05),
+    Material("skin_cloth", 0.28, 0.10, 0.15, 0.06),
+    Material("wood", 0.33, 0.06, 0.15, 0.04),
+    Material("tiles", 0.46, 0.05, 0.6, 0.03),
+    Material("ceiling_panel", 0.62, 0.04, 0.6, 0.03),
+    Material("upholstery", 0.15, 0.04, 0.2, 0.04),
+    Material("paving", 0.40, 0.08, 0.3, 0.04),
+)
+MATERIAL_ID: dict[str, int] = {m.name: i for i, m in enumerate(MATERIAL_LIST)}
+
+_REFLECTIVITY = np.array([m.reflectivity for m in MATERIAL_LIST])
+_TEXTURE_AMP = np.array([m.texture_amplitude for m in MATERIAL_LIST])
+_TEXTURE_CELL = np.array([m.texture_cell for m in MATERIAL_LIST])
+_SPECKLE = np.array([m.speckle for m in MATERIAL_LIST])
+_RETRO = np.array([m.retro for m in MATERIAL_LIST])
+
+
+def mat(name: str) -> int:
+    return MATERIAL_ID[name]
+
+
+def _hash_cells(ix: np.ndarray, iy: np.ndarray, iz: np.ndarray, salt: np.ndarray) -> np.ndarray:
+    """Deterministic uniform [-1, 1) per integer cell (splitmix-style integer mixing)."""
+    h = (ix.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+         ^ iy.astype(np.uint64) * np.uint64(0xC2B2AE3D27D4EB4F)
+         ^ iz.astype(np.uint64) * np.uint64(0x165667B19E3779F9)
+         ^ salt.astype(np.uint64) * np.uint64(0x27D4EB2F165667C5))
+    h ^= h >> np.uint64(31)
+    h *= np.uint64(0xBF58476D1CE4E5B9)
+    h ^= h >> np.uint64(29)
+    return (h >> np.uint64(40)).astype(np.float64) / float(1 << 23) - 1.0
+
+
+def texture(points_world: np.ndarray, material: np.ndarray, scene_salt: int) -> np.ndarray:
+    """Spatially correlated texture in [-1, 1]: two octaves of hashed cells."""
+    cell = _TEXTURE_CELL[material][:, None]
+    salt = material.astype(np.int64) + np.int64(scene_salt) * 131
+    coarse = np.floor(points_world / cell).astype(np.int64)
+    fine = np.floor(points_world / (cell * 0.37)).astype(np.int64)
+    t1 = _hash_cells(coarse[:, 0], coarse[:, 1], coarse[:, 2], salt)
+    t2 = _hash_cells(fine[:, 0], fine[:, 1], fine[:, 2], salt + 7)
+    return 0.7 * t1 + 0.3 * t2
+
+
+def intensity(points_world: np.ndarray, material: np.ndarray, object_scale: np.ndarray,
+              ranges: np.ndarray, cos_incidence: np.ndarray, rng: np.random.Generator,
+              scene_salt: int, noise_scale: float = 1.0) -> np.ndarray:
+    """Intensity 0..255 (float32, integer-valued like the real sensors' 8-bit field)."""
+    material = material.astype(np.intp)
+    rho = _REFLECTIVITY[material] * object_scale
+    rho = rho + _TEXTURE_AMP[material] * texture(points_world, material, scene_salt)
+    rho = rho + _SPECKLE[material] * noise_scale * rng.standard_normal(material.shape[0])
+    cos_i = np.clip(cos_incidence, 0.02, 1.0)
+    # Partly Lambertian: real surfaces still return at grazing angles.
+    angular = np.where(_RETRO[material], 0.85 + 0.15 * cos_i, 0.3 + 0.7 * cos_i)
+    falloff = 1.0 / np.sqrt(1.0 + (ranges / 70.0) ** 2)
+    value = 255.0 * np.clip(rho, 0.0, 1.0) * angular * (0.55 + 0.45 * falloff)
+    return np.clip(np.rint(value), 0, 255).astype(np.float32)
+
+
+def reflectivity_of(material: np.ndarray) -> np.ndarray:
+    return _REFLECTIVITY[material.astype(np.intp)]

@@ -1,0 +1,191 @@
+"""Frame generation: rays of every LiDAR, cast into the scene at their firing time.
+
+Each sweep is cut into time sectors; every sector is cast from the sensor pose (and
+with the moving objects) at its own mid time, so clouds show the motion distortion
+of a real rolling sensor. Points are reported in the sensor frame at their firing
+time with ``time`` relative to the frame stamp, which is the start of the sweep.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+
+from salt_sim import materials
+from salt_sim.raycast import cast_rays
+from salt_sim.scene import Scene, build_scene
+from salt_sim.sensors import FRAME_PERIOD_S, MountedLidar, firing_pattern, make_rig
+
+START_NS = 1_700_000_000_000_000_000
+FRAME_NS = int(FRAME_PERIOD_S * 1e9)
+IMU_RATE_HZ = 100
+GRAVITY = np.array([0.0, 0.0, 9.80665])
+RIG_REACH_M = 215.0  # moving objects farther than this from base_link are not drawn (beyond every max range)
+
+
+def point_dtype(has_ring: bool) -> np.dtype:
+    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("intensity", "<f4")]
+    if has_ring:
+        fields.append(("ring", "<u2"))
+    fields.append(("time", "<f4"))
+    return np.dtype(fields)
+
+
+@dataclass
+class SensorFrame:
+    name: str
+    stamp_ns: int
+    points: np.ndarray        # structured: x y z intensity [ring] time, sensor frame
+    semantic: np.ndarray      # (N,) uint16 SemanticKITTI class id
+    instance: np.ndarray      # (N,) uint16 instance id (0 for stuff)
+    extrinsic: np.ndarray     # 4x4 sensor in base_link
+
+    @property
+    def labels(self) -> np.ndarray:
+        return (self.semantic.astype(np.uint32) & 0xFFFF) | (self.instance.astype(np.uint32) << 16)
+
+
+@dataclass
+class ImuSample:
+    stamp_ns: int
+    orientation: np.ndarray       # 3x3, base_link in world
+    angular_velocity: np.ndarray  # rad/s, base_link frame
+    linear_acceleration: np.ndarray  # m/s^2 specific force, base_link frame
+
+
+@dataclass
+class Frame:
+    index: int
+    stamp_ns: int
+    pose: np.ndarray              # 4x4 base_link in world at stamp_ns
+    sensors: list[SensorFrame]
+    imu: list[ImuSample]
+
+
+@dataclass
+class SimConfig:
+    scenario: str
+    lidar: str
+    frames: int
+    seed: int = 0
+    density: float = 1.0
+    imu: bool = True
+    motion_distortion: bool = True
+    sectors: int = 10
+
+
+def _quantize(values: np.ndarray, step: float) -> np.ndarray:
+    """Round to a power-of-two step: the sensor's resolution, and floats that compress well."""
+    return (np.rint(values / step) * step).astype(np.float32)
+
+
+def _cast_sensor(scene: Scene, sensor: MountedLidar, frame_index: int, config: SimConfig,
+                 rng: np.random.Generator) -> SensorFrame:
+    model = sensor.model
+    pattern = firing_pattern(model, frame_index, config.density)
+    n = pattern.directions.shape[0]
+    sector = np.minimum((pattern.time / FRAME_PERIOD_S * config.sectors).astype(np.int64), config.sectors - 1)
+    bounds = np.searchsorted(sector, np.arange(config.sectors + 1), "left")
+    t_frame = frame_index * FRAME_PERIOD_S
+    ranges = np.full(n, np.inf)
+    world_points = np.zeros((n, 3))
+    normals = np.zeros((n, 3))
+    world_dirs = np.zeros((n, 3))
+    semantic = np.zeros(n, np.int32)
+    instance = np.zeros(n, np.int32)
+    material = np.zeros(n, np.int32)
+    scale = np.ones(n)
+    diffuse = np.zeros(n, bool)
+    for k in range(config.sectors):
+        lo, hi = bounds[k], bounds[k + 1]
+        if hi <= lo:
+            continue
+        # Sector mid times are shared by all sensors, so moving objects are built once per sector.
+        t_mid = t_frame + ((k + 0.5) * FRAME_PERIOD_S / config.sectors if config.motion_distortion else 0.0)
+        base_pose = scene.ego_pose(t_mid)
+        sensor_pose = base_pose @ sensor.extrinsic
+        origin = sensor_pose[:3, 3]
+        dirs = pattern.directions[lo:hi] @ sensor_pose[:3, :3].T
+        prims = scene.primitives_at(t_mid, base_pose[:3, 3], RIG_REACH_M)
+        hits = cast_rays(origin, dirs, prims, scene.ground, scene.ceiling, model.max_range, rng)
+        ranges[lo:hi] = hits.t
+        world_dirs[lo:hi] = dirs
+        world_points[lo:hi] = origin + np.where(np.isfinite(hits.t), hits.t, 0.0)[:, None] * dirs
+        normals[lo:hi] = hits.normal
+        semantic[lo:hi], instance[lo:hi], material[lo:hi] = hits.semantic, hits.instance, hits.material
+        scale[lo:hi], diffuse[lo:hi] = hits.scale, hits.diffuse
+
+    hit = np.isfinite(ranges) & (ranges >= model.min_range)
+    cos_incidence = np.abs(np.einsum("ij,ij->i", normals, world_dirs))
+    cos_incidence = np.where(diffuse, rng.uniform(0.25, 1.0, n), cos_incidence)
+    # Dropouts: a base rate, more at grazing incidence and for dark surfaces far away.
+    reflect = materials.reflectivity_of(material) * scale
+    r_rel = np.where(hit, ranges, 0.0) / model.max_range
+    weak = np.clip(r_rel ** 2 * (0.15 / np.maximum(reflect, 0.02)), 0, 1)
+    p_drop = model.dropout + 0.5 * (cos_incidence < 0.06) + 0.8 * weak
+    keep = hit & (rng.random(n) >= np.clip(p_drop, 0.0, 0.95))
+    idx = np.flatnonzero(keep)
+    noisy_range = ranges[idx] + rng.normal(0.0, model.range_noise, idx.size)
+    local = pattern.directions[idx] * noisy_range[:, None]
+    value = materials.intensity(world_points[idx], material[idx], scale[idx], ranges[idx], cos_incidence[idx],
+                                rng, scene.seed, model.intensity_noise)
+    points = np.zeros(idx.size, dtype=point_dtype(model.has_ring))
+    step = 2.0 ** -9
+    points["x"], points["y"], points["z"] = (_quantize(local[:, i], step) for i in range(3))
+    points["intensity"] = value
+    if model.has_ring:
+        points["ring"] = pattern.ring[idx]
+    points["time"] = _quantize(pattern.time[idx], 2.0 ** -20)
+    stamp = START_NS + frame_index * FRAME_NS
+    return SensorFrame(sensor.name, stamp, points, semantic[idx].astype(np.uint16), instance[idx].astype(np.uint16),
+                       sensor.extrinsic)
+
+
+def _imu_samples(scene: Scene, frame_index: int, rng: np.random.Generator) -> list[ImuSample]:
+    samples = []
+    dt = 1.0 / IMU_RATE_HZ
+    per_frame = int(round(FRAME_PERIOD_S * IMU_RATE_HZ))
+    for j in range(per_frame):
+        t = frame_index * FRAME_PERIOD_S + j * dt
+        h = 1e-3
+        poses = [scene.ego_pose(t + o) for o in (-h, 0.0, h)]
+        rot = poses[1][:3, :3]
+        velocity_prev = (poses[1][:3, 3] - poses[0][:3, 3]) / h
+        velocity_next = (poses[2][:3, 3] - poses[1][:3, 3]) / h
+        accel_world = (velocity_next - velocity_prev) / h
+        # Angular velocity from the rotation derivative: skew(w) = R^T dR/dt.
+        d_rot = rot.T @ (poses[2][:3, :3] - poses[0][:3, :3]) / (2 * h)
+        omega = np.array([d_rot[2, 1] - d_rot[1, 2], d_rot[0, 2] - d_rot[2, 0], d_rot[1, 0] - d_rot[0, 1]]) / 2.0
+        specific_force = rot.T @ (accel_world + GRAVITY)
+        samples.append(ImuSample(START_NS + frame_index * FRAME_NS + int(round(j * dt * 1e9)), rot,
+                                 omega + rng.normal(0.0, 0.002, 3), specific_force + rng.normal(0.0, 0.02, 3)))
+    return samples
+
+
+def simulate(scenario: str, lidar: str, frames: int, seed: int = 0, *, density: float = 1.0, imu: bool = True,
+             motion_distortion: bool = True, sectors: int = 10) -> Iterator[Frame]:
+    """Frames of a procedurally generated sequence; the same arguments give the same data."""
+    config = SimConfig(scenario, lidar, frames, seed, density, imu, motion_distortion, sectors)
+    yield from simulate_config(config)
+
+
+def simulate_config(config: SimConfig) -> Iterator[Frame]:
+    if config.frames < 0:
+        raise ValueError("frames must be >= 0")
+    if not 0.0 < config.density <= 4.0:
+        raise ValueError("density must be in (0, 4]")
+    scene = build_scene(config.scenario, config.seed)
+    rig = make_rig(config.lidar, scene.mount_height)
+    for index in range(config.frames):
+        sensors = []
+        for sensor_index, sensor in enumerate(rig):
+            rng = np.random.default_rng([int(config.seed), index, sensor_index, 17])
+            sensors.append(_cast_sensor(scene, sensor, index, config, rng))
+        imu = _imu_samples(scene, index, np.random.default_rng([int(config.seed), index, 99])) if config.imu else []
+        yield Frame(index, START_NS + index * FRAME_NS, scene.ego_pose(index * FRAME_PERIOD_S), sensors, imu)
+
+
+def rig_for(config: SimConfig) -> list[MountedLidar]:
+    return make_rig(config.lidar, build_scene(config.scenario, config.seed).mount_height)
