@@ -1,0 +1,1 @@
+"""salt ui: browser refinement of a SALT presegmentation into SemanticKITTI labels (no rclpy)."""
