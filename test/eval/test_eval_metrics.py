@@ -11,6 +11,7 @@ from salt_eval.classes import get_class_map
 from salt_eval.metrics import (
     association_quality,
     evaluate_sequence,
+    pair_counts,
     panoptic_counts,
     semantic_oracle,
 )
@@ -234,3 +235,25 @@ def test_metrics_do_not_depend_on_the_values_of_predicted_ids():
     large = evaluate_sequence(frame, gt, big[pred])
     assert small.summary == large.summary
     assert small.per_class == large.per_class
+
+
+def test_pair_counts_blocks_and_sort_agree_with_numpy():
+    rng = np.random.default_rng(3)
+    for n_b, high in ((7, 50), (5, 4_000_000), (3, 2**40)):
+        a = rng.integers(0, high, 20_000)
+        b = rng.integers(0, n_b, 20_000)
+        pa, pb, counts = pair_counts(a, b, n_b)
+        keys, expected = np.unique(a * n_b + b, return_counts=True)
+        np.testing.assert_array_equal(pa * n_b + pb, keys)
+        np.testing.assert_array_equal(counts, expected)
+
+
+def test_ids_reused_per_frame_are_flagged():
+    """Id 1 is a car in frame 0 and road in frames 1-2: the sequence oracle calls it road."""
+    scene = (Scene().add(0, CAR, 1, 1, 200).add(0, ROAD, 0, 2, 100)
+             .add(1, ROAD, 0, 1, 200).add(2, ROAD, 0, 1, 200))
+    result = scene.evaluate()
+    assert result.info["oracle_frame_disagreement_pct"] == pytest.approx(100 * 200 / 700, abs=1e-3)
+    assert any("not consistent over the sequence" in note for note in result.notes)
+    assert row(result, "car")["TP"] == 0
+    assert _perfect_scene().evaluate().info["oracle_frame_disagreement_pct"] == 0.0

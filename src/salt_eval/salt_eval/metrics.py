@@ -124,20 +124,29 @@ def compact(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def pair_counts(a: np.ndarray, b: np.ndarray, n_b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Distinct pairs ``(a, b)`` of non-negative indices and how often each occurs.
 
-    ``bincount`` over ``a * n_b + b`` when that span is small, else a sort (``np.unique``).
+    ``bincount`` over ``a * n_b + b``, in blocks of ``a`` when that span is large (a few
+    passes over the keys cost less than a sort); a sort (``np.unique``) only for huge spans.
     """
     keys = _as_int64(a) * np.int64(n_b) + _as_int64(b)
     if keys.size == 0:
         empty = np.zeros(0, dtype=np.int64)
         return empty, empty.copy(), empty.copy()
     span = int(keys.max()) + 1
-    if span <= _dense_limit(keys.size):
-        counts = np.bincount(keys, minlength=span)
-        pairs = np.flatnonzero(counts)
-        counts = counts[pairs]
-    else:
+    limit = _dense_limit(keys.size)
+    n_blocks = -(-span // limit)
+    if n_blocks > 16:
         pairs, counts = np.unique(keys, return_counts=True)
-    return pairs // n_b, pairs % n_b, counts.astype(np.int64)
+        return pairs // n_b, pairs % n_b, counts.astype(np.int64)
+    block = -(-span // n_blocks)
+    pair_parts, count_parts = [], []
+    for start in range(0, span, block):
+        chunk = keys if n_blocks == 1 else keys[(keys >= start) & (keys < start + block)] - start
+        counts = np.bincount(chunk, minlength=min(block, span - start))
+        nonzero = np.flatnonzero(counts)
+        pair_parts.append(nonzero + start)
+        count_parts.append(counts[nonzero])
+    pairs = np.concatenate(pair_parts)
+    return pairs // n_b, pairs % n_b, np.concatenate(count_parts).astype(np.int64)
 
 
 def semantic_oracle(pred_segment: np.ndarray, gt_class: np.ndarray,
@@ -175,6 +184,20 @@ def oracle_point_classes(pred_segment: np.ndarray, gt_class: np.ndarray,
     """Per-point predicted class from the semantic oracle (0 where the segment id is 0)."""
     _, oracle, segment_index = _oracle(np.asarray(pred_segment), _as_int64(gt_class), n_classes)
     return oracle[segment_index]
+
+
+def per_frame_oracle_point_classes(frame: np.ndarray, pred_segment: np.ndarray, gt_class: np.ndarray,
+                                   n_classes: int) -> np.ndarray:
+    """Like :func:`oracle_point_classes` but voting per (frame, segment id): a diagnostic, not the
+    protocol. Where it disagrees with the sequence oracle, ids name different things in
+    different frames (ids not kept consistent over the sequence)."""
+    pred_segment = _as_int64(pred_segment)
+    _, frame_index = compact(frame)
+    segment_ids, segment_index = compact(pred_segment)
+    # key 0 stays 0 only for unlabelled points, so the oracle's "id 0 = class 0" rule holds
+    key = np.where(pred_segment > 0, frame_index * segment_ids.size + segment_index + 1, 0)
+    _, oracle, key_index = _oracle(key, _as_int64(gt_class), n_classes)
+    return oracle[key_index]
 
 
 def panoptic_counts(frame: np.ndarray, gt_class: np.ndarray, gt_instance: np.ndarray,
@@ -360,6 +383,10 @@ def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.
 
     segment_ids, oracle, segment_index = _oracle(pred_segment, gt_class, n_classes)
     pred_class = oracle[segment_index]
+    frame_class = per_frame_oracle_point_classes(frame, pred_segment, gt_class, n_classes)
+    evaluated = gt_class > 0
+    n_evaluated = int(evaluated.sum())
+    disagreement = float((frame_class != pred_class)[evaluated].sum()) / max(n_evaluated, 1)
     counts = panoptic_counts(frame, gt_class, gt_instance, pred_class, pred_segment, is_thing,
                              min_points=min_points, iou_threshold=iou_threshold)
     pq, rq, sq, defined = counts.quality()
@@ -412,6 +439,8 @@ def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.
         "classes_in_mean": [class_map.names[c] for c in np.flatnonzero(in_pq)],
         "classes_present_in_gt": [class_map.names[c] for c in np.flatnonzero(present)],
         "unmapped_raw_ids": class_map.unmapped_raw_ids(raw_semantic),
+        # share of evaluated points whose per-frame majority class differs from the sequence one
+        "oracle_frame_disagreement_pct": round(100.0 * disagreement, 3),
         "min_points": int(min_points),
         "iou_threshold": float(iou_threshold),
     }
@@ -426,6 +455,10 @@ def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.
         ("LSTQ = sqrt(S_cls * S_assoc) over the whole sequence (Aygun et al. 2021), predicted segment "
         "ids of thing classes as tracks; S_cls = mIoU."),
     ]
+    if disagreement > 0.05:
+        notes.append(f"{100 * disagreement:.1f} % of the evaluated points belong to segment ids whose majority "
+                     "class differs between frames: the ids are not consistent over the sequence (ids reused "
+                     "per frame?), which the whole-sequence oracle penalises.")
     if info["unmapped_raw_ids"]:
         notes.append(f"Raw ids not in the class map were ignored: {info['unmapped_raw_ids']}.")
     return EvalResult(summary=summary, per_class=per_class, info=info, notes=notes)
