@@ -51,15 +51,34 @@ def test_cli_on_kitti_folders(tmp_path: Path, capsys):
 
 def test_bag_round_trip(tmp_path: Path):
     gt_bag, run = write_bags(tmp_path)
-    data = load_bags(run, gt_bag, with_points=True)
+    data = load_bags(run, gt_bag, with_points=True, missing="skip")
     assert data.frame_names == ["000000", "000001"]
-    assert any("not labelled by the run" in w for w in data.warnings)
+    assert any("not labelled by the run; skipped" in w for w in data.warnings)
     xyz1, gt1, pred1 = frame_arrays(1)
     np.testing.assert_array_equal(data.gt_label[data.frame_slice(1)], gt1)
     np.testing.assert_array_equal(data.pred_segment[data.frame_slice(1)], pred1)
     # sensor 1.5 m above base_link, base_link at x = 1 in world for frame 1
     np.testing.assert_allclose(data.xyz[data.frame_slice(1)], xyz1 + [1.0, 0, 1.5], atol=1e-5)
-    assert load(run, gt_bag).frame.size == 400
+    assert load(run, gt_bag, missing="skip").frame.size == 400
+
+
+def test_bag_clouds_the_run_missed_count_as_unlabelled(tmp_path: Path):
+    gt_bag, run = write_bags(tmp_path)
+    data = load_bags(run, gt_bag, with_points=True)
+    assert data.frame_names == ["000000", "000001", "gt-000002"]
+    assert any("counted as unlabelled (200 points)" in w for w in data.warnings)
+    assert (data.pred_segment[data.frame_slice(2)] == 0).all()
+    np.testing.assert_array_equal(data.gt_label[data.frame_slice(2)], frame_arrays(2)[1])
+
+
+def test_kitti_frames_the_run_missed(tmp_path: Path):
+    run, gt_seq = write_kitti(tmp_path)
+    (run / "semantic_kitti" / "sequences" / "00" / "presegments" / "000001.label").unlink()
+    assert load_kitti(run, gt_seq, missing="skip").frame_names == ["000000", "000002"]
+    data = load_kitti(run, gt_seq, with_points=True)
+    assert data.frame_names == ["000000", "000001", "000002"]
+    assert (data.pred_segment[data.frame_slice(1)] == 0).all()
+    assert np.isnan(data.xyz[data.frame_slice(1)]).all()
 
 
 def test_cli_on_bags(tmp_path: Path):
@@ -67,5 +86,10 @@ def test_cli_on_bags(tmp_path: Path):
     out = tmp_path / "scores.json"
     assert cli.main(["--run", str(run), "--gt", str(gt_bag), "--json", str(out)]) == 0
     result = json.loads(out.read_text())
-    assert result["summary"]["PQ"] == pytest.approx(100.0)
+    # frame 2 was not labelled: its car (60 points) and road are FNs, 1/3 of the points unlabelled
+    car = next(r for r in result["per_class"] if r["class"] == "car")
+    assert (car["TP"], car["FN"]) == (2, 1)
+    assert result["info"]["unlabelled_pred_points"] == 200
     assert result["warnings"]
+    assert cli.main(["--run", str(run), "--gt", str(gt_bag), "--json", str(out), "--missing", "skip"]) == 0
+    assert json.loads(out.read_text())["summary"]["PQ"] == pytest.approx(100.0)

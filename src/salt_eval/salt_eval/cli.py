@@ -40,13 +40,17 @@ def add_protocol_arguments(parser: argparse.ArgumentParser) -> None:
                         help="segments under this many points are neither FP nor FN (default %(default)s)")
     parser.add_argument("--pred-folder", default="presegments", choices=("presegments", "labels"),
                         help="SemanticKITTI input only: which run folder holds the predictions")
+    parser.add_argument("--missing", default="unlabelled", choices=("unlabelled", "skip"),
+                        help="ground-truth clouds/frames the run did not label: count their points as "
+                             "unlabelled (default) or leave them out")
 
 
 def evaluate_run(run_dir: Path, gt: Path, classes: str = DEFAULT_CLASS_MAP, min_points: int = 50,
-                 pred_folder: str = "presegments", with_points: bool = False) -> tuple[dict[str, Any], Any]:
+                 pred_folder: str = "presegments", with_points: bool = False,
+                 missing: str = "unlabelled") -> tuple[dict[str, Any], Any]:
     """(result dict as written to eval.json, loaded SequenceData)."""
     started = time.perf_counter()
-    data = load(run_dir, gt, with_points=with_points, pred_folder=pred_folder)
+    data = load(run_dir, gt, with_points=with_points, pred_folder=pred_folder, missing=missing)
     loaded = time.perf_counter()
     result = evaluate_sequence(data.frame, data.gt_label, data.pred_segment, class_map=classes,
                                min_points=min_points).to_dict()
@@ -64,14 +68,18 @@ def main(argv: list[str] | None = None) -> int:
         print("salt eval: --min-points must be >= 1", file=sys.stderr)
         return 2
     try:
-        result, _ = evaluate_run(args.run, args.gt, args.classes, args.min_points, args.pred_folder)
+        result, _ = evaluate_run(args.run, args.gt, args.classes, args.min_points, args.pred_folder,
+                                 missing=args.missing)
     except (EvalInputError, FileNotFoundError) as error:
         print(f"salt eval: {error}", file=sys.stderr)
         return 1
     print(f"salt eval: {result['info']['source']}")
     for warning in result["warnings"]:
         print(f"warning: {warning}")
-    print(format_result(result))
+    try:
+        print(format_result(result))
+    except BrokenPipeError:  # e.g. piped into head; still write the JSON
+        sys.stdout = None
     out = args.json or args.run / "eval.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")

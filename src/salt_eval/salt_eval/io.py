@@ -94,12 +94,16 @@ def _label_files(folder: Path) -> dict[str, Path]:
 
 
 def load_kitti(run_dir: str | Path, gt: str | Path, with_points: bool = False,
-               pred_folder: str = "presegments") -> SequenceData:
+               pred_folder: str = "presegments", missing: str = "unlabelled") -> SequenceData:
     """Pair ``RUN/.../<pred_folder>/*.label`` with ``GT/labels/*.label`` by frame name.
 
     The whole uint32 is the segment id: raw ids in presegments/, and in labels/ (SemanticKITTI
     encoding, as saved by LABELER or ``salt ui``) semantic and instance together name a segment.
+    Ground-truth frames without a prediction count as unlabelled (``missing="unlabelled"``,
+    no points for pictures) or are left out (``missing="skip"``).
     """
+    if missing not in ("unlabelled", "skip"):
+        raise ValueError("missing must be 'unlabelled' or 'skip'")
     pred_seq = run_sequence_dir(run_dir)
     gt_seq = gt_sequence_dir(gt)
     gt_labels_dir = gt_seq / "labels" if (gt_seq / "labels").is_dir() else gt_seq
@@ -108,7 +112,10 @@ def load_kitti(run_dir: str | Path, gt: str | Path, with_points: bool = False,
     if not pred_files:
         raise EvalInputError(f"{pred_seq / pred_folder}: no .label files")
     names = [name for name in pred_files if name in gt_files]
-    if not names:
+    common = len(names)
+    if missing == "unlabelled":
+        names = sorted(gt_files)
+    if not common:
         raise EvalInputError(f"no frame names in common between {pred_seq / pred_folder} and {gt_labels_dir}")
     warnings = []
     missing_gt = sorted(set(pred_files) - set(gt_files))
@@ -116,21 +123,29 @@ def load_kitti(run_dir: str | Path, gt: str | Path, with_points: bool = False,
     if missing_gt:
         warnings.append(f"{len(missing_gt)} predicted frames have no ground truth (skipped): {missing_gt[:5]}")
     if missing_pred:
-        warnings.append(f"{len(missing_pred)} ground-truth frames have no prediction (skipped): {missing_pred[:5]}")
+        action = "counted as unlabelled" if missing == "unlabelled" else "skipped"
+        warnings.append(f"{len(missing_pred)} ground-truth frames have no prediction ({action}): {missing_pred[:5]}")
 
     poses = None
     if with_points and (pred_seq / "poses.txt").is_file():
         poses = semantic_kitti.read_poses(pred_seq)
     frames, gts, preds, xyzs, origins = [], [], [], [], []
     for index, name in enumerate(names):
-        pred = np.fromfile(pred_files[name], dtype=np.uint32)
         gt_label = np.fromfile(gt_files[name], dtype=np.uint32)
-        if gt_label.size != pred.size:
-            gt_label = _align_by_finite_mask(gt_seq, name, gt_label, pred.size)
+        if name in pred_files:
+            pred = np.fromfile(pred_files[name], dtype=np.uint32)
+            if gt_label.size != pred.size:
+                gt_label = _align_by_finite_mask(gt_seq, name, gt_label, pred.size)
+        else:
+            pred = np.zeros(gt_label.size, dtype=np.uint32)
         frames.append(np.full(pred.size, index, dtype=np.int64))
         gts.append(gt_label)
         preds.append(pred)
-        if with_points:
+        if with_points and name not in pred_files:
+            # run poses (odom) do not place ground-truth-only frames: no points for pictures
+            xyzs.append(np.full((pred.size, 3), np.nan, dtype=np.float32))
+            origins.append(np.zeros(3))
+        elif with_points:
             pose_index = int(name) if name.isdigit() else index
             xyz, origin = _kitti_points(pred_seq, gt_seq, name, pred.size, poses, pose_index)
             xyzs.append(xyz)
@@ -193,8 +208,17 @@ def _cloud_topic_of(label_topic: str) -> str:
     return f"/lidar/{name}/points"
 
 
-def load_bags(run_dir: str | Path, gt_bag: str | Path, with_points: bool = False) -> SequenceData:
-    """Join ``RUN/labels.mcap`` ``/salt/labels/*`` with the GT bag's ``/gt/*/labels``."""
+def load_bags(run_dir: str | Path, gt_bag: str | Path, with_points: bool = False,
+              missing: str = "unlabelled") -> SequenceData:
+    """Join ``RUN/labels.mcap`` ``/salt/labels/*`` with the GT bag's ``/gt/*/labels``.
+
+    Ground-truth clouds the run did not label count as unlabelled predictions
+    (``missing="unlabelled"``: the points still need labelling, so they cost quality), or
+    are left out (``missing="skip"``). A missing cloud joins the run frame that labelled
+    the other clouds of its ground-truth frame, else a frame of its own.
+    """
+    if missing not in ("unlabelled", "skip"):
+        raise ValueError("missing must be 'unlabelled' or 'skip'")
     run_dir = Path(run_dir)
     pred_bag = run_dir / "labels.mcap" if run_dir.is_dir() else run_dir
     if not pred_bag.exists():
@@ -207,45 +231,69 @@ def load_bags(run_dir: str | Path, gt_bag: str | Path, with_points: bool = False
     if not gts:
         raise EvalInputError(f"{gt_bag}: no /gt/*/labels PointLabels messages")
     warnings = []
-    joined = sorted((msg.frame_index, key[0], key[1]) for key, (_, msg) in preds.items() if key in gts)
-    unmatched = len(preds) - len(joined)
-    if unmatched:
-        warnings.append(f"{unmatched} predicted clouds have no ground truth with the same (topic, stamp); skipped")
-    if len(gts) > len(joined):
-        warnings.append(f"{len(gts) - len(joined)} ground-truth clouds were not labelled by the run; skipped")
-    if not joined:
+    joined_keys = [key for key in preds if key in gts]
+    if len(preds) > len(joined_keys):
+        warnings.append(f"{len(preds) - len(joined_keys)} predicted clouds have no ground truth with the same "
+                        "(topic, stamp); skipped")
+    if not joined_keys:
         raise EvalInputError("no prediction matches a ground-truth cloud by (source_topic, source_stamp)")
-    encodings = {preds[(t, s)][1].encoding for _, t, s in joined}
+    encodings = {preds[key][1].encoding for key in joined_keys}
     if encodings - {"segment_id"}:
         warnings.append(f"prediction encodings {sorted(encodings)}: the whole uint32 is used as segment id")
-    gt_encodings = {gts[(t, s)][1].encoding for _, t, s in joined}
+    gt_encodings = {gts[key][1].encoding for key in joined_keys}
     if gt_encodings - {"semantic_kitti"}:
         warnings.append(f"ground-truth encodings {sorted(gt_encodings)}, expected semantic_kitti")
 
-    frame_ids = sorted({f for f, _, _ in joined})
-    dense = {f: i for i, f in enumerate(frame_ids)}
+    # Evaluation frames: the run's frame_index; a cloud the run missed goes with its GT frame.
+    run_frame_of_gt_frame = {gts[key][1].frame_index: preds[key][1].frame_index for key in joined_keys}
+    entries: list[tuple[tuple[str, int], str, int]] = []  # (frame key, topic, stamp)
+    missed_points = 0
+    for key, (_, gt_msg) in gts.items():
+        if key in preds:
+            entries.append((("run", preds[key][1].frame_index), *key))
+        elif missing == "unlabelled":
+            run_frame = run_frame_of_gt_frame.get(gt_msg.frame_index)
+            frame_key = ("run", run_frame) if run_frame is not None else ("gt", gt_msg.frame_index)
+            entries.append((frame_key, *key))
+            missed_points += len(gt_msg.labels)
+    n_missed = len(gts) - len(joined_keys)
+    if n_missed:
+        action = (f"counted as unlabelled ({missed_points:,} points)" if missing == "unlabelled" else "skipped")
+        warnings.append(f"{n_missed} ground-truth clouds were not labelled by the run; {action}")
+    first_stamp: dict[tuple[str, int], int] = {}
+    for frame_key, _, stamp in entries:
+        first_stamp[frame_key] = min(stamp, first_stamp.get(frame_key, stamp))
+    frame_keys = sorted(first_stamp, key=lambda k: (first_stamp[k], k))
+    dense = {k: i for i, k in enumerate(frame_keys)}
+    entries.sort(key=lambda e: (dense[e[0]], e[1], e[2]))
+
     frames, gt_parts, pred_parts = [], [], []
-    for frame_index, topic, stamp in joined:
-        pred = np.asarray(preds[(topic, stamp)][1].labels, dtype=np.uint32)
+    for frame_key, topic, stamp in entries:
         gt_label = np.asarray(gts[(topic, stamp)][1].labels, dtype=np.uint32)
+        if (topic, stamp) in preds:
+            pred = np.asarray(preds[(topic, stamp)][1].labels, dtype=np.uint32)
+        else:
+            pred = np.zeros(gt_label.size, dtype=np.uint32)
         if pred.size != gt_label.size:
             raise EvalInputError(f"{topic} @ {stamp}: {pred.size} predicted labels, {gt_label.size} ground truth")
-        frames.append(np.full(pred.size, dense[frame_index], dtype=np.int64))
+        frames.append(np.full(pred.size, dense[frame_key], dtype=np.int64))
         gt_parts.append(gt_label)
         pred_parts.append(pred)
+    names = [f"{index:06d}" if kind == "run" else f"gt-{index:06d}" for kind, index in frame_keys]
     data = SequenceData(
         frame=np.concatenate(frames), gt_label=np.concatenate(gt_parts),
-        pred_segment=np.concatenate(pred_parts), frame_names=[f"{f:06d}" for f in frame_ids],
+        pred_segment=np.concatenate(pred_parts), frame_names=names,
         source=f"bags: {pred_bag} vs {gt_bag}", warnings=warnings)
     if with_points:
+        placed = [(dense[frame_key], topic, stamp) for frame_key, topic, stamp in entries]
         sizes = [part.size for part in pred_parts]
-        data.xyz, data.origins = _bag_points(gt_bag, pred_bag, joined, sizes, dense, len(frame_ids), warnings)
+        data.xyz, data.origins = _bag_points(gt_bag, pred_bag, placed, sizes, len(frame_keys), warnings)
     return data
 
 
 def _bag_points(gt_bag: Path, pred_bag: Path, joined: list[tuple[int, str, int]], sizes: list[int],
-                dense: dict[int, int], n_frames: int, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Cloud points of the joined clouds in world (tf_static extrinsics, /gt/pose)."""
+                n_frames: int, warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Points of the clouds ``(dense frame, topic, stamp)`` in world (tf_static, /gt/pose)."""
     wanted = {(t, s) for _, t, s in joined}
     cloud_topics = sorted({t for _, t, _ in joined})
     # The simulated bag has the clouds; a run's labels.mcap repeats them as a fallback.
@@ -289,7 +337,7 @@ def _bag_points(gt_bag: Path, pred_bag: Path, joined: list[tuple[int, str, int]]
                 i -= 1
             world = pose_mats[i]
         parts.append(transform_points(world @ extrinsics.get(frame_id, np.eye(4)), xyz))
-        origins[dense[frame_index]] = world[:3, 3]
+        origins[frame_index] = world[:3, 3]
     return np.concatenate(parts), origins
 
 
@@ -322,11 +370,11 @@ def load_run(run_dir: str | Path, with_points: bool = True,
 
 
 def load(run_dir: str | Path, gt: str | Path, with_points: bool = False,
-         pred_folder: str = "presegments") -> SequenceData:
+         pred_folder: str = "presegments", missing: str = "unlabelled") -> SequenceData:
     """Bags when ``gt`` is a bag, else SemanticKITTI folders."""
     gt = Path(gt)
     if not gt.exists():
         raise EvalInputError(f"ground truth not found: {gt}")
     if is_bag(gt):
-        return load_bags(run_dir, gt, with_points=with_points)
-    return load_kitti(run_dir, gt, with_points=with_points, pred_folder=pred_folder)
+        return load_bags(run_dir, gt, with_points=with_points, missing=missing)
+    return load_kitti(run_dir, gt, with_points=with_points, pred_folder=pred_folder, missing=missing)

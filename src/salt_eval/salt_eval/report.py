@@ -268,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if gt is not None:
             result, data = evaluate_run(run_dir, gt, args.classes, args.min_points, args.pred_folder,
-                                        with_points=True)
+                                        with_points=True, missing=args.missing)
         else:
             result = recorded
             try:
