@@ -103,6 +103,36 @@ try {
     await clickSegment(config.groundSegment);
     await shot('ui-02-classes.png');
 
+    // Frame window slider: frames 1..3 only, then back to all frames with F.
+    const allCount = await page.evaluate(() => window.saltUi.state.count);
+    await page.locator('#frame-start').fill('1');
+    await idle();
+    result.windowAfterSlider = await page.evaluate(() => [...window.saltUi.state.window]);
+    result.windowCount = await page.evaluate(() => window.saltUi.state.count);
+    await page.keyboard.press('f');
+    await page.waitForFunction((n) => window.saltUi.state.count === n, allCount, { timeout: 60000 });
+    await idle();
+    log(`frame window ${result.windowAfterSlider}: ${result.windowCount} of ${allCount} display points`);
+
+    // Hide the road class (H on the current class), count hidden points, show all again (U).
+    await selectClass(40);
+    await page.keyboard.press('h');
+    result.hiddenRoad = await page.evaluate(() => window.saltUi.state.hiddenFlags.reduce((a, b) => a + b, 0));
+    result.roadDisplayPoints = (await segmentLabels(config.groundSegment)).length;
+    await shot('ui-02b-road-hidden.png');
+    await page.keyboard.press('u');
+    result.hiddenAfterShowAll = await page.evaluate(() => window.saltUi.state.hiddenFlags.reduce((a, b) => a + b, 0));
+
+    // A user class from the form.
+    await page.click('#add-class summary');
+    await page.fill('#new-class-name', 'traffic-cone');
+    await page.fill('#new-class-color', '#ff7f00');
+    await page.check('#new-class-inst');
+    await page.click('#new-class-add');
+    result.addClassStatus = await idle();
+    result.userClass = await page.evaluate(() => window.saltUi.state.classes.find((c) => c.name === 'traffic-cone'));
+    log(`user class: ${result.addClassStatus}`);
+
     // Lasso around car C with "vegetation", then undo it.
     await page.keyboard.press('l');
     await selectClass(70);
@@ -164,6 +194,9 @@ try {
     await selectClass(10);
     for (const segment of config.clickSegments) await clickSegment(segment);
     await shot('ui-scale-clicked.png');
+    // The click drew only the changed points over the last frame: a full redraw must look the same.
+    await page.evaluate(() => window.saltUi.redraw());
+    await shot('ui-scale-clicked-full-redraw.png');
   }
   result.consoleErrors = consoleErrors;
   result.offsite = offsite;

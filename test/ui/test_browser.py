@@ -21,6 +21,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from synthetic_run import DEFAULT_CARS, TINY_SEGMENT, make_run, read_frames
@@ -120,6 +121,11 @@ def test_refine_a_run_in_chromium(tmp_path: Path) -> None:
                         "tinySegment": TINY_SEGMENT, "wallSegment": 240, "groundSegment": 150})
     keep_pictures(pictures)
 
+    # Frame window slider, hide/show, a user class.
+    assert result["windowAfterSlider"] == [1, 3] and 0 < result["windowCount"] < result["displayPoints"]
+    assert result["hiddenRoad"] == result["roadDisplayPoints"] > 0 and result["hiddenAfterShowAll"] == 0
+    assert result["userClass"]["instanceable"] and result["userClass"]["color"] == [255, 127, 0]
+    assert result["userClass"]["id"] >= 300
     # Lasso re-labelled car 3's points, and undo restored them.
     assert set(result["lassoCarC"]) == {70}
     assert set(result["afterUndoCarC"]) == {CAR}
@@ -185,6 +191,7 @@ def test_scale_100_frames_64_beams(tmp_path: Path) -> None:
     figures = {
         "frames": 100, "points": points, "display_points": result["displayPoints"],
         "generate_s": round(generate_s, 2), "server_load_s": info.get("load_seconds"),
+        "server_load_cpu_s": info.get("load_cpu_seconds"), "load_average_1min": round(os.getloadavg()[0], 2),
         "open_s_command_to_cloud_drawn": round(opened_s, 2), "page_open_s": round(result["pageOpenMs"] / 1000, 2),
         "class_click_ms": [round(c, 1) for c in clicks], "class_click_ms_max": round(max(clicks), 1),
         "class_click_confirmed_ms": [round(c["confirmedMs"], 1) for c in result["clicks"]],
@@ -193,5 +200,10 @@ def test_scale_100_frames_64_beams(tmp_path: Path) -> None:
     (run / "ui_timings.json").write_text(json.dumps(figures, indent=1))
     print(f"\nsalt ui scale: {json.dumps(figures)}")
     assert points > 10_000_000
+    partial = cv2.imread(str(pictures / "ui-scale-clicked.png"))
+    full = cv2.imread(str(pictures / "ui-scale-clicked-full-redraw.png"))
+    differing = float(np.any(partial != full, axis=2).mean())
+    print(f"salt ui scale: partial vs full redraw, {differing:.4%} of pixels differ")
+    assert differing < 0.01
     if os.environ.get("SALT_UI_ASSERT_TIMING") == "1":
         assert opened_s <= 10.0 and max(clicks) <= 200.0

@@ -94,8 +94,8 @@ def test_presegments_fall_back_to_the_upper_bits_of_labels(tmp_path: Path) -> No
 def test_palette_never_comes_near_a_class_colour() -> None:
     classes = semantic_kitti_classes() + [LabelClass(300, "mine", (120, 200, 40), True, True)]
     palette = segment_palette(classes)
-    assert palette.shape == (256, 3) and len({tuple(c) for c in palette.tolist()}) > 200
-    assert min_palette_distance(palette, classes) >= 59.0
+    assert palette.shape == (256, 3) and len({tuple(c) for c in palette.tolist()}) == 256
+    assert min_palette_distance(palette, classes) >= 70.0
 
 
 def test_class_files_yaml_and_json(tmp_path: Path) -> None:

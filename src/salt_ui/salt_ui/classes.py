@@ -169,28 +169,34 @@ def display_color(label_class: LabelClass) -> tuple[int, int, int]:
     return UNLABELED_DISPLAY_RGB if label_class.id == 0 else label_class.color
 
 
-def segment_palette(classes: list[LabelClass], size: int = 256, min_distance: float = 60.0,
+def segment_palette(classes: list[LabelClass], size: int = 256, min_distance: float = 70.0,
                     seed: int = 7) -> np.ndarray:
     """``size`` RGB colours, each at least ``min_distance`` (Euclidean, RGB 0..255) from every class
     colour, from the unlabelled/no-segment greys and from the background, so a presegment colour is
-    never mistaken for a class. Colours are drawn from a fixed random stream of saturated colours.
+    never mistaken for a class. Among the allowed bright colours, farthest-point sampling spreads
+    the palette so neighbouring segments rarely look alike.
     """
     avoid = np.array([display_color(c) for c in classes] + [UNLABELED_DISPLAY_RGB, NO_SEGMENT_RGB,
                                                            (0, 0, 0), (16, 20, 26)], dtype=np.float64)
     rng = np.random.default_rng(seed)
-    chosen: list[np.ndarray] = []
     distance = float(min_distance)
-    while len(chosen) < size:
-        candidates = rng.uniform(0, 255, size=(4096, 3))
+    while True:
+        candidates = np.rint(rng.uniform(0, 255, size=(15000, 3)))
         # Keep bright, saturated candidates: greys read as "nothing" on the page.
         spread = candidates.max(axis=1) - candidates.min(axis=1)
         candidates = candidates[(spread > 70) & (candidates.max(axis=1) > 120)]
         gaps = np.linalg.norm(candidates[:, None, :] - avoid[None, :, :], axis=2).min(axis=1)
-        good = candidates[gaps >= distance]
-        chosen.extend(good[: size - len(chosen)])
-        if not good.size:
-            distance *= 0.9  # a class file that covers the whole colour cube: relax, never loop forever
-    return np.rint(np.array(chosen[:size])).clip(0, 255).astype(np.uint8)
+        allowed = candidates[gaps >= distance]
+        if len(allowed) >= size:
+            break
+        distance *= 0.9  # a class file that covers the whole colour cube: relax, never loop forever
+    chosen = np.empty(size, dtype=np.int64)
+    chosen[0] = int(np.argmax(gaps[gaps >= distance]))  # the colour farthest from every class
+    nearest = np.linalg.norm(allowed - allowed[chosen[0]], axis=1)
+    for k in range(1, size):
+        chosen[k] = int(np.argmax(nearest))
+        np.minimum(nearest, np.linalg.norm(allowed - allowed[chosen[k]], axis=1), out=nearest)
+    return allowed[chosen].astype(np.uint8)
 
 
 def min_palette_distance(palette: np.ndarray, classes: list[LabelClass]) -> float:

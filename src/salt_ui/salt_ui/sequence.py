@@ -143,8 +143,14 @@ def load_sequence(layout: SequenceLayout, progress: Callable[[float], None] | No
         scan = np.fromfile(directory / "velodyne" / f"{name}.bin", dtype=np.float32).reshape(-1, 4)
         rotation = layout.poses[index, :3, :3].astype(np.float32)
         translation = layout.poses[index, :3, 3].astype(np.float32)
-        np.matmul(scan[:, :3], rotation.T, out=xyz[start:stop])
-        xyz[start:stop] += translation
+        # Column by column: about 10x less CPU than matmul on these strided (N, 3) slices, whose
+        # BLAS threads also spin against the browser on a 2-core machine.
+        for row in range(3):
+            column = xyz[start:stop, row]
+            np.multiply(scan[:, 0], rotation[row, 0], out=column)
+            column += scan[:, 1] * rotation[row, 1]
+            column += scan[:, 2] * rotation[row, 2]
+            column += translation[row]
         if layout.has_labels:
             labels[start:stop] = np.fromfile(directory / "labels" / f"{name}.label", dtype=np.uint32)
         if layout.presegment_source == "presegments":

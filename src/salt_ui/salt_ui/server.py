@@ -54,10 +54,12 @@ class AppState:
         self.progress = 0.0
         self.error: str | None = None
         self.load_s: float | None = None
+        self.load_cpu_s: float | None = None
         self.started = time.perf_counter()
         self.ready = threading.Event()
 
     def load(self) -> None:
+        cpu_started = time.process_time()
         try:
             data = load_sequence(self.layout, progress=lambda f: setattr(self, "progress", 0.8 * f))
             self.model = LabelModel(data, self.classes, self.voxel_size, self.min_instance_points)
@@ -66,6 +68,7 @@ class AppState:
             self.model.view_payload(full)
             self.progress = 1.0
             self.load_s = time.perf_counter() - self.started
+            self.load_cpu_s = time.process_time() - cpu_started
         except Exception as err:  # shown on the page and printed; the server stays up to say so
             self.error = f"{type(err).__name__}: {err}"
             traceback.print_exc()
@@ -258,6 +261,7 @@ class SaltUiHandler(BaseHTTPRequestHandler):
             "points": layout.num_points, "presegment_source": layout.presegment_source,
             "voxel_size": state.voxel_size, "min_instance_points": state.min_instance_points,
             "load_seconds": None if state.load_s is None else round(state.load_s, 3),
+            "load_cpu_seconds": None if state.load_cpu_s is None else round(state.load_cpu_s, 3),
         }
         if state.model is not None:
             info.update(state.model.status())

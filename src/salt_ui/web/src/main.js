@@ -743,7 +743,7 @@ Object.assign(window.saltUi, {
     geometry.setDrawRange(0, state.count);
     return { plain, upload, both, recolour, empty, quarter, points: state.count };
   },
-  pickAt, screenOf, pointsInPolygon, selectClass, setMode, setTool, setWindow, fitCamera,
+  pickAt, screenOf, pointsInPolygon, redraw: renderNow, selectClass, setMode, setTool, setWindow, fitCamera,
   // A pixel where a click picks a display point of this presegment (for the test), or null.
   findSegmentPixel(segment) {
     const w = renderer.domElement.clientWidth; const h = renderer.domElement.clientHeight;
