@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -73,19 +74,18 @@ def main(argv: list[str] | None = None) -> int:
     except (EvalInputError, FileNotFoundError) as error:
         print(f"salt eval: {error}", file=sys.stderr)
         return 1
-    print(f"salt eval: {result['info']['source']}")
-    for warning in result["warnings"]:
-        print(f"warning: {warning}")
-    try:
-        print(format_result(result))
-    except BrokenPipeError:  # e.g. piped into head; still write the JSON
-        sys.stdout = None
     out = args.json or args.run / "eval.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")
     tmp.write_text(json.dumps(result, indent=2) + "\n")
     tmp.replace(out)
-    print(f"wrote {out}")
+    lines = [f"salt eval: {result['info']['source']}"]
+    lines += [f"warning: {warning}" for warning in result["warnings"]]
+    lines += [format_result(result), f"wrote {out}"]
+    try:
+        print("\n".join(lines), flush=True)
+    except BrokenPipeError:  # piped into head: the JSON is written, the rest of the table is not wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0
 
 
