@@ -81,3 +81,17 @@ def test_transform_points_and_config_validation():
     for bad in ({"window": 4}, {"clusters": 1}, {"fuzziness": 1.0}, {"cell_size_m": 0.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             GroundClusterer(GroundClusterConfig(**bad))
+
+
+def test_nearest_centre_is_the_fcm_hard_assignment():
+    clusterer = GroundClusterer()
+    xyz, intensity, _ = street_ground((0.0, 0.0))
+    clusterer.add_frame(xyz, intensity)
+    rng = np.random.default_rng(3)
+    # distinct centres: three materials leave many fitted centres at the same place (ties)
+    clusterer.centres = rng.random((clusterer.config.clusters, clusterer.config.bins))
+    feats = rng.random((2000, clusterer.config.bins)).astype(np.float32)
+    feats /= np.linalg.norm(feats, axis=1, keepdims=True)
+    memberships = clusterer.memberships(feats)  # scikit-fuzzy cmeans_predict
+    assert memberships.shape == (clusterer.config.clusters, 2000)
+    np.testing.assert_array_equal(clusterer._predict(feats), np.argmax(memberships, axis=0) + 1)

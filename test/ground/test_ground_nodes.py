@@ -27,6 +27,7 @@ def test_split_parameters():
     sparse = ground_split_node.config_from_params({**defaults(ground_split_node.PARAMS), "beams": 16,
                                                    "indoor": True, "sensor_height_m": 0.8})
     assert sparse.num_min_pts == 5 and sparse.max_range_m == 50.0 and sparse.indoor
+    assert sparse.flat_band_m == 0.1 and config.flat_band_m == 0.0  # the flat band is for indoors only
     with pytest.raises(ParameterValueError, match="'ground_split.beams'.*below the minimum"):
         spec(ground_split_node.PARAMS, "beams").validate(0, "ground_split")
     with pytest.raises(ParameterValueError, match="'ground_split.indoor': expected bool"):

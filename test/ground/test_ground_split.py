@@ -95,6 +95,20 @@ def test_base_frame_on_the_ground_is_shifted_for_patchwork():
     assert precision >= 0.9 and recall >= 0.95
 
 
+def test_flat_band_puts_low_furniture_back_to_objects():
+    xyz, truth = room_scan(floor_z=-1.0, ceiling_z=1.6)
+    # a sofa-like horizontal plate 0.4 m above the floor, 6 m away: a flat, upright patch
+    grid = np.stack(np.meshgrid(np.arange(5.0, 7.0, 0.05), np.arange(-1.0, 1.0, 0.05)), -1).reshape(-1, 2)
+    plate = np.column_stack([grid, np.full(len(grid), -0.6)]).astype(np.float32)
+    cloud = np.concatenate([xyz, plate])
+    config = GroundSplitConfig.for_beams(16, sensor_height_m=1.0, indoor=True, ceiling_height_m=1.6,
+                                         flat_band_m=0.1)
+    labels = GroundSplitter(config).classify(cloud)
+    assert np.all(labels[len(xyz):] == OBJECT)
+    precision, recall = precision_recall(labels[: len(xyz)] == GROUND, truth == GROUND)
+    assert precision >= 0.9 and recall >= 0.95
+
+
 def test_sixteen_beam_preset_and_validation():
     sparse = GroundSplitConfig.for_beams(16)
     assert sparse.num_min_pts < GroundSplitConfig().num_min_pts

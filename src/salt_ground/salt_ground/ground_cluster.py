@@ -143,9 +143,10 @@ class GroundClusterer:
         lo_i, lo_j = int(cell_i.min()) - margin, int(cell_j.min()) - margin
         hi_i, hi_j = int(cell_i.max()) + margin, int(cell_j.max()) + margin
         patch = np.full((hi_i - lo_i + 1, hi_j - lo_j + 1), np.nan, dtype=np.float32)
+        get = self._tile_slot.get
         for t_i in range(lo_i >> TILE_BITS, (hi_i >> TILE_BITS) + 1):
             for t_j in range(lo_j >> TILE_BITS, (hi_j >> TILE_BITS) + 1):
-                slot = self._tile_slot.get((t_i << 32) + (t_j & 0xFFFFFFFF))
+                slot = get((t_i << 32) + (t_j & 0xFFFFFFFF))
                 if slot is None:
                     continue
                 # overlap of this tile with the patch, in global cell coordinates
@@ -156,9 +157,8 @@ class GroundClusterer:
                 rows = slice(a_i - (t_i << TILE_BITS), b_i - (t_i << TILE_BITS) + 1)
                 cols = slice(a_j - (t_j << TILE_BITS), b_j - (t_j << TILE_BITS) + 1)
                 count = tile_count[rows, cols]
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    mean = np.where(count > 0, tile_sum[rows, cols] / count, np.nan)
-                patch[a_i - lo_i: b_i - lo_i + 1, a_j - lo_j: b_j - lo_j + 1] = mean
+                np.divide(tile_sum[rows, cols], count, where=count > 0,
+                          out=patch[a_i - lo_i: b_i - lo_i + 1, a_j - lo_j: b_j - lo_j + 1])
         return patch, lo_i, lo_j
 
     # ---- features -----------------------------------------------------------------------
@@ -202,12 +202,23 @@ class GroundClusterer:
         return centres
 
     def _predict(self, feats: np.ndarray) -> np.ndarray:
-        """Ground ids (1..clusters) of feature rows."""
+        """Ground ids (1..clusters) of feature rows: the cluster of highest membership.
+
+        With the centres fixed, the fuzzy membership u_k = 1 / sum_j (d_k / d_j)^(2/(m-1))
+        is largest for the nearest centre, so the hard FCM assignment is the nearest
+        centre: one distance matrix instead of ``cmeans_predict``'s iterations (the same
+        answer, ~10x faster; test_ground_cluster checks they agree).
+        """
+        assert self.centres is not None
+        distances = cdist(feats, self.centres.astype(feats.dtype))
+        return (np.argmin(distances, axis=1) + 1).astype(np.uint16)
+
+    def memberships(self, feats: np.ndarray) -> np.ndarray:
+        """(clusters, n) fuzzy memberships of feature rows (scikit-fuzzy ``cmeans_predict``)."""
         assert self.centres is not None
         cfg = self.config
-        membership = cmeans_predict(feats.T.astype(np.float64), self.centres, cfg.fuzziness,
-                                    cfg.fit_error, cfg.predict_max_iter, seed=cfg.seed)[0]
-        return (np.argmax(membership, axis=0) + 1).astype(np.uint16)
+        return cmeans_predict(feats.T.astype(np.float64), self.centres, cfg.fuzziness, cfg.fit_error,
+                              cfg.predict_max_iter, seed=cfg.seed)[0]
 
     def _remember(self, feats: np.ndarray) -> None:
         """Reservoir sampling of assigned cells' features (bounded memory for refits)."""

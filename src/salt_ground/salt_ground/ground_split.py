@@ -38,6 +38,10 @@ class GroundSplitConfig:
     # thresholds are relative to the sensor height): a cloud whose origin is lower (base
     # frame on the ground) is shifted down so the origin sits this high for the fit.
     min_origin_height_m: float = 1.0
+    # > 0: the floor (and ceiling) is one flat level: ground / ceiling points farther than
+    # this from the median height of their set go back to objects (low furniture, wall feet
+    # that sparse sensors let into tilted patches). Meant for indoor scenes; 0 = off.
+    flat_band_m: float = 0.0
     extra: dict[str, float] = field(default_factory=dict)  # any other Parameters() attribute
 
     @classmethod
@@ -71,6 +75,7 @@ class GroundSplitConfig:
             ("max_range_m", self.max_range_m > self.min_range_m, "must be > min_range_m"),
             ("ceiling_height_m", 0.1 <= self.ceiling_height_m <= 20.0, "must be in [0.1, 20] m"),
             ("min_origin_height_m", 0.1 <= self.min_origin_height_m <= 10.0, "must be in [0.1, 10] m"),
+            ("flat_band_m", 0.0 <= self.flat_band_m <= 5.0, "must be in [0, 5] m"),
             ("num_min_pts", self.num_min_pts >= 3, "must be >= 3"),
             ("th_dist_m", 0.0 < self.th_dist_m <= 1.0, "must be in (0, 1] m"),
             ("th_seeds_m", 0.0 < self.th_seeds_m <= 2.0, "must be in (0, 2] m"),
@@ -140,15 +145,35 @@ class GroundSplitter:
         return mask
 
     def classify(self, xyz: np.ndarray) -> np.ndarray:
-        """uint8 (N,): OBJECT 0, GROUND 1, CEILING 2 (only when indoor)."""
+        """uint8 (N,): OBJECT 0, GROUND 1, CEILING 2 (only when indoor).
+
+        Indoors, the floor lies below and the ceiling above the middle height of the room:
+        far-away patches of the other surface (Patchwork++ checks elevation in the near
+        zones only) are put back to objects.
+        """
         labels = self.ground_mask(xyz).view(np.uint8).copy()
+        z = np.asarray(xyz)[:, 2]
+        if self._ceiling is not None:
+            middle = (self.config.ceiling_height_m - self.config.sensor_height_m) / 2.0
+            labels[(labels == GROUND) & (z > middle)] = OBJECT
+        self._keep_flat(labels, z, GROUND)
         if self._ceiling is None:
             return labels
         objects = np.flatnonzero(labels == OBJECT)
         if len(objects) >= 10:
-            found = self._indices(self._ceiling, np.asarray(xyz)[objects], -1.0, self._ceiling_shift)
-            labels[objects[found]] = CEILING
+            found = objects[self._indices(self._ceiling, np.asarray(xyz)[objects], -1.0, self._ceiling_shift)]
+            labels[found[z[found] > middle]] = CEILING
+            self._keep_flat(labels, z, CEILING)
         return labels
+
+    def _keep_flat(self, labels: np.ndarray, z: np.ndarray, label: int) -> None:
+        band = self.config.flat_band_m
+        if band <= 0.0:
+            return
+        members = np.flatnonzero(labels == label)
+        if len(members):
+            level = np.median(z[members])
+            labels[members[np.abs(z[members] - level) > band]] = OBJECT
 
 
 _SPLITTERS: dict[tuple, GroundSplitter] = {}

@@ -44,6 +44,8 @@ PARAMS = [
     ParamSpec("indoor", False, "also split off the ceiling (ground = 2)"),
     ParamSpec("ceiling_height_m", 2.8, "height of the ceiling above the base frame origin, m (indoor)",
               min_value=0.1, max_value=20.0),
+    ParamSpec("flat_band_m", 0.1, "indoor only: floor and ceiling points farther than this from their "
+              "median height go back to objects (furniture, wall feet); 0 = off", min_value=0.0, max_value=5.0),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
 ]
@@ -56,6 +58,7 @@ def config_from_params(values: dict[str, Any]) -> GroundSplitConfig:
         "min_range_m": float(values["min_range_m"]),
         "indoor": bool(values["indoor"]),
         "ceiling_height_m": float(values["ceiling_height_m"]),
+        "flat_band_m": float(values["flat_band_m"]) if values["indoor"] else 0.0,
     }
     if values["max_range_m"] > 0.0:
         overrides["max_range_m"] = float(values["max_range_m"])

@@ -1,0 +1,115 @@
+"""Superframes: ms/frame of the streaming SuperframeBuilder (sn = 7, 0.2 m voxels).
+
+    .venv/bin/python benchmarks/bench_aggregation.py [--frames 40] [--no-sim] [--no-msg]
+
+Inputs: the real KITTI scans (/work/shared/data/kitti-00-real, ~124k points; the three scans
+cycled with the vehicle moving 0.86 m per frame, as recorded) and a simulated urban HDL-64
+drive (salt_sim, ground-truth poses). Object points come from the ground split, as in the
+node graph. Reported: median and 90th percentile ms per push (each push after the first
+floor(sn/2) frames completes one superframe), object points and voxels per superframe,
+keyframes, and the cost of building the salt_msgs/Superframe message (rclpy).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+for _package in ("salt_common", "salt_ground", "salt_aggregation", "salt_sim"):
+    sys.path.insert(0, str(ROOT / "src" / _package))
+
+from salt_aggregation.superframe import SuperframeBuilder, SuperframeConfig  # noqa: E402
+from salt_ground.ground_split import OBJECT, GroundSplitConfig, GroundSplitter  # noqa: E402
+
+KITTI_DIR = Path("/work/shared/data/kitti-00-real/velodyne")
+
+
+def kitti_stream(n_frames: int):
+    scans = [np.fromfile(p, dtype=np.float32).reshape(-1, 4) for p in sorted(KITTI_DIR.glob("*.bin"))]
+    if not scans:
+        return
+    splitter = GroundSplitter(GroundSplitConfig(sensor_height_m=1.73))
+    labels = [splitter.classify(s[:, :3]) for s in scans]
+    for index in range(n_frames):
+        pose = np.eye(4)
+        pose[0, 3] = 0.86 * index
+        scan = scans[index % len(scans)]
+        yield index, pose, scan[:, :3], scan[:, 3], labels[index % len(scans)] == OBJECT
+
+
+def sim_stream(n_frames: int):
+    from salt_sim.simulate import simulate
+
+    splitter = GroundSplitter(GroundSplitConfig.for_beams(64, sensor_height_m=0.0))
+    for frame in simulate("urban", "hdl64", n_frames, imu=False):
+        sensor = frame.sensors[0]
+        local = np.stack([sensor.points[c] for c in "xyz"], 1).astype(np.float64)
+        xyz = (local @ sensor.extrinsic[:3, :3].T + sensor.extrinsic[:3, 3]).astype(np.float32)
+        intensity = sensor.points["intensity"] / max(float(np.percentile(sensor.points["intensity"], 99)), 1e-6)
+        yield frame.index, frame.pose, xyz, np.clip(intensity, 0, 1), splitter.classify(xyz) == OBJECT
+
+
+def run(name: str, stream, with_msg: bool) -> None:
+    frames = list(stream)  # generate first: time the builder only
+    if not frames:
+        print(f"{name}: no input")
+        return
+    builder = SuperframeBuilder(SuperframeConfig(window_frames=7, voxel_size_m=0.2))
+    to_message = None
+    if with_msg:
+        try:
+            from builtin_interfaces.msg import Time  # noqa: F401
+            from std_msgs.msg import Header
+
+            from salt_aggregation.superframe_node import to_message
+        except ImportError as error:
+            print(f"(message timing left out: {error})")
+    push_s, msg_s, points, voxels, keyframes, buffered = [], [], [], [], 0, 0
+    for index, pose, xyz, intensity, is_object in frames:
+        started = time.perf_counter()
+        out = builder.push(index, pose, xyz, intensity, is_object, meta=Header() if to_message else None)
+        elapsed = time.perf_counter() - started
+        buffered = max(buffered, builder.buffered_frames)
+        if out:
+            push_s.append(elapsed)
+        for superframe in out:
+            points.append(int(superframe.voxels.count.sum()))
+            voxels.append(len(superframe.voxels.count))
+            keyframes += int(superframe.is_keyframe)
+            if to_message is not None:
+                started = time.perf_counter()
+                to_message(superframe)
+                msg_s.append(time.perf_counter() - started)
+    tail = builder.flush()
+    keyframes += sum(int(s.is_keyframe) for s in tail)
+    line = (f"{name}: {len(frames)} frames of ~{np.mean([len(f[2]) for f in frames]):.0f} pts; superframe "
+            f"median {np.median(push_s) * 1e3:.1f} ms, p90 {np.percentile(push_s, 90) * 1e3:.1f} ms; "
+            f"{np.mean(points):.0f} object pts -> {np.mean(voxels):.0f} voxels per superframe; "
+            f"{keyframes} keyframes; at most {buffered} frames buffered")
+    if msg_s:
+        line += f"; Superframe message {np.median(msg_s) * 1e3:.1f} ms"
+    print(line)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=40)
+    parser.add_argument("--no-sim", action="store_true", help="KITTI only (no salt_sim)")
+    parser.add_argument("--no-msg", action="store_true", help="leave out the rclpy message timing")
+    args = parser.parse_args(argv)
+    run("KITTI real", kitti_stream(args.frames), not args.no_msg)
+    if not args.no_sim:
+        try:
+            run("sim urban hdl64", sim_stream(args.frames), not args.no_msg)
+        except ImportError as error:
+            print(f"salt_sim not importable ({error}): simulator figures left out")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
