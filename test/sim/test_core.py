@@ -90,7 +90,7 @@ def test_occlusion_box_behind_wall_gets_no_points():
     assert np.all(np.abs(points[:, 0] - 13.5) < 1.01)
     # Nearest hit wins for every ray: the visible face is at x = 13.5.
     front = np.abs(dirs[seen, 1]) < 0.01
-    assert np.allclose(points[front, 0], 13.5, atol=1e-6)
+    assert np.allclose(points[front, 0], 13.5, atol=1e-4)
 
 
 def test_ground_cylinder_ellipsoid_and_slab_geometry():
@@ -103,13 +103,13 @@ def test_ground_cylinder_ellipsoid_and_slab_geometry():
     dirs = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, -0.8, -0.15], [0.6, 0.0, -0.8], [0, -0.8, -0.19]])
     dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
     hits = cast_rays(origin, dirs, b.build(), ground, None, 100.0, np.random.default_rng(0))
-    assert hits.t[0] == pytest.approx(4.5) and hits.semantic[0] == C.POLE
-    assert hits.t[1] == pytest.approx(4.5) and hits.instance[1] == 3
+    assert hits.t[0] == pytest.approx(4.5, abs=1e-4) and hits.semantic[0] == C.POLE
+    assert hits.t[1] == pytest.approx(4.5, abs=1e-4) and hits.instance[1] == 3
     p2 = origin + hits.t[2] * dirs[2]
     assert hits.semantic[2] == C.SIDEWALK and p2[2] == pytest.approx(0.15, abs=1e-3)
     p4 = origin + hits.t[4] * dirs[4]                       # the curb face
-    assert hits.semantic[4] == C.SIDEWALK and p4[1] == pytest.approx(-4.0) and p4[2] == pytest.approx(0.05)
-    np.testing.assert_allclose(hits.normal[4], [0.0, 1.0, 0.0], atol=1e-9)
+    assert hits.semantic[4] == C.SIDEWALK and p4[1] == pytest.approx(-4.0, abs=1e-4) and p4[2] == pytest.approx(0.05, abs=1e-4)
+    np.testing.assert_allclose(hits.normal[4], [0.0, 1.0, 0.0], atol=1e-6)
     assert hits.semantic[3] == ground.default_semantic
     assert (origin + hits.t[3] * dirs[3])[2] == pytest.approx(0, abs=1e-3)
 

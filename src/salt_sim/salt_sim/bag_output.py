@@ -99,7 +99,7 @@ def merged_scan(frame: Frame) -> tuple[np.ndarray, np.ndarray]:
 
 def write_outputs(frames: Iterable[Frame], rig: list[MountedLidar], out: str | Path | None,
                   storage: str | None = None, kitti_dir: str | Path | None = None, compression: str = "zstd",
-                  progress=None) -> dict:
+                  progress=None, first_stamp_ns: int = START_NS) -> dict:
     """Write every frame to the bag (and the SemanticKITTI folder); returns a summary."""
     summary = {"frames": 0, "points": {s.name: 0 for s in rig}, "imu": 0}
     poses, stamps = [], []
@@ -107,7 +107,7 @@ def write_outputs(frames: Iterable[Frame], rig: list[MountedLidar], out: str | P
     try:
         if writer is not None:
             writer.__enter__()
-            writer.write("/tf_static", TF_MESSAGE, START_NS, tf_static_msg(rig, START_NS))
+            writer.write("/tf_static", TF_MESSAGE, first_stamp_ns, tf_static_msg(rig, first_stamp_ns))
         for frame in frames:
             if writer is not None:
                 pose = msg_class(POSE_STAMPED)(header=make_header(frame.stamp_ns, WORLD_FRAME),
@@ -128,7 +128,7 @@ def write_outputs(frames: Iterable[Frame], rig: list[MountedLidar], out: str | P
                 sk.write_scan(kitti_dir, frame.index, xyzi)
                 sk.write_labels(kitti_dir, frame.index, labels)
             poses.append(frame.pose)
-            stamps.append((frame.stamp_ns - START_NS) / 1e9)
+            stamps.append(frame.stamp_ns)
             summary["frames"] += 1
             summary["imu"] += len(frame.imu)
             for sensor in frame.sensors:
@@ -143,5 +143,5 @@ def write_outputs(frames: Iterable[Frame], rig: list[MountedLidar], out: str | P
         first_inv = np.linalg.inv(poses[0])
         sk.write_poses(kitti_dir, np.stack([first_inv @ p for p in poses]))
         sk.write_calib(kitti_dir)
-        sk.write_times(kitti_dir, np.asarray(stamps))
+        sk.write_times(kitti_dir, (np.asarray(stamps, dtype=np.int64) - stamps[0]) / 1e9)
     return summary

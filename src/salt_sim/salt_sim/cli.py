@@ -37,6 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--density", type=float, default=1.0,
                         help="fraction of the sensor's native points per frame (azimuth columns / pattern "
                              "points); e.g. 0.5 for smaller bags (default 1.0)")
+    parser.add_argument("--start-frame", type=int, default=0,
+                        help="skip this many 10 Hz frames of the scenario's story (ego stop/turn timing)")
     parser.add_argument("--no-imu", action="store_true", help="do not write /imu")
     parser.add_argument("--no-motion-distortion", action="store_true",
                         help="cast the whole sweep from the pose at the frame stamp")
@@ -54,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.frames < 1:
         print("salt sim: --frames must be >= 1", file=sys.stderr)
+        return 2
+    if args.start_frame < 0:
+        print("salt sim: --start-frame must be >= 0", file=sys.stderr)
         return 2
     if not 0.0 < args.density <= 4.0:
         print("salt sim: --density must be in (0, 4]", file=sys.stderr)
@@ -73,10 +78,10 @@ def main(argv: list[str] | None = None) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
 
     from salt_sim.bag_output import write_outputs
-    from salt_sim.simulate import SimConfig, rig_for, simulate_config
+    from salt_sim.simulate import FRAME_NS, START_NS, SimConfig, rig_for, simulate_config
 
     config = SimConfig(args.scenario, args.lidar, args.frames, args.seed, args.density, not args.no_imu,
-                       not args.no_motion_distortion)
+                       not args.no_motion_distortion, start_frame=args.start_frame)
     rig = rig_for(config)
     start = time.perf_counter()
 
@@ -86,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"salt sim: frame {frame.index + 1}/{args.frames} ({rate:.1f} frames/s)", file=sys.stderr)
 
     summary = write_outputs(simulate_config(config), rig, args.out, args.storage, args.kitti_dir,
-                            args.compression, progress)
+                            args.compression, progress, START_NS + args.start_frame * FRAME_NS)
     if not args.quiet:
         per_frame = ", ".join(f"{name}: {count / summary['frames']:.0f}" for name, count in summary["points"].items())
         where = [str(p) for p in (args.out, args.kitti_dir) if p is not None]

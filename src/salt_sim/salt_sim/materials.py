@@ -59,26 +59,26 @@ def mat(name: str) -> int:
     return MATERIAL_ID[name]
 
 
-def _hash_cells(ix: np.ndarray, iy: np.ndarray, iz: np.ndarray, salt: np.ndarray) -> np.ndarray:
-    """Deterministic uniform [-1, 1) per integer cell (splitmix-style integer mixing)."""
-    h = (ix.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15)
-         ^ iy.astype(np.uint64) * np.uint64(0xC2B2AE3D27D4EB4F)
-         ^ iz.astype(np.uint64) * np.uint64(0x165667B19E3779F9)
-         ^ salt.astype(np.uint64) * np.uint64(0x27D4EB2F165667C5))
-    h ^= h >> np.uint64(31)
-    h *= np.uint64(0xBF58476D1CE4E5B9)
-    h ^= h >> np.uint64(29)
-    return (h >> np.uint64(40)).astype(np.float64) / float(1 << 23) - 1.0
+def _hash_cells(cells: np.ndarray, salt: np.ndarray) -> np.ndarray:
+    """Deterministic uniform [-1, 1) per integer cell (murmur3-style 32-bit mixing)."""
+    c = cells.astype(np.uint32)
+    h = (c[:, 0] * np.uint32(0x9E3779B1)) ^ (c[:, 1] * np.uint32(0x85EBCA77)) ^ (c[:, 2] * np.uint32(0xC2B2AE3D))
+    h ^= salt.astype(np.uint32) * np.uint32(0x27D4EB2F)
+    h ^= h >> np.uint32(16)
+    h *= np.uint32(0x85EBCA6B)
+    h ^= h >> np.uint32(13)
+    h *= np.uint32(0xC2B2AE35)
+    h ^= h >> np.uint32(16)
+    return (h >> np.uint32(8)).astype(np.float32) * np.float32(1.0 / (1 << 23)) - np.float32(1.0)
 
 
 def texture(points_world: np.ndarray, material: np.ndarray, scene_salt: int) -> np.ndarray:
     """Spatially correlated texture in [-1, 1]: two octaves of hashed cells."""
-    cell = _TEXTURE_CELL[material][:, None]
+    inv_cell = (1.0 / _TEXTURE_CELL[material])[:, None]
     salt = material.astype(np.int64) + np.int64(scene_salt) * 131
-    coarse = np.floor(points_world / cell).astype(np.int64)
-    fine = np.floor(points_world / (cell * 0.37)).astype(np.int64)
-    t1 = _hash_cells(coarse[:, 0], coarse[:, 1], coarse[:, 2], salt)
-    t2 = _hash_cells(fine[:, 0], fine[:, 1], fine[:, 2], salt + 7)
+    scaled = points_world * inv_cell
+    t1 = _hash_cells(np.floor(scaled).astype(np.int64), salt)
+    t2 = _hash_cells(np.floor(scaled * (1.0 / 0.37)).astype(np.int64), salt + 7)
     return 0.7 * t1 + 0.3 * t2
 
 

@@ -41,6 +41,9 @@ class ShapeTable:
 
     @staticmethod
     def concat(tables: list[ShapeTable]) -> ShapeTable:
+        non_empty = [t for t in tables if len(t)]
+        if len(non_empty) == 1:
+            return non_empty[0]          # keeps static tables (and caches keyed on them) shared
         return ShapeTable(*(np.concatenate([getattr(t, name) for t in tables]) for name in
                             ("geometry", "semantic", "instance", "material", "scale", "mean_free_path")))
 

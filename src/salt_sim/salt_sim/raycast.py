@@ -90,10 +90,7 @@ def _windows(shape: str, geometry: np.ndarray, origin: np.ndarray, ground: Groun
         if shape == "box":
             zmin, zmax = g[:, 2] - g[:, 5], g[:, 2] + g[:, 5]
         else:
-            heights = [ground.height(g[:, 0] + a * hu, g[:, 1] + b * hv) if ground else np.zeros(len(g))
-                       for a, b in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))]
-            zmin = np.min(heights, axis=0) - 0.1
-            zmax = np.max(heights, axis=0) + g[:, 5] + 0.1
+            zmin, zmax = _slab_z_range(g, ground)
     elif shape == "cylinder":
         lo, hi, inside, dmin, dmax = _circle_windows(origin, g[:, 0], g[:, 1], g[:, 4])
         zmin, zmax = g[:, 2], g[:, 3]
@@ -143,109 +140,182 @@ def _pairs(key_sorted: np.ndarray, band_lo: np.ndarray, band_hi: np.ndarray, lo:
     return position, np.repeat(prim, lengths)
 
 
-def _safe(d: np.ndarray) -> np.ndarray:
-    return np.where(np.abs(d) < 1e-12, 1e-12, d)
+_SLAB_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
 
 
-def _box_hits(o: np.ndarray, d: np.ndarray, g: np.ndarray):
-    c, s = np.cos(g[:, 6]), np.sin(g[:, 6])
-    px, py, pz = o[0] - g[:, 0], o[1] - g[:, 1], o[2] - g[:, 2]
-    lx, ly = c * px + s * py, -s * px + c * py
-    dx, dy = _safe(c * d[:, 0] + s * d[:, 1]), _safe(-s * d[:, 0] + c * d[:, 1])
-    dz = _safe(d[:, 2])
-    ax = [(lx, dx, g[:, 3]), (ly, dy, g[:, 4]), (pz, dz, g[:, 5])]
-    near, far = [], []
-    for lo_, dd, hh in ax:
-        t1, t2 = (-hh - lo_) / dd, (hh - lo_) / dd
-        near.append(np.minimum(t1, t2))
-        far.append(np.maximum(t1, t2))
-    t_enter = np.maximum(np.maximum(near[0], near[1]), near[2])
-    t_exit = np.minimum(np.minimum(far[0], far[1]), far[2])
-    axis = np.where(t_enter == near[0], 0, np.where(t_enter == near[1], 1, 2))
-    nx_l = np.where(axis == 0, -np.sign(dx), 0.0)
-    ny_l = np.where(axis == 1, -np.sign(dy), 0.0)
-    nz = np.where(axis == 2, -np.sign(dz), 0.0)
-    normal = np.stack([c * nx_l - s * ny_l, s * nx_l + c * ny_l, nz], axis=1)
-    hit = t_enter <= t_exit
-    return np.where(hit, t_enter, np.inf), np.where(hit, t_exit, -np.inf), normal
+def _slab_static(geometry: np.ndarray, ground: Ground | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(plane rows h gx gy, zmin, zmax) of slabs; slabs are static, so this is cached."""
+    key = (id(geometry), id(ground))
+    cached = _SLAB_CACHE.get(key)
+    if cached is not None and cached[0] is geometry:
+        return cached[1:]
+    g = geometry
+    if ground is None:
+        planes = np.zeros((len(g), 3))
+        zmin, zmax = np.full(len(g), -0.1), g[:, 5] + 0.1
+    else:
+        planes = np.stack(ground.height_and_gradient(g[:, 0], g[:, 1]), axis=1)
+        heights = [ground.height(g[:, 0] + a * g[:, 2], g[:, 1] + b * g[:, 3])
+                   for a, b in ((0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1))]
+        zmin = np.min(heights, axis=0) - 0.1
+        zmax = np.max(heights, axis=0) + g[:, 5] + 0.1
+    if len(_SLAB_CACHE) > 32:
+        _SLAB_CACHE.clear()
+    _SLAB_CACHE[key] = (geometry, planes, zmin, zmax)
+    return planes, zmin, zmax
 
 
-def _ellipsoid_hits(o: np.ndarray, d: np.ndarray, g: np.ndarray):
-    r = g[:, 3:6]
-    q = (o[None, :] - g[:, 0:3]) / r
-    e = d / r
-    a = np.einsum("ij,ij->i", e, e)
-    b = np.einsum("ij,ij->i", q, e)
-    cc = np.einsum("ij,ij->i", q, q) - 1.0
-    disc = b * b - a * cc
-    sq = np.sqrt(np.maximum(disc, 0.0))
-    t0, t1 = (-b - sq) / a, (-b + sq) / a
-    hit = disc >= 0
-    point = o[None, :] + t0[:, None] * d
-    normal = (point - g[:, 0:3]) / (r * r)
-    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), EPS)
-    return np.where(hit, t0, np.inf), np.where(hit, t1, -np.inf), normal
+def _slab_planes(geometry: np.ndarray, ground: Ground | None) -> np.ndarray:
+    return _slab_static(geometry, ground)[0]
 
 
-def _cylinder_hits(o: np.ndarray, d: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    cx, cy, z0, z1, r = (g[:, i] for i in range(5))
-    px, py = o[0] - cx, o[1] - cy
+def _slab_z_range(geometry: np.ndarray, ground: Ground | None) -> tuple[np.ndarray, np.ndarray]:
+    return _slab_static(geometry, ground)[1:]
+
+
+def _prepare(shape: str, g: np.ndarray, origin: np.ndarray, slab_plane: np.ndarray | None) -> np.ndarray:
+    """Per-primitive constants of the ray test, relative to the ray origin (float32).
+
+    Everything that does not depend on the ray direction is computed once per
+    primitive here, so the per-pair kernels are a handful of float32 operations.
+    """
+    if shape == "box":
+        c, s = np.cos(g[:, 6]), np.sin(g[:, 6])
+        px, py, pz = origin[0] - g[:, 0], origin[1] - g[:, 1], origin[2] - g[:, 2]
+        ou, ov = c * px + s * py, -s * px + c * py
+        cols = [c, s, -g[:, 3] - ou, g[:, 3] - ou, -g[:, 4] - ov, g[:, 4] - ov, -g[:, 5] - pz, g[:, 5] - pz]
+    elif shape == "cylinder":
+        px, py = origin[0] - g[:, 0], origin[1] - g[:, 1]
+        r2 = g[:, 4] ** 2
+        cols = [px, py, px * px + py * py - r2, g[:, 2] - origin[2], g[:, 3] - origin[2], r2]
+    elif shape == "ellipsoid":
+        q = (origin[None, :] - g[:, 0:3]) / g[:, 3:6]
+        inv = 1.0 / g[:, 3:6]
+        cols = [q[:, 0], q[:, 1], q[:, 2], inv[:, 0], inv[:, 1], inv[:, 2], np.einsum("ij,ij->i", q, q) - 1.0]
+    else:
+        c, s = np.cos(g[:, 4]), np.sin(g[:, 4])
+        px, py = origin[0] - g[:, 0], origin[1] - g[:, 1]
+        h_c, gx, gy = slab_plane[:, 0], slab_plane[:, 1], slab_plane[:, 2]
+        top_at_origin = h_c + g[:, 5] + gx * px + gy * py - origin[2]
+        cols = [c, s, c * px + s * py, -s * px + c * py, g[:, 2], g[:, 3], top_at_origin, gx, gy]
+    return np.stack(cols, axis=1).astype(np.float32)
+
+
+def _box_kernel(d: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
+    c, s = p[:, 0], p[:, 1]
+    du = c * dx + s * dy
+    dv = c * dy - s * dx
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / du
+        a, b = p[:, 2] * inv, p[:, 3] * inv
+        t_enter, t_exit = np.minimum(a, b), np.maximum(a, b)
+        inv = 1.0 / dv
+        a, b = p[:, 4] * inv, p[:, 5] * inv
+        t_enter, t_exit = np.maximum(t_enter, np.minimum(a, b)), np.minimum(t_exit, np.maximum(a, b))
+        inv = 1.0 / dz
+        a, b = p[:, 6] * inv, p[:, 7] * inv
+        t_enter, t_exit = np.maximum(t_enter, np.minimum(a, b)), np.minimum(t_exit, np.maximum(a, b))
+    hit = t_enter <= t_exit
+    return np.where(hit, t_enter, np.inf), np.where(hit, t_exit, -np.inf)
+
+
+def _box_normal(d: np.ndarray, p: np.ndarray, t: np.ndarray) -> np.ndarray:
+    c, s = p[:, 0], p[:, 1]
+    half = np.stack([(p[:, 3] - p[:, 2]) / 2, (p[:, 5] - p[:, 4]) / 2, (p[:, 7] - p[:, 6]) / 2], axis=1)
+    local_o = -np.stack([(p[:, 2] + p[:, 3]) / 2, (p[:, 4] + p[:, 5]) / 2, (p[:, 6] + p[:, 7]) / 2], axis=1)
+    dl = np.stack([c * d[:, 0] + s * d[:, 1], c * d[:, 1] - s * d[:, 0], d[:, 2]], axis=1)
+    hit = local_o + t[:, None] * dl
+    axis = np.argmax(np.abs(hit) / np.maximum(half, 1e-6), axis=1)
+    n_local = np.zeros_like(hit)
+    rows = np.arange(len(t))
+    n_local[rows, axis] = np.sign(hit[rows, axis])
+    return np.stack([c * n_local[:, 0] - s * n_local[:, 1], s * n_local[:, 0] + c * n_local[:, 1], n_local[:, 2]],
+                    axis=1)
+
+
+def _ellipsoid_kernel(d: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    ex, ey, ez = d[:, 0] * p[:, 3], d[:, 1] * p[:, 4], d[:, 2] * p[:, 5]
+    a = ex * ex + ey * ey + ez * ez
+    b = p[:, 0] * ex + p[:, 1] * ey + p[:, 2] * ez
+    disc = b * b - a * p[:, 6]
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    hit = disc >= 0
+    return np.where(hit, (-b - sq) / a, np.inf), np.where(hit, (-b + sq) / a, -np.inf)
+
+
+def _ellipsoid_normal(d: np.ndarray, p: np.ndarray, t: np.ndarray) -> np.ndarray:
+    q = p[:, 0:3] + t[:, None] * d * p[:, 3:6]
+    n = q * p[:, 3:6]
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), EPS)
+
+
+def _cylinder_kernel(d: np.ndarray, p: np.ndarray) -> np.ndarray:
+    dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
+    px, py, cc, zb, zt, r2 = (p[:, i] for i in range(6))
     a = np.maximum(dx * dx + dy * dy, 1e-12)
     b = px * dx + py * dy
-    cc = px * px + py * py - r * r
     disc = b * b - a * cc
     t_side = (-b - np.sqrt(np.maximum(disc, 0.0))) / a
-    z_side = o[2] + t_side * dz
-    side_ok = (disc >= 0) & (t_side > EPS) & (z_side >= z0) & (z_side <= z1)
-    t = np.where(side_ok, t_side, np.inf)
-    normal = np.stack([(px + t_side * dx) / r, (py + t_side * dy) / r, np.zeros_like(r)], axis=1)
-    dz_safe = _safe(dz)
-    for z_cap, facing, sign in ((z1, (o[2] > z1) & (dz < 0), 1.0), (z0, (o[2] < z0) & (dz > 0), -1.0)):
-        t_cap = (z_cap - o[2]) / dz_safe
-        on_disc = (px + t_cap * dx) ** 2 + (py + t_cap * dy) ** 2 <= r * r
-        better = facing & on_disc & (t_cap > EPS) & (t_cap < t)
-        t = np.where(better, t_cap, t)
-        normal[better] = (0.0, 0.0, sign)
-    return t, normal
+    z = t_side * dz
+    t = np.where((disc >= 0) & (t_side > EPS) & (z >= zb) & (z <= zt), t_side, np.inf)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for z_cap, facing in ((zt, (zt < 0) & (dz < 0)), (zb, (zb > 0) & (dz > 0))):
+            t_cap = z_cap / dz
+            on_disc = (px + t_cap * dx) ** 2 + (py + t_cap * dy) ** 2 <= r2
+            t = np.where(facing & on_disc & (t_cap > EPS) & (t_cap < t), t_cap, t)
+    return t
 
 
-def _slab_hits(o: np.ndarray, d: np.ndarray, g: np.ndarray, ground: Ground | None
-               ) -> tuple[np.ndarray, np.ndarray]:
-    cx, cy, hu, hv, yaw, off = (g[:, i] for i in range(6))
-    c, s = np.cos(yaw), np.sin(yaw)
-    px, py = o[0] - cx, o[1] - cy
-    ou, ov = c * px + s * py, -s * px + c * py
-    du, dv = _safe(c * d[:, 0] + s * d[:, 1]), _safe(-s * d[:, 0] + c * d[:, 1])
-    height = ground.height if ground is not None else (lambda x, y: np.zeros_like(x))
-    # Top surface (ground height + offset) for downward rays.
-    if ground is not None:
-        t_top = ground.intersect(o, d, offset=off)
-    else:
-        t_top = np.where(d[:, 2] < 0, (off - o[2]) / _safe(d[:, 2]), np.inf)
-    top_u, top_v = ou + t_top * du, ov + t_top * dv
-    top_ok = np.isfinite(t_top) & (np.abs(top_u) <= hu) & (np.abs(top_v) <= hv)
-    t = np.where(top_ok, t_top, np.inf)
-    normal = np.zeros((len(g), 3))
-    normal[:, 2] = 1.0
-    # Curb faces: only the faces a ray can enter through.
-    for face_u, base_o, along, half_other, other_o, other_d, n_local in (
-        (-np.sign(du) * hu, ou, du, hv, ov, dv, (-np.sign(du), 0.0)),
-        (-np.sign(dv) * hv, ov, dv, hu, ou, du, (0.0, -np.sign(dv))),
-    ):
-        t_face = (face_u - base_o) / along
-        x, y, z = o[0] + t_face * d[:, 0], o[1] + t_face * d[:, 1], o[2] + t_face * d[:, 2]
-        ok = (t_face > EPS) & (np.abs(other_o + t_face * other_d) <= half_other)
-        ok &= z <= height(x, y) + off
-        better = ok & (t_face < t)
-        t = np.where(better, t_face, t)
-        nu, nv = n_local
-        nx = c * nu - s * nv
-        ny = s * nu + c * nv
-        normal[better, 0] = np.broadcast_to(nx, t.shape)[better]
-        normal[better, 1] = np.broadcast_to(ny, t.shape)[better]
-        normal[better, 2] = 0.0
-    return t, normal
+def _cylinder_normal(d: np.ndarray, p: np.ndarray, t: np.ndarray) -> np.ndarray:
+    z = t * d[:, 2]
+    x, y = p[:, 0] + t * d[:, 0], p[:, 1] + t * d[:, 1]
+    r = np.sqrt(p[:, 5])
+    n = np.stack([x / r, y / r, np.zeros_like(x)], axis=1)
+    top = np.abs(z - p[:, 4]) < 1e-4
+    bottom = np.abs(z - p[:, 3]) < 1e-4
+    n[top] = (0.0, 0.0, 1.0)
+    n[bottom] = (0.0, 0.0, -1.0)
+    return n
+
+
+def _slab_kernel(d: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Raised areas: a top plane (tangent to the ground at the slab centre, + offset) and
+    the curb faces a ray can enter through."""
+    dx, dy, dz = d[:, 0], d[:, 1], d[:, 2]
+    c, s, ou, ov, hu, hv, a, gx, gy = (p[:, i] for i in range(9))
+    du = c * dx + s * dy
+    dv = c * dy - s * dx
+    denom = dz - gx * dx - gy * dy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_top = a / denom
+        top_ok = (denom < 0) & (t_top > EPS) & (np.abs(ou + t_top * du) <= hu) & (np.abs(ov + t_top * dv) <= hv)
+        t = np.where(top_ok, t_top, np.inf)
+        for face, base, along, other_o, other_d, other_h in ((-np.sign(du) * hu, ou, du, ov, dv, hv),
+                                                             (-np.sign(dv) * hv, ov, dv, ou, du, hu)):
+            t_face = (face - base) / along
+            ok = (t_face > EPS) & (np.abs(other_o + t_face * other_d) <= other_h) & (t_face * denom <= a)
+            t = np.where(ok & (t_face < t), t_face, t)
+    return t
+
+
+def _slab_normal(d: np.ndarray, p: np.ndarray, t: np.ndarray) -> np.ndarray:
+    c, s, ou, ov, hu, hv, a, gx, gy = (p[:, i] for i in range(9))
+    denom = d[:, 2] - gx * d[:, 0] - gy * d[:, 1]
+    u = ou + t * (c * d[:, 0] + s * d[:, 1])
+    v = ov + t * (c * d[:, 1] - s * d[:, 0])
+    on_u = np.abs(u) / hu >= np.abs(v) / hv
+    nu = np.where(on_u, np.sign(u), 0.0)
+    nv = np.where(on_u, 0.0, np.sign(v))
+    n = np.stack([c * nu - s * nv, s * nu + c * nv, np.zeros_like(nu)], axis=1)
+    top = np.abs(t * denom - a) < 1e-3
+    n_top = np.stack([-gx, -gy, np.ones_like(gx)], axis=1)
+    n[top] = n_top[top] / np.linalg.norm(n_top[top], axis=1, keepdims=True)
+    return n
+
+
+_KERNELS = {"box": (_box_kernel, _box_normal), "cylinder": (_cylinder_kernel, _cylinder_normal),
+            "ellipsoid": (_ellipsoid_kernel, _ellipsoid_normal), "slab": (_slab_kernel, _slab_normal)}
 
 
 def cast_rays(origin: np.ndarray, dirs: np.ndarray, prims: Primitives, ground: Ground | None,
@@ -262,9 +332,10 @@ def cast_rays(origin: np.ndarray, dirs: np.ndarray, prims: Primitives, ground: G
     order = np.argsort(key, kind="stable")
     key_sorted = key[order]
 
-    cand_ray, cand_t, cand_normal = [], [], []
-    cand_attr: list[tuple[np.ndarray, ...]] = []
-    for shape in SHAPES:
+    dirs32 = dirs.astype(np.float32)
+    cand_ray, cand_t, cand_shape, cand_prim, cand_diffuse = [], [], [], [], []
+    prepared: dict[str, np.ndarray] = {}
+    for shape_id, shape in enumerate(SHAPES):
         table = prims.tables[shape]
         if len(table) == 0:
             continue
@@ -285,32 +356,34 @@ def cast_rays(origin: np.ndarray, dirs: np.ndarray, prims: Primitives, ground: G
         ray, prim = ray[keep], prim[keep]
         if ray.size == 0:
             continue
-        d = dirs[ray]
-        g = table.geometry[prim]
-        diffuse = np.zeros(ray.size, dtype=bool)
+        params = _prepare(shape, table.geometry, origin,
+                          _slab_planes(table.geometry, ground) if shape == "slab" else None)
+        prepared[shape] = params
+        d = dirs32[ray]
+        p = params[prim]
+        kernel = _KERNELS[shape][0]
+        diffuse = None
         if shape in ("box", "ellipsoid"):
-            t_enter, t_exit, normal = (_box_hits if shape == "box" else _ellipsoid_hits)(origin, d, g)
+            t_enter, t_exit = kernel(d, p)
+            t = np.where(t_enter > EPS, t_enter, np.inf)
             mfp = table.mean_free_path[prim]
             volumetric = mfp > 0
-            t = np.where(t_enter > EPS, t_enter, np.inf)
             if volumetric.any():
-                depth = rng.exponential(1.0, ray.size) * mfp
+                depth = (rng.exponential(1.0, ray.size) * mfp).astype(np.float32)
                 t_vol = np.maximum(t_enter, 0.0) + depth
                 t_vol = np.where((t_vol < t_exit) & (t_exit > EPS), t_vol, np.inf)
                 t = np.where(volumetric, t_vol, t)
                 diffuse = volumetric
-        elif shape == "cylinder":
-            t, normal = _cylinder_hits(origin, d, g)
         else:
-            t, normal = _slab_hits(origin, d, g, ground)
-        ok = np.isfinite(t) & (t <= max_range)
+            t = kernel(d, p)
+        ok = t <= max_range
         if not ok.any():
             continue
         cand_ray.append(ray[ok])
-        cand_t.append(t[ok])
-        cand_normal.append(normal[ok])
-        cand_attr.append((table.semantic[prim[ok]], table.instance[prim[ok]], table.material[prim[ok]],
-                          table.scale[prim[ok]], diffuse[ok]))
+        cand_t.append(t[ok].astype(np.float64))
+        cand_shape.append(np.full(int(ok.sum()), shape_id, np.int8))
+        cand_prim.append(prim[ok])
+        cand_diffuse.append(diffuse[ok] if diffuse is not None else np.zeros(int(ok.sum()), bool))
 
     best = np.full(n, np.inf)
     if cand_ray:
@@ -332,14 +405,23 @@ def cast_rays(origin: np.ndarray, dirs: np.ndarray, prims: Primitives, ground: G
     hits = Hits(final, np.zeros((n, 3)), np.zeros(n, np.int32), np.zeros(n, np.int32), np.zeros(n, np.int32),
                 np.ones(n), np.zeros(n, bool))
     if cand_ray:
-        all_normal = np.concatenate(cand_normal)
-        attrs = [np.concatenate([a[i] for a in cand_attr]) for i in range(5)]
-        winner = np.isfinite(all_t) & (all_t == final[all_ray])
-        rays_won = all_ray[winner]
-        hits.normal[rays_won] = all_normal[winner]
-        for target, values in zip((hits.semantic, hits.instance, hits.material, hits.scale, hits.diffuse),
-                                  attrs, strict=True):
-            target[rays_won] = values[winner]
+        all_shape = np.concatenate(cand_shape)
+        all_prim = np.concatenate(cand_prim)
+        all_diffuse = np.concatenate(cand_diffuse)
+        winner = np.flatnonzero(np.isfinite(all_t) & (all_t == final[all_ray]))
+        for shape_id, shape in enumerate(SHAPES):
+            mine = winner[all_shape[winner] == shape_id]
+            if mine.size == 0:
+                continue
+            rays_won, prim = all_ray[mine], all_prim[mine]
+            table = prims.tables[shape]
+            hits.semantic[rays_won] = table.semantic[prim]
+            hits.instance[rays_won] = table.instance[prim]
+            hits.material[rays_won] = table.material[prim]
+            hits.scale[rays_won] = table.scale[prim]
+            hits.diffuse[rays_won] = all_diffuse[mine]
+            hits.normal[rays_won] = _KERNELS[shape][1](dirs32[rays_won], prepared[shape][prim],
+                                                      all_t[mine].astype(np.float32))
     on_ground = np.isfinite(t_ground) & (t_ground == final) & (t_ground < best)
     if on_ground.any():
         p = origin[None, :] + t_ground[on_ground, None] * dirs[on_ground]

@@ -104,7 +104,7 @@ def _z(ground: Ground, x: float, y: float) -> float:
 def _random_ground(rng: np.random.Generator, slope: float, bump: float) -> tuple[tuple[float, float], np.ndarray]:
     slope_xy = (float(rng.uniform(-slope, slope)), float(rng.uniform(-slope, slope)))
     bumps = []
-    for amp, wavelength in ((bump, 60.0), (bump * 0.6, 35.0), (bump * 0.15, 9.0)):
+    for amp, wavelength in ((bump, 60.0), (bump * 0.6, 35.0)):
         k = 2 * np.pi / (wavelength * rng.uniform(0.8, 1.25))
         bumps.append((amp, k, k * rng.uniform(0.6, 1.4), rng.uniform(0, 2 * np.pi), rng.uniform(0, 2 * np.pi)))
     return slope_xy, np.asarray(bumps)
@@ -408,7 +408,8 @@ def _indoor(rng: np.random.Generator, seed: int) -> Scene:
         path = walk_paths[i % len(walk_paths)]
         _add_walker(dynamic, ids, rng, path, float(rng.uniform(0, path.length)))
 
-    ego_path = Path([(-15.0, -5.0), (15.0, -5.0), (15.0, 7.0), (-2.0, 7.0), (-2.0, -5.0)], radius=1.5, loop=True)
+    # Wheelchair loop: a left turn after ~2 s, a stop at ~9 s, through the doorway later.
+    ego_path = Path([(12.0, -5.0), (15.0, -5.0), (15.0, 7.0), (-2.0, 7.0), (-2.0, -5.0)], radius=1.5, loop=True)
     profile = SpeedProfile(0.6, (("to", 1.0, 0.5), ("hold", 6.0, 0), ("to", 0.0, 0.6), ("hold", 1.5, 0),
                                  ("to", 1.0, 0.5), ("hold", 20.0, 0), ("to", 0.6, 0.4), ("hold", 3.0, 0),
                                  ("to", 1.1, 0.4)))
@@ -527,11 +528,12 @@ def _campus(rng: np.random.Generator, seed: int) -> Scene:
         _add_walker(dynamic, ids, rng, path, float(rng.uniform(extent - 30, extent + 30)), curb)
     # A group crossing the road in front of the ego vehicle (it stops for them).
     for k in range(3):
-        path = Path([(-6.0 + 0.8 * k, -8.0), (-6.0 + 0.8 * k, 8.0)])
-        _add_walker(dynamic, ids, rng, path, float(rng.uniform(0.5, 3.0) + k))
+        path = Path([(6.0 + 0.8 * k, -8.0), (6.0 + 0.8 * k, 8.0)])
+        _add_walker(dynamic, ids, rng, path, 3.0 + 0.6 * k + float(rng.uniform(-0.3, 0.3)))
 
-    ego_path = Path([(-32.0, -1.75), (branch_x + 1.75, -1.75), (branch_x + 1.75, extent * 2)], radius=8.0)
-    profile = SpeedProfile(5.0, (("hold", 0.8, 0), ("to", 0.0, 2.5), ("hold", 1.2, 0), ("to", 6.0, 1.5),
-                                 ("hold", 1.5, 0), ("to", 4.0, 1.0), ("hold", 3.0, 0), ("to", 7.0, 1.0)))
+    # Ego: stop for the crossing group (t ~ 2.6-3.6 s), pull away, turn left into the branch (t ~ 9-12 s).
+    ego_path = Path([(-8.0, -1.75), (branch_x + 1.75, -1.75), (branch_x + 1.75, extent * 2)], radius=8.0)
+    profile = SpeedProfile(5.0, (("hold", 0.6, 0), ("to", 0.0, 2.5), ("hold", 1.0, 0), ("to", 4.0, 1.5),
+                                 ("hold", 5.5, 0), ("to", 7.0, 1.0)))
     return Scene("campus", seed, ground, None, b.build(), dynamic, Mover(ego_path, profile), "vehicle", 1.75,
                  ids.names)

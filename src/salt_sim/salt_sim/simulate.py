@@ -74,6 +74,7 @@ class SimConfig:
     imu: bool = True
     motion_distortion: bool = True
     sectors: int = 10
+    start_frame: int = 0
 
 
 def _quantize(values: np.ndarray, step: float) -> np.ndarray:
@@ -117,20 +118,23 @@ def _cast_sensor(scene: Scene, sensor: MountedLidar, frame_index: int, config: S
         semantic[lo:hi], instance[lo:hi], material[lo:hi] = hits.semantic, hits.instance, hits.material
         scale[lo:hi], diffuse[lo:hi] = hits.scale, hits.diffuse
 
-    hit = np.isfinite(ranges) & (ranges >= model.min_range)
+    # Everything below works on returns only (sky and out-of-range rays are gone).
+    hit = np.flatnonzero(np.isfinite(ranges) & (ranges >= model.min_range))
+    ranges, world_dirs, normals = ranges[hit], world_dirs[hit], normals[hit]
+    material, scale, diffuse = material[hit], scale[hit], diffuse[hit]
     cos_incidence = np.abs(np.einsum("ij,ij->i", normals, world_dirs))
-    cos_incidence = np.where(diffuse, rng.uniform(0.25, 1.0, n), cos_incidence)
+    cos_incidence[diffuse] = rng.uniform(0.25, 1.0, int(diffuse.sum()))
     # Dropouts: a base rate, more at grazing incidence and for dark surfaces far away.
     reflect = materials.reflectivity_of(material) * scale
-    r_rel = np.where(hit, ranges, 0.0) / model.max_range
-    weak = np.clip(r_rel ** 2 * (0.15 / np.maximum(reflect, 0.02)), 0, 1)
+    weak = np.clip((ranges / model.max_range) ** 2 * (0.15 / np.maximum(reflect, 0.02)), 0, 1)
     p_drop = model.dropout + 0.5 * (cos_incidence < 0.06) + 0.8 * weak
-    keep = hit & (rng.random(n) >= np.clip(p_drop, 0.0, 0.95))
-    idx = np.flatnonzero(keep)
-    noisy_range = ranges[idx] + rng.normal(0.0, model.range_noise, idx.size)
+    keep = np.flatnonzero(rng.random(hit.size) >= np.clip(p_drop, 0.0, 0.95))
+    idx = hit[keep]
+    ranges, material, scale, cos_incidence = ranges[keep], material[keep], scale[keep], cos_incidence[keep]
+    noisy_range = ranges + rng.normal(0.0, model.range_noise, idx.size)
     local = pattern.directions[idx] * noisy_range[:, None]
-    value = materials.intensity(world_points[idx], material[idx], scale[idx], ranges[idx], cos_incidence[idx],
-                                rng, scene.seed, model.intensity_noise)
+    value = materials.intensity(world_points[idx], material, scale, ranges, cos_incidence, rng, scene.seed,
+                                model.intensity_noise)
     points = np.zeros(idx.size, dtype=point_dtype(model.has_ring))
     step = 2.0 ** -9
     points["x"], points["y"], points["z"] = (_quantize(local[:, i], step) for i in range(3))
@@ -165,26 +169,30 @@ def _imu_samples(scene: Scene, frame_index: int, rng: np.random.Generator) -> li
 
 
 def simulate(scenario: str, lidar: str, frames: int, seed: int = 0, *, density: float = 1.0, imu: bool = True,
-             motion_distortion: bool = True, sectors: int = 10) -> Iterator[Frame]:
+             motion_distortion: bool = True, sectors: int = 10, start_frame: int = 0) -> Iterator[Frame]:
     """Frames of a procedurally generated sequence; the same arguments give the same data."""
-    config = SimConfig(scenario, lidar, frames, seed, density, imu, motion_distortion, sectors)
+    config = SimConfig(scenario, lidar, frames, seed, density, imu, motion_distortion, sectors, start_frame)
     yield from simulate_config(config)
 
 
 def simulate_config(config: SimConfig) -> Iterator[Frame]:
-    if config.frames < 0:
-        raise ValueError("frames must be >= 0")
+    if config.frames < 0 or config.start_frame < 0:
+        raise ValueError("frames and start_frame must be >= 0")
     if not 0.0 < config.density <= 4.0:
         raise ValueError("density must be in (0, 4]")
     scene = build_scene(config.scenario, config.seed)
     rig = make_rig(config.lidar, scene.mount_height)
     for index in range(config.frames):
+        # ``timeline`` counts frames from the start of the scenario's story (ego and
+        # objects start moving at timeline 0); ``index`` counts frames of this output.
+        timeline = config.start_frame + index
         sensors = []
         for sensor_index, sensor in enumerate(rig):
-            rng = np.random.default_rng([int(config.seed), index, sensor_index, 17])
-            sensors.append(_cast_sensor(scene, sensor, index, config, rng))
-        imu = _imu_samples(scene, index, np.random.default_rng([int(config.seed), index, 99])) if config.imu else []
-        yield Frame(index, START_NS + index * FRAME_NS, scene.ego_pose(index * FRAME_PERIOD_S), sensors, imu)
+            rng = np.random.default_rng([int(config.seed), timeline, sensor_index, 17])
+            sensors.append(_cast_sensor(scene, sensor, timeline, config, rng))
+        imu_rng = np.random.default_rng([int(config.seed), timeline, 99])
+        imu = _imu_samples(scene, timeline, imu_rng) if config.imu else []
+        yield Frame(index, START_NS + timeline * FRAME_NS, scene.ego_pose(timeline * FRAME_PERIOD_S), sensors, imu)
 
 
 def rig_for(config: SimConfig) -> list[MountedLidar]:
