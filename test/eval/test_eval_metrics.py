@@ -257,3 +257,19 @@ def test_ids_reused_per_frame_are_flagged():
     assert any("not consistent over the sequence" in note for note in result.notes)
     assert row(result, "car")["TP"] == 0
     assert _perfect_scene().evaluate().info["oracle_frame_disagreement_pct"] == 0.0
+
+
+def test_details_per_frame_counts_and_point_status():
+    scene = (Scene().add(0, CAR, 1, 1, 120).add(0, CAR, 1, 2, 80).add(0, 0, 0, 1, 10)
+             .add(1, CAR, 1, 1, 200))
+    frame, gt, pred = scene.arrays()
+    cmap = get_class_map()
+    gt_class = cmap.map_raw(gt & 0xFFFF)
+    counts = panoptic_counts(frame, gt_class, gt >> 16, gt_class, pred, cmap.is_thing, details=True)
+    car = cmap.index("car")
+    assert counts.per_frame["tp"][:, car].tolist() == [1, 1]
+    assert counts.per_frame["fp"][:, car].tolist() == [1, 0]
+    assert counts.per_frame["iou_sum"][:, car].tolist() == pytest.approx([0.6, 1.0])
+    status = counts.point_status
+    assert (status[:120] == 1).all() and (status[120:200] == 0).all()
+    assert (status[200:210] == -1).all() and (status[210:] == 1).all()

@@ -32,9 +32,11 @@ def test_report_with_ground_truth_and_run_pictures(tmp_path: Path):
                  "ground/pseudo_000000.png", "semantic-oracle class"):
         assert text in page, text
     images = _embedded_pngs(page)
-    # bars + 2 frames + accumulated + legend + the run's picture
-    assert len(images) == 6 and all(img is not None and img.size for img in images)
-    assert images[1].shape[1] > 3 * report.PANEL  # prediction | oracle | ground truth
+    # bars + per-frame chart + 2 frames + accumulated + legend + the run's picture
+    assert len(images) == 7 and all(img is not None and img.size for img in images)
+    # 2 x 2: segments | oracle classes / ground truth | match status
+    assert images[2].shape[:2] == (2 * report.PANEL + 8, 2 * report.PANEL + 8)
+    assert "matched" in page and "Per frame" in page
 
 
 def test_report_uses_recorded_ground_truth_and_bags(tmp_path: Path):

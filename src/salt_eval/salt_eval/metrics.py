@@ -52,6 +52,11 @@ class PanopticCounts:
     fp: np.ndarray
     fn: np.ndarray
     iou_sum: np.ndarray
+    #: with ``details``: the same four per (dense frame, class), shape (n_frames, n_classes)
+    per_frame: dict[str, np.ndarray] | None = None
+    #: with ``details``: per input point 1 = its predicted segment is matched to its ground-truth
+    #: segment, 0 = not (wrong, split, merged or unlabelled), -1 = ignored (class 0)
+    point_status: np.ndarray | None = None
 
     def quality(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(PQ, RQ, SQ, defined) per class; PQ/RQ/SQ are NaN where not defined."""
@@ -202,14 +207,15 @@ def per_frame_oracle_point_classes(frame: np.ndarray, pred_segment: np.ndarray, 
 
 def panoptic_counts(frame: np.ndarray, gt_class: np.ndarray, gt_instance: np.ndarray,
                     pred_class: np.ndarray, pred_instance: np.ndarray, is_thing: np.ndarray,
-                    min_points: int = 50, iou_threshold: float = 0.5) -> PanopticCounts:
+                    min_points: int = 50, iou_threshold: float = 0.5, details: bool = False) -> PanopticCounts:
     """TP/FP/FN and summed TP IoU per class (Kirillov et al. 2019; semantic-kitti-api rules).
 
     Segments are per frame: ground truth ``(frame, class, instance)`` for things and
     ``(frame, class)`` for stuff; predictions ``(frame, class, instance)`` for thing classes
     and ``(frame, class)`` for stuff classes (this is the stuff merging). Points with
     ``gt_class == 0`` are dropped first, points with ``pred_class == 0`` belong to no predicted
-    segment. ``iou_threshold`` must be >= 0.5 so that matches are unique.
+    segment. ``iou_threshold`` must be >= 0.5 so that matches are unique. ``details`` adds
+    per-frame counts and a per-point match status (for pictures).
     """
     if iou_threshold < 0.5:
         raise ValueError("iou_threshold must be >= 0.5 (unique matching)")
@@ -257,12 +263,39 @@ def panoptic_counts(frame: np.ndarray, gt_class: np.ndarray, gt_instance: np.nda
     pred_matched = np.zeros(pred_keys.size, dtype=bool)
     pred_matched[pair_pred[matched]] = True
 
+    fn_seg = ~gt_matched & (gt_area >= min_points)
+    fp_seg = ~pred_matched & (pred_area >= min_points)
     tp = np.bincount(gt_seg_class[pair_gt[matched]], minlength=n_classes)
     iou_sum = np.bincount(gt_seg_class[pair_gt[matched]], weights=iou[matched], minlength=n_classes)
-    fn = np.bincount(gt_seg_class[~gt_matched & (gt_area >= min_points)], minlength=n_classes)
-    fp = np.bincount(pred_seg_class[~pred_matched & (pred_area >= min_points)], minlength=n_classes)
-    return PanopticCounts(tp.astype(np.int64), fp.astype(np.int64), fn.astype(np.int64),
-                          iou_sum.astype(np.float64))
+    fn = np.bincount(gt_seg_class[fn_seg], minlength=n_classes)
+    fp = np.bincount(pred_seg_class[fp_seg], minlength=n_classes)
+    counts = PanopticCounts(tp.astype(np.int64), fp.astype(np.int64), fn.astype(np.int64),
+                            iou_sum.astype(np.float64))
+    if not details:
+        return counts
+    n_frames = int(frame_index.max()) + 1
+    gt_frame = gt_keys // gt_track_codes.size
+    pred_frame = pred_keys // n_codes
+
+    def by_frame(frames: np.ndarray, classes: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+        cells = np.bincount(frames * n_classes + classes, weights=weights, minlength=n_frames * n_classes)
+        return cells.reshape(n_frames, n_classes)
+
+    tp_gt = pair_gt[matched]
+    counts.per_frame = {
+        "tp": by_frame(gt_frame[tp_gt], gt_seg_class[tp_gt]),
+        "iou_sum": by_frame(gt_frame[tp_gt], gt_seg_class[tp_gt], iou[matched]),
+        "fn": by_frame(gt_frame[fn_seg], gt_seg_class[fn_seg]),
+        "fp": by_frame(pred_frame[fp_seg], pred_seg_class[fp_seg]),
+    }
+    match_of_pred = np.full(pred_keys.size, -1, dtype=np.int64)
+    match_of_pred[pair_pred[matched]] = pair_gt[matched]
+    status_kept = np.zeros(gc.shape[0], dtype=np.int8)
+    status_kept[in_pred] = (match_of_pred[pred_index_sub] == gt_index[in_pred]).astype(np.int8)
+    status = np.full(gt_class.shape[0], -1, dtype=np.int8)
+    status[keep] = status_kept
+    counts.point_status = status
+    return counts
 
 
 def confusion_matrix(gt_class: np.ndarray, pred_class: np.ndarray, n_classes: int) -> np.ndarray:

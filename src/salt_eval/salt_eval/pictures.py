@@ -97,16 +97,46 @@ def _scale_bar(image: np.ndarray, pixels_per_metre: float) -> None:
     cv2.putText(image, f"{metres} m", (x0, y0 - 8), FONT, 0.45, TEXT, 1, cv2.LINE_AA)
 
 
-def side_by_side(images: list[np.ndarray], gap: int = 8) -> np.ndarray:
-    """Images of equal height next to each other with a light gap."""
-    height = max(img.shape[0] for img in images)
-    spacer = np.full((height, gap, 3), 255, dtype=np.uint8)
-    parts: list[np.ndarray] = []
-    for index, img in enumerate(images):
-        if index:
-            parts.append(spacer)
-        parts.append(img)
-    return np.concatenate(parts, axis=1)
+def grid(images: list[np.ndarray], columns: int = 2, gap: int = 8) -> np.ndarray:
+    """Equal-size images in rows of ``columns`` with light gaps (missing cells stay white)."""
+    h, w = images[0].shape[:2]
+    rows = -(-len(images) // columns)
+    out = np.full((rows * h + (rows - 1) * gap, columns * w + (columns - 1) * gap, 3), 255, dtype=np.uint8)
+    for i, img in enumerate(images):
+        r, c = divmod(i, columns)
+        out[r * (h + gap):r * (h + gap) + h, c * (w + gap):c * (w + gap) + w] = img
+    return out
+
+
+def frame_chart(pq: np.ndarray, unlabelled: np.ndarray, width: int = 1048, height: int = 260) -> np.ndarray:
+    """Two lines over the frames, 0-100: PQ per frame (blue) and unlabelled share (orange)."""
+    image = np.full((height, width, 3), 255, dtype=np.uint8)
+    left, right, top, bottom = 46, 16, 30, 30
+    plot_w, plot_h = width - left - right, height - top - bottom
+    n = max(len(pq), 1)
+    for tick in range(0, 101, 25):
+        y = top + int(plot_h * (1 - tick / 100))
+        cv2.line(image, (left, y), (width - right, y), (228, 228, 228), 1)
+        cv2.putText(image, str(tick), (8, y + 4), FONT, 0.4, (120, 120, 120), 1, cv2.LINE_AA)
+    for k in range(0, n, max(1, n // 10)):
+        x = left + int(plot_w * k / max(n - 1, 1))
+        if x > width - right - 60:  # keep clear of the axis name
+            break
+        cv2.putText(image, str(k), (x - 6, height - 10), FONT, 0.4, (120, 120, 120), 1, cv2.LINE_AA)
+    for values, colour, name, x_label in ((pq, (200, 110, 40), "PQ per frame", left),
+                                          (unlabelled, (40, 140, 240), "unlabelled points %", left + 170)):
+        finite = np.isfinite(values)
+        xs = left + (np.arange(len(values)) * plot_w / max(n - 1, 1))
+        ys = top + plot_h * (1 - np.clip(np.nan_to_num(values), 0, 100) / 100)
+        points = np.stack([xs, ys], axis=1)[finite].astype(np.int32).reshape(-1, 1, 2)
+        if len(points) > 1:
+            cv2.polylines(image, [points], False, colour, 2, cv2.LINE_AA)
+        for u, v in points.reshape(-1, 2)[:: max(1, len(points) // 60)]:
+            cv2.circle(image, (int(u), int(v)), 3, colour, -1, cv2.LINE_AA)
+        cv2.rectangle(image, (x_label, 10), (x_label + 14, 20), colour, -1)
+        cv2.putText(image, name, (x_label + 20, 20), FONT, 0.45, (40, 40, 40), 1, cv2.LINE_AA)
+    cv2.putText(image, "frame", (width - right - 44, height - 10), FONT, 0.4, (120, 120, 120), 1, cv2.LINE_AA)
+    return image
 
 
 def class_legend(class_map: ClassMap, class_indices: list[int], width: int) -> np.ndarray:

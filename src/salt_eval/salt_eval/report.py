@@ -15,6 +15,8 @@ import base64
 import html
 import json
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -25,16 +27,17 @@ import numpy as np
 from salt_eval.classes import ClassMap, get_class_map
 from salt_eval.cli import add_protocol_arguments, evaluate_run
 from salt_eval.io import EvalInputError, SequenceData, load_run
-from salt_eval.metrics import CLASS_COLUMNS, SUMMARY_COLUMNS, oracle_point_classes
+from salt_eval.metrics import CLASS_COLUMNS, SUMMARY_COLUMNS, oracle_point_classes, panoptic_counts
 from salt_eval.pictures import (
     bev_bounds,
     class_bars,
     class_colour_table,
     class_legend,
+    frame_chart,
+    grid,
     png_base64,
     render_bev,
     segment_colours,
-    side_by_side,
 )
 
 MAX_ACCUMULATED_POINTS = 1_500_000
@@ -133,23 +136,64 @@ def _figure(image: np.ndarray, caption: str) -> str:
             f"<figcaption>{html.escape(caption)}</figcaption></figure>")
 
 
-def bev_figures(data: SequenceData, class_map: ClassMap, n_frames: int, has_gt: bool) -> list[str]:
+STATUS_COLOURS = np.array([(60, 60, 230), (90, 200, 90), (70, 70, 70)], dtype=np.uint8)  # wrong, matched, ignored
+
+
+@dataclass
+class Details:
+    """Per-point oracle class and match status, and PQ / unlabelled share per frame."""
+
+    oracle: np.ndarray
+    status: np.ndarray
+    frame_pq: np.ndarray
+    frame_unlabelled: np.ndarray
+
+
+def compute_details(data: SequenceData, class_map: ClassMap, min_points: int) -> Details:
+    """What the pictures need beyond eval.json (same protocol as :func:`evaluate_sequence`)."""
+    gt_class = class_map.map_raw(data.gt_label & 0xFFFF).astype(np.int64)
+    oracle = oracle_point_classes(data.pred_segment, gt_class, class_map.n_classes)
+    counts = panoptic_counts(data.frame, gt_class, (data.gt_label >> 16).astype(np.int64), oracle,
+                             data.pred_segment, class_map.is_thing, min_points=min_points, details=True)
+    assert counts.per_frame is not None and counts.point_status is not None
+    per = counts.per_frame
+    denominator = per["tp"] + 0.5 * per["fp"] + 0.5 * per["fn"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pq = np.where(denominator > 0, per["iou_sum"] / np.where(denominator > 0, denominator, 1), np.nan)
+        pq[:, 0] = np.nan
+        frame_pq = 100.0 * np.nanmean(np.where(np.isfinite(pq), pq, np.nan), axis=1)
+    evaluated = gt_class > 0
+    n_frames = data.n_frames
+    totals = np.bincount(data.frame[evaluated], minlength=n_frames)
+    unlabelled = np.bincount(data.frame[evaluated & (data.pred_segment == 0)], minlength=n_frames)
+    frame_unlabelled = 100.0 * unlabelled / np.maximum(totals, 1)
+    return Details(oracle, counts.point_status, frame_pq, frame_unlabelled)
+
+
+def bev_figures(data: SequenceData, class_map: ClassMap, n_frames: int, details: Details | None) -> list[str]:
     """Bird's-eye figures: chosen single frames, then the accumulated sequence."""
     if data.xyz is None or not np.isfinite(data.xyz).any():
         return ["<p>No point coordinates available for bird's-eye views.</p>"]
     gt_class = class_map.map_raw(data.gt_label & 0xFFFF)
     table = class_colour_table(class_map)
-    oracle = oracle_point_classes(data.pred_segment, gt_class, class_map.n_classes) if has_gt else None
     pred_colours = segment_colours(data.pred_segment)
     present = [int(c) for c in np.flatnonzero(np.bincount(gt_class, minlength=class_map.n_classes)) if c > 0]
 
-    def panels(sel: slice | np.ndarray, bounds: tuple[float, float, float], radius: int, what: str) -> np.ndarray:
+    def panels(sel: slice | np.ndarray, bounds: tuple[float, float, float], radius: int, what: str,
+               marks: Callable[[np.ndarray], None]) -> np.ndarray:
         xyz = data.xyz[sel]
         images = [render_bev(xyz, pred_colours[sel], bounds, PANEL, f"prediction: segments ({what})", radius)]
-        if has_gt:
-            images.append(render_bev(xyz, table[oracle[sel]], bounds, PANEL, "prediction: oracle classes", radius))
+        if details is not None:
+            images.append(render_bev(xyz, table[details.oracle[sel]], bounds, PANEL, "prediction: oracle classes",
+                                     radius))
             images.append(render_bev(xyz, table[gt_class[sel]], bounds, PANEL, "ground truth: classes", radius))
-        return side_by_side(images)
+            status = STATUS_COLOURS[np.where(details.status[sel] < 0, 2, details.status[sel])]
+            images.append(render_bev(xyz, status, bounds, PANEL, "matched (green) / not (red)", radius))
+        for image in images:
+            marks(image)
+        if len(images) == 1:
+            return images[0]
+        return grid(images, columns=2)
 
     figures = []
     chosen = sorted({int(i + 0.5) for i in np.linspace(0, data.n_frames - 1, max(min(n_frames, data.n_frames), 1))})
@@ -157,45 +201,39 @@ def bev_figures(data: SequenceData, class_map: ClassMap, n_frames: int, has_gt: 
         sel = data.frame_slice(index)
         origin = data.origins[index] if data.origins is not None else None
         bounds = bev_bounds(data.xyz[sel], origin, max_half_extent=45.0, percentile=97.0)
-        image = panels(sel, bounds, 2, f"frame {data.frame_names[index]}")
-        if origin is not None:
-            _draw_sensor(image, origin, bounds, n_panels=3 if has_gt else 1)
+
+        def sensor(image: np.ndarray, origin: np.ndarray | None = origin,
+                   bounds: tuple[float, float, float] = bounds) -> None:
+            if origin is not None:
+                u, v = _pixel(origin[None, :2], bounds)[0]
+                cv2.drawMarker(image, (int(u), int(v)), (255, 255, 255), cv2.MARKER_CROSS, 14, 2, cv2.LINE_AA)
+
+        image = panels(sel, bounds, 2, f"frame {data.frame_names[index]}", sensor)
         figures.append(_figure(image, f"Frame {data.frame_names[index]}: {int(sel.stop - sel.start):,} points, "
-                                      f"{2 * bounds[2]:.0f} m wide view centred on the sensor."))
+                                      f"{2 * bounds[2]:.0f} m wide view centred on the sensor (cross)."))
     step = max(1, int(np.ceil(data.frame.size / MAX_ACCUMULATED_POINTS)))
     sel = np.arange(0, data.frame.size, step)
     bounds = bev_bounds(data.xyz[sel], None, max_half_extent=250.0, percentile=99.5)
-    image = panels(sel, bounds, 1, "all frames")
-    if data.origins is not None and data.n_frames > 1:
-        _draw_trajectory(image, data.origins, bounds, n_panels=3 if has_gt else 1)
+
+    def trajectory(image: np.ndarray) -> None:
+        if data.origins is not None and data.n_frames > 1:
+            track = _pixel(data.origins[:, :2], bounds).astype(np.int32).reshape(-1, 1, 2)
+            cv2.polylines(image, [track], False, (0, 0, 0), 5, cv2.LINE_AA)
+            cv2.polylines(image, [track], False, (255, 255, 255), 2, cv2.LINE_AA)
+
+    image = panels(sel, bounds, 1, "all frames", trajectory)
     sampling = "all points" if step == 1 else f"1 of every {step} points"
     figures.append(_figure(image, f"Accumulated over {data.n_frames} frames ({sampling}), trajectory in white."))
-    if has_gt and present:
+    if details is not None and present:
         figures.append(_figure(class_legend(class_map, present, image.shape[1]), "Class colours"))
     return figures
 
 
-def _draw_sensor(image: np.ndarray, origin: np.ndarray, bounds: tuple[float, float, float], n_panels: int) -> None:
+def _pixel(xy: np.ndarray, bounds: tuple[float, float, float]) -> np.ndarray:
+    """Pixel (u, v) of world (x, y) in a PANEL-sized view (same mapping as render_bev)."""
     cx, cy, half = bounds
     scale = PANEL / (2 * half)
-    u, v = int((origin[0] - cx + half) * scale), int((cy + half - origin[1]) * scale)
-    for panel in range(n_panels):
-        offset = panel * (PANEL + 8)
-        cv2.drawMarker(image, (u + offset, v), (255, 255, 255), cv2.MARKER_CROSS, 14, 2, cv2.LINE_AA)
-
-
-def _draw_trajectory(image: np.ndarray, origins: np.ndarray, bounds: tuple[float, float, float], n_panels: int) -> None:
-    cx, cy, half = bounds
-    scale = PANEL / (2 * half)
-    u = ((origins[:, 0] - cx + half) * scale).astype(np.int32)
-    v = ((cy + half - origins[:, 1]) * scale).astype(np.int32)
-    track = np.stack([u, v], axis=1).reshape(-1, 1, 2)
-    for panel in range(n_panels):
-        offset = panel * (PANEL + 8)  # panels are PANEL wide with an 8 px gap (side_by_side)
-        view = np.ascontiguousarray(image[:, offset:offset + PANEL])
-        cv2.polylines(view, [track], False, (0, 0, 0), 5, cv2.LINE_AA)
-        cv2.polylines(view, [track], False, (255, 255, 255), 2, cv2.LINE_AA)
-        image[:, offset:offset + PANEL] = view
+    return np.stack([(xy[:, 0] - cx + half) * scale, (cy + half - xy[:, 1]) * scale], axis=1)
 
 
 def run_pictures(run_dir: Path) -> list[str]:
@@ -216,9 +254,10 @@ def run_pictures(run_dir: Path) -> list[str]:
 
 
 def build_report(run_dir: Path, result: dict[str, Any] | None, data: SequenceData | None,
-                 class_map: ClassMap, n_frames: int = 3) -> str:
+                 class_map: ClassMap, n_frames: int = 3, min_points: int = 50) -> str:
     """The whole HTML page as text."""
     has_gt = result is not None and data is not None and bool((data.gt_label != 0).any())
+    details = compute_details(data, class_map, min_points) if has_gt and data is not None else None
     body = [f"<h1>SALT-ROS report: {html.escape(run_dir.name or str(run_dir))}</h1>",
             f"<div class='meta'>{html.escape(str(run_dir.resolve()))} · generated "
             f"{datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}"
@@ -233,16 +272,23 @@ def build_report(run_dir: Path, result: dict[str, Any] | None, data: SequenceDat
         body.append("<h2>Per-class quality</h2>")
         body.append(_figure(class_bars(result["per_class"], class_map), "PQ per class (bars, class colours) and "
                             "IoU (grey lines), percent."))
+    if details is not None and data is not None and data.n_frames > 1:
+        body.append("<h2>Per frame</h2>")
+        body.append(_figure(frame_chart(details.frame_pq, details.frame_unlabelled),
+                            "PQ of each frame (mean over the classes in that frame) and the share of its "
+                            "evaluated points left unlabelled, percent."))
     body.append("<h2>Bird's-eye views</h2>")
     if data is not None:
         if has_gt:
-            body.append("<p>Left: predicted segments (one colour per segment id, grey = unlabelled). Middle: the "
-                        "same segments coloured by their semantic-oracle class. Right: ground-truth classes. "
-                        "The cross marks the sensor.</p>")
+            body.append("<p>Top left: predicted segments (one colour per segment id, grey = unlabelled). Top "
+                        "right: the same segments coloured by their semantic-oracle class. Bottom left: "
+                        "ground-truth classes. Bottom right: green where the point's segment is matched "
+                        "(IoU &gt; 0.5) to its ground-truth segment, red where not (split, merged, wrong class "
+                        "or unlabelled), grey = ignored. The cross marks the sensor.</p>")
         else:
             body.append("<p>Predicted segments (one colour per segment id, grey = unlabelled); no ground truth "
                         "to compare with. The cross marks the sensor.</p>")
-        body.extend(bev_figures(data, class_map, n_frames, has_gt))
+        body.extend(bev_figures(data, class_map, n_frames, details))
     else:
         body.append("<p>No point data available.</p>")
     pictures = run_pictures(run_dir)
@@ -278,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
     except (EvalInputError, FileNotFoundError) as error:
         print(f"salt report: {error}", file=sys.stderr)
         return 1
-    page = build_report(run_dir, result, data, class_map, args.frames)
+    page = build_report(run_dir, result, data, class_map, args.frames, args.min_points)
     out = args.out or run_dir / "report.html"
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".{out.name}.tmp")
