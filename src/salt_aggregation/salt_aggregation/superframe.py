@@ -73,20 +73,27 @@ def voxelise(xyz: np.ndarray, intensity: np.ndarray, voxel_size_m: float, transp
     # computed in the input's precision: float32 is exact enough within a superframe
     # (hundreds of metres), float64 input keeps kilometre-scale clouds exact
     xyz_t = np.ascontiguousarray(xyz_t, dtype=np.float64 if xyz_t.dtype == np.float64 else np.float32)
-    cells = np.floor(xyz_t / xyz_t.dtype.type(voxel_size_m)).astype(np.int64)
-    low = cells.min(axis=1, keepdims=True)
-    cells -= low
-    bits = [max(int(v).bit_length(), 1) for v in cells.max(axis=1)]
+    scaled = xyz_t / xyz_t.dtype.type(voxel_size_m)
+    np.floor(scaled, out=scaled)
+    low = scaled.min(axis=1).astype(np.int64)  # float reductions: one pass over 4-byte values
+    span = scaled.max(axis=1).astype(np.int64) - low
+    cells = scaled.astype(np.int64)
+    cells -= low[:, None]
+    bits = [max(int(v).bit_length(), 1) for v in span]
     index_bits = max(int(n - 1).bit_length(), 1)
     cx, cy, cz = cells
     if sum(bits) + index_bits <= 63:
         # key and point index in one int64: a plain sort (much faster than argsort) gives both
-        packed = (((cx << bits[1]) | cy) << bits[2]) | cz
+        packed = cx << bits[1]
+        packed |= cy
+        packed <<= bits[2]
+        packed |= cz
         packed <<= index_bits
         packed |= np.arange(n, dtype=np.int64)
         packed.sort()
         order = packed & ((1 << index_bits) - 1)
-        sorted_key = packed >> index_bits
+        sorted_key = packed
+        sorted_key >>= index_bits
     elif sum(bits) <= 63:
         key = (((cx << bits[1]) | cy) << bits[2]) | cz
         order = np.argsort(key, kind="stable")
@@ -102,7 +109,7 @@ def voxelise(xyz: np.ndarray, intensity: np.ndarray, voxel_size_m: float, transp
     point_voxel = np.empty(n, dtype=np.uint32)
     point_voxel[order] = np.cumsum(is_start, dtype=np.uint32) - 1
     values = np.asarray(intensity, dtype=np.float32)[order]
-    keys = (cells[:, order[starts]] + low).T
+    keys = (cells[:, order[starts]] + low[:, None]).T
     return Voxels(
         keys=keys,
         centres=((keys + 0.5) * voxel_size_m).astype(np.float32),
