@@ -114,7 +114,34 @@ def test_class_files_yaml_and_json(tmp_path: Path) -> None:
         load_classes(json_file)
 
 
+def test_view_maps_display_points_to_original_points(run: Path) -> None:
+    model = open_model(run, voxel_size=0.3)
+    view = model.view(1, 2)
+    window = np.arange(view.first, view.stop)
+    assert view.first == model.offsets[1] and view.stop == model.offsets[3]
+    # Each representative is the earliest point of its voxel and maps back to its display point.
+    np.testing.assert_array_equal(view.display_of[view.representative - view.first], np.arange(view.size))
+    earliest = np.full(view.size, np.iinfo(np.int64).max)
+    np.minimum.at(earliest, view.display_of, window)
+    np.testing.assert_array_equal(earliest, view.representative)
+    # All points of one display point share a voxel.
+    keys = model.voxel_keys[window]
+    np.testing.assert_array_equal(keys, model.voxel_keys[view.representative][view.display_of])
+    assert view.size < window.size
+
+
 # ------------------------------------------------------------------ edits
+def test_a_click_on_an_unsegmented_point_labels_only_that_display_point(run: Path) -> None:
+    model = open_model(run)
+    model.presegment[: int(model.offsets[1])] = 0  # frame 0 has no segments
+    view = model.view(0, 0)
+    result = model.assign(view, 5, ROAD)
+    voxel = np.flatnonzero(view.display_of == 5)
+    assert result["segment"] == 0 and result["points"] == voxel.size
+    assert np.all(model.labels[voxel] == ROAD)
+    assert np.count_nonzero((model.labels & 0xFFFF) == ROAD) == voxel.size
+
+
 def test_class_click_labels_the_segment_in_every_frame_and_undo_redo(run: Path) -> None:
     model = open_model(run)
     view = model.view(0, 3)

@@ -209,7 +209,9 @@ class LabelModel:
             group = np.cumsum(starts, dtype=np.int32) - 1
             display_of = np.empty(order.size, dtype=np.int32)
             display_of[order] = group
-            representative = order[starts] + first
+            # The earliest point of each voxel (first frame that saw it): patches of one frame
+            # stay together even where presegment ids are not consistent across frames.
+            representative = np.minimum.reduceat(order, np.flatnonzero(starts)) + first
             view = View(start, end, first, stop, representative.astype(np.int64), display_of, 0.0)
             view.build_s = time.perf_counter() - began
             self._views[(start, end)] = view

@@ -255,18 +255,25 @@ async function refreshLabels() {
   recolor();
 }
 
+// Frames the bulk of the cloud: 2nd..98th percentile of a sample, so a few far outliers do not
+// shrink the scene to a dot.
 function fitCamera() {
   const p = state.positions;
   if (!state.count) return;
-  const min = [Infinity, Infinity, Infinity]; const max = [-Infinity, -Infinity, -Infinity];
-  for (let i = 0; i < state.count * 3; i += 3) {
-    for (let a = 0; a < 3; a++) { const v = p[i + a]; if (v < min[a]) min[a] = v; if (v > max[a]) max[a] = v; }
+  const step = Math.max(1, Math.floor(state.count / 50000));
+  const axes = [[], [], []];
+  for (let i = 0; i < state.count; i += step) for (let a = 0; a < 3; a++) axes[a].push(p[i * 3 + a]);
+  const min = []; const max = [];
+  for (const values of axes) {
+    values.sort((x, y) => x - y);
+    min.push(values[Math.floor(values.length * 0.02)]);
+    max.push(values[Math.min(values.length - 1, Math.floor(values.length * 0.98))]);
   }
   const center = new THREE.Vector3((min[0] + max[0]) / 2, (min[1] + max[1]) / 2, (min[2] + max[2]) / 2);
   const radius = Math.max(5, Math.hypot(max[0] - min[0], max[1] - min[1], max[2] - min[2]) / 2);
   controls.target.copy(center);
   camera.position.set(center.x - radius * 0.55, center.y - radius * 0.75, center.z + radius * 0.75);
-  camera.near = radius / 500; camera.far = radius * 20;
+  camera.near = radius / 500; camera.far = radius * 40;
   camera.updateProjectionMatrix();
   controls.update();
   requestRender();
