@@ -98,7 +98,7 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
     try:
         for spec in nodes_to_start(graph, with_player):
             processes.start(spec)
-        last_progress, last_done, interrupted = time.monotonic(), 0, False
+        last_progress, last_done, interrupted, flush_deadline = time.monotonic(), 0, False, float("inf")
         while True:
             try:
                 monitor.spin(0.1)
@@ -108,9 +108,14 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
                 interrupted = True  # live: first Ctrl-C ends the stream and lets the writer finish
                 print("\nsalt live: stopping, flushing the graph (Ctrl-C again to abort)", file=sys.stderr)
                 monitor.end_stream()
+                flush_deadline = time.monotonic() + args.stall_timeout
             if monitor.frames_done != last_done:
                 last_done, last_progress = monitor.frames_done, time.monotonic()
             progress.update(monitor.frames_done)
+            if time.monotonic() > flush_deadline:
+                print(f"\nsalt live: the graph did not flush within {args.stall_timeout} s", file=sys.stderr)
+                status = 4
+                break
             dead = {p.spec.name: p for p in processes.exited()}
             if "writer" in dead:
                 status = dead["writer"].process.returncode
@@ -145,8 +150,10 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
                         with_player: bool) -> int:
     import rclpy
     from rclpy.executors import MultiThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=["salt", "--ros-args", "--params-file", str(params_file)])
+    rclpy.init(args=["salt", "--ros-args", "--params-file", str(params_file)],
+               signal_handler_options=SignalHandlerOptions.NO)
     executor = MultiThreadedExecutor(num_threads=max(4, len(graph.nodes) + 2))
     nodes = {}
     progress = ProgressBar(total)
@@ -160,15 +167,20 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
             nodes[spec.name] = spec.load_class()()
             executor.add_node(nodes[spec.name])
         writer, player = nodes["writer"], nodes.get(PLAYER.name)
-        last_progress, last_done = time.monotonic(), 0
+        last_progress, last_done, flush_deadline = time.monotonic(), 0, float("inf")
         while not writer.finished:
             try:
                 executor.spin_once(timeout_sec=0.1)
             except KeyboardInterrupt:
-                if with_player:
+                if with_player or flush_deadline != float("inf"):
                     raise
                 monitor.end_stream()
+                flush_deadline = time.monotonic() + args.stall_timeout
                 continue
+            if time.monotonic() > flush_deadline:
+                print(f"\nsalt live: the graph did not flush within {args.stall_timeout} s", file=sys.stderr)
+                status = 4
+                break
             if monitor.frames_done != last_done:
                 last_done, last_progress = monitor.frames_done, time.monotonic()
             progress.update(monitor.frames_done)

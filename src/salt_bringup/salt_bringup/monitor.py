@@ -6,6 +6,7 @@ from __future__ import annotations
 import rclpy
 import rclpy.executors
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from salt_common.ros_stage import control_qos, data_qos, make_stream_end
 from salt_msgs.msg import FrameAck, StreamEnd
@@ -31,7 +32,9 @@ class Monitor:
 
     def __init__(self) -> None:
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        # No rclpy signal handler here: it would shut the context down on Ctrl-C, and live
+        # mode still needs to publish the end of stream after the first Ctrl-C.
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
         self.node = MonitorNode(context=self.context)
         self.executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)

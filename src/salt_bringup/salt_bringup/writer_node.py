@@ -184,12 +184,10 @@ class WriterNode(Node):
             self.kitti.finish()
         if self.bag:
             self.bag.close()
-        primary_in = max(self.player_counts.values(), default=frames_expected) if self.player_counts else None
         summary = {
             "frames_in": frames_expected,
             "frames_out": self.frames_done,
             "player_messages": self.player_counts,
-            "clouds_in_primary": primary_in,
             "stage_ms_median": self.stage_times,
             "wall_s": round(time.monotonic() - self.started, 3),
             "problems": self.problems,
