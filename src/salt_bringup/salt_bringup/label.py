@@ -99,6 +99,7 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
         for spec in nodes_to_start(graph, with_player):
             processes.start(spec)
         last_progress, last_done, interrupted, flush_deadline = time.monotonic(), 0, False, float("inf")
+        player_failed = False
         while True:
             try:
                 monitor.spin(0.1)
@@ -118,11 +119,21 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
                 break
             dead = {p.spec.name: p for p in processes.exited()}
             if "writer" in dead:
-                status = dead["writer"].process.returncode
+                status = dead["writer"].process.returncode or (3 if player_failed else 0)
                 if status != 0:
                     print(f"\nsalt: {describe_exit(dead['writer'])}\n{dead['writer'].tail()}", file=sys.stderr)
                 break
-            failed = [p for name, p in dead.items() if name != PLAYER.name or p.process.returncode != 0]
+            player = dead.get(PLAYER.name)
+            if player is not None and player.process.returncode not in (0, 1):
+                print(f"\nsalt: {describe_exit(player)}\n{player.tail()}", file=sys.stderr)
+                status = 2
+                break
+            if player is not None and player.process.returncode == 1 and not player_failed:
+                # The player has already sent the end of stream for what it read: the graph
+                # flushes and the writer writes every frame that was replayed.
+                player_failed = True
+                print(f"\nsalt: {describe_exit(player)}\n{player.tail()}", file=sys.stderr)
+            failed = [p for name, p in dead.items() if name != PLAYER.name]
             if failed:
                 for node in failed:
                     print(f"\nsalt: {describe_exit(node)}\n{node.tail()}", file=sys.stderr)
