@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from salt_common.bag import open_reader
+from salt_common.bag import BagDamage, is_damaged_mcap, open_reader, read_messages
 from salt_common.transforms import pose_msg_to_matrix
 
 CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
@@ -36,31 +36,39 @@ class BagSummary:
 
 
 def summarise_bag(path: str | Path) -> BagSummary:
-    """Topics, counts, LiDAR topics and static extrinsics (from /tf_static) of a bag."""
-    reader = open_reader(path)
-    try:
-        topics = {c.topic: c.msgtype for c in reader.connections}
-        counts: dict[str, int] = {}
-        for c in reader.connections:
-            counts[c.topic] = counts.get(c.topic, 0) + int(c.msgcount)
-        lidar_topics = sorted(t for t, ty in topics.items()
-                              if ty == CLOUD_TYPE and not t.startswith(GROUND_TRUTH_PREFIX))
-        summary = BagSummary(Path(path), topics, counts, lidar_topics)
-        for topic, msgtype in sorted(topics.items()):
-            if msgtype not in REPLAYED_TYPES and msgtype != "tf2_msgs/msg/TFMessage" \
-                    and not topic.startswith(GROUND_TRUTH_PREFIX):
-                summary.notes.append(f"topic '{topic}' ({msgtype}) is not replayed")
-        static = [c for c in reader.connections if c.topic == "/tf_static"]
-        frames: dict[str, tuple[str, np.ndarray]] = {}
-        # An empty connection list would mean 'every message' to rosbags.
-        for connection, _, data in (reader.messages(connections=static) if static else ()):
-            for transform in reader.deserialize(data, connection.msgtype).transforms:
+    """Topics, counts, LiDAR topics and static extrinsics (from /tf_static) of a bag.
+
+    A damaged MCAP file (truncated, corrupt chunk) is summarised from what can be
+    salvaged, and the damage is listed in ``notes``.
+    """
+    topics: dict[str, str] = {}
+    counts: dict[str, int] = {}
+    damage = BagDamage()
+    if is_damaged_mcap(path):
+        for topic, msgtype, _, _ in read_messages(path, raw=True, damage=damage):
+            topics[topic] = msgtype
+            counts[topic] = counts.get(topic, 0) + 1
+    else:
+        reader = open_reader(path)
+        try:
+            for c in reader.connections:
+                topics[c.topic] = c.msgtype
+                counts[c.topic] = counts.get(c.topic, 0) + int(c.msgcount)
+        finally:
+            reader.close()
+    lidar_topics = sorted(t for t, ty in topics.items() if ty == CLOUD_TYPE and not t.startswith(GROUND_TRUTH_PREFIX))
+    summary = BagSummary(Path(path), topics, counts, lidar_topics, notes=list(damage))
+    for topic, msgtype in sorted(topics.items()):
+        if msgtype not in REPLAYED_TYPES and msgtype != "tf2_msgs/msg/TFMessage" \
+                and not topic.startswith(GROUND_TRUTH_PREFIX):
+            summary.notes.append(f"topic '{topic}' ({msgtype}) is not replayed (ignored)")
+    frames: dict[str, tuple[str, np.ndarray]] = {}
+    if "/tf_static" in topics:
+        for _, _, _, msg in read_messages(path, ["/tf_static"]):
+            for transform in msg.transforms:
                 t = transform.transform
                 frames[transform.child_frame_id] = (
-                    transform.header.frame_id,
-                    pose_msg_to_matrix(_PoseLike(t.translation, t.rotation)))
-    finally:
-        reader.close()
+                    transform.header.frame_id, pose_msg_to_matrix(_PoseLike(t.translation, t.rotation)))
     if frames:
         summary.base_frame = next(iter(frames.values()))[0]
     for topic in lidar_topics:

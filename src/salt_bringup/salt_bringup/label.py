@@ -43,7 +43,7 @@ def run_label(args: argparse.Namespace) -> int:
     if not summary.lidar_topics and not args.lidar_topics:
         raise ValueError(f"bag {bag} has no PointCloud2 (LiDAR) topic; topics: {sorted(summary.topics)}")
     for note in summary.notes:
-        print(f"note: {note} (ignored)", file=sys.stderr)
+        print(f"note: {note}", file=sys.stderr)
     out = args.out.resolve()
     _prepare_out(out, args.force)
     user = load_params(args.params) if args.params else {}

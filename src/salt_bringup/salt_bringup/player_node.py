@@ -11,7 +11,7 @@ import time
 from rclpy.node import Node
 
 from salt_bringup.bag_index import REPLAYED_TYPES, summarise_bag
-from salt_common.bag import read_messages
+from salt_common.bag import BagDamage, read_messages
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.ros_stage import control_qos, data_qos, make_stream_end, run_node
 from salt_msgs.msg import FrameAck, StreamEnd
@@ -58,7 +58,7 @@ class PlayerNode(Node):
             raise ValueError(f"parameter 'player.lidar_topics': {missing} not in bag {self.params['bag_path']}")
         self.lidar_topics = lidar
         for note in self.summary.notes:
-            self.get_logger().info(f"{note} (ignored)")
+            self.get_logger().info(note)
         self.publishers_by_topic = {}
         for topic in self.summary.replayed_topics:
             self.publishers_by_topic[topic] = self.create_publisher(
@@ -120,7 +120,8 @@ class PlayerNode(Node):
                                f"({'lockstep' if lockstep else f'rate {rate}'})")
         first_stamp, wall_start = None, time.monotonic()
         topics = list(self.publishers_by_topic)
-        for topic, msgtype, stamp_ns, raw in read_messages(self.params["bag_path"], topics, raw=True):
+        damage = BagDamage()
+        for topic, msgtype, stamp_ns, raw in read_messages(self.params["bag_path"], topics, raw=True, damage=damage):
             if msgtype not in REPLAYED_TYPES:
                 continue
             if rate > 0:
@@ -132,7 +133,10 @@ class PlayerNode(Node):
                 self._wait_for_window(self.sent[primary] - window + 1)
             self.publishers_by_topic[topic].publish(bytes(raw))
             self.sent[topic] += 1
-        self.end_pub.publish(make_stream_end(self, self.sent, self.sent.get(primary, 0), "end_of_bag"))
+        for problem in damage:
+            self.get_logger().error(f"{problem} (replayed the {self.sent.get(primary, 0)} frames before it)")
+        self.end_pub.publish(make_stream_end(self, self.sent, self.sent.get(primary, 0),
+                                             "damaged_bag" if damage else "end_of_bag"))
         self.get_logger().info(f"end of bag: sent {self.sent}")
         if lockstep:
             self._wait_for_window(self.sent.get(primary, 0))

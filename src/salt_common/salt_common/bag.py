@@ -92,12 +92,21 @@ def list_topics(path: str | Path) -> dict[str, str]:
         reader.close()
 
 
-def read_messages(path: str | Path, topics: list[str] | None = None,
-                  raw: bool = False) -> Iterator[tuple[str, str, int, Any]]:
+class BagDamage(list):
+    """Problems met while salvaging a damaged bag (one readable sentence each)."""
+
+
+def read_messages(path: str | Path, topics: list[str] | None = None, raw: bool = False,
+                  damage: BagDamage | None = None) -> Iterator[tuple[str, str, int, Any]]:
     """(topic, msgtype, log time in ns, message) in log-time order.
 
     With ``raw`` the message is the CDR bytes, which rclpy publishers accept unchanged.
+    An MCAP file that rosbags refuses (truncated, corrupt chunk) is salvaged record by
+    record: every readable message comes out and what was lost goes into ``damage``.
     """
+    if is_damaged_mcap(path):
+        yield from salvage_mcap(path, topics, raw, damage if damage is not None else BagDamage())
+        return
     reader = open_reader(path)
     try:
         connections = [c for c in reader.connections if topics is None or c.topic in topics]
@@ -106,3 +115,65 @@ def read_messages(path: str | Path, topics: list[str] | None = None,
             yield connection.topic, connection.msgtype, stamp_ns, msg
     finally:
         reader.close()
+
+
+def is_damaged_mcap(path: str | Path) -> bool:
+    """True for a single .mcap file that the indexed reader cannot open."""
+    path = Path(path)
+    if not (path.is_file() and path.suffix == ".mcap"):
+        return False
+    try:
+        open_reader(path).close()
+    except Exception:
+        return True
+    return False
+
+
+def salvage_mcap(path: str | Path, topics: list[str] | None, raw: bool,
+                 damage: BagDamage) -> Iterator[tuple[str, str, int, Any]]:
+    """Stream an MCAP file's records without its index; skip chunks that fail to decode."""
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Chunk, Message, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    store = get_typestore()
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    chunk_index = 0
+
+    def handle(record: Any) -> Iterator[tuple[str, str, int, Any]]:
+        if isinstance(record, Schema):
+            schemas[record.id] = record.name
+        elif isinstance(record, Channel):
+            channels[record.id] = (record.topic, schemas.get(record.schema_id, ""))
+        elif isinstance(record, Message) and record.channel_id in channels:
+            topic, msgtype = channels[record.channel_id]
+            if topics is None or topic in topics:
+                if raw:
+                    yield topic, msgtype, record.log_time, record.data
+                else:
+                    try:
+                        yield topic, msgtype, record.log_time, store.deserialize_cdr(record.data, msgtype)
+                    except Exception as error:
+                        damage.append(f"{path}: message on '{topic}' at {record.log_time} ns "
+                                      f"does not decode as {msgtype}: {error}")
+
+    with open(path, "rb") as handle_file:
+        stream = StreamReader(handle_file, emit_chunks=True, validate_crcs=False)
+        try:
+            for record in stream.records:
+                if isinstance(record, Chunk):
+                    chunk_index += 1
+                    try:
+                        inner = breakup_chunk(record, validate_crc=True)
+                    except Exception as error:
+                        damage.append(f"{path}: chunk {chunk_index} is corrupt ({type(error).__name__}: "
+                                      f"{error}); its messages are skipped")
+                        continue
+                    for item in inner:
+                        yield from handle(item)
+                else:
+                    yield from handle(record)
+        except (McapError, ValueError, OSError, EOFError) as error:
+            damage.append(f"{path}: unreadable after chunk {chunk_index} ({type(error).__name__}: {error}); "
+                          "the bag is truncated or damaged there")
