@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import json
 import re
 from pathlib import Path
 
@@ -66,3 +67,11 @@ def test_pictures_draw_something():
     bars = class_bars([{"class": "car", "index": 1, "thing": True, "PQ": 50.0, "IoU": 70.0}],
                       report.get_class_map())
     assert bars.shape[1] == 760
+
+
+def test_report_finds_the_input_bag_in_run_json(tmp_path: Path):
+    gt_bag, run = write_bags(tmp_path)
+    (run / "run.json").write_text(json.dumps({"bag": str(gt_bag), "frames_out": 2}))
+    assert report.main([str(run)]) == 0
+    page = (run / "report.html").read_text()
+    assert "semantic-oracle class" in page and "PQ_th" in page

@@ -24,9 +24,10 @@ from typing import Any
 import cv2
 import numpy as np
 
+from salt_common.bag import list_topics
 from salt_eval.classes import ClassMap, get_class_map
 from salt_eval.cli import add_protocol_arguments, evaluate_run
-from salt_eval.io import EvalInputError, SequenceData, load_run
+from salt_eval.io import EvalInputError, SequenceData, is_bag, load_run
 from salt_eval.metrics import CLASS_COLUMNS, SUMMARY_COLUMNS, oracle_point_classes, panoptic_counts
 from salt_eval.pictures import (
     bev_bounds,
@@ -82,12 +83,28 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _recorded_ground_truth(run_dir: Path) -> tuple[dict[str, Any] | None, Path | None]:
+    """(eval.json of the run or None, ground truth to use or None).
+
+    The ground truth is the one eval.json names, else the input bag named in run.json
+    (keys ``bag``, ``input_bag`` or ``input``) when that bag has ``/gt/*/labels`` topics.
+    """
+    result = None
     path = run_dir / "eval.json"
-    if not path.is_file():
-        return None, None
-    result = json.loads(path.read_text())
-    gt = result.get("info", {}).get("ground_truth")
-    return result, (Path(gt) if gt and Path(gt).exists() else None)
+    if path.is_file():
+        result = json.loads(path.read_text())
+        gt = result.get("info", {}).get("ground_truth")
+        if gt and Path(gt).exists():
+            return result, Path(gt)
+    run_json = run_dir / "run.json"
+    if run_json.is_file():
+        info = json.loads(run_json.read_text())
+        for key in ("bag", "input_bag", "input"):
+            candidate = info.get(key) if isinstance(info, dict) else None
+            if isinstance(candidate, str) and Path(candidate).exists() and is_bag(candidate):
+                topics = list_topics(candidate)
+                if any(t.startswith("/gt/") and t.endswith("/labels") for t in topics):
+                    return result, Path(candidate)
+    return result, None
 
 
 def _fmt(value: Any) -> str:
