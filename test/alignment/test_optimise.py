@@ -65,3 +65,9 @@ def test_streaming_estimator_moves_smoothly() -> None:
         assert abs(t - previous[0]) <= est.max_step_t + 1e-9
         assert abs(alpha - previous[1]) <= est.max_step_alpha + 1e-9
         previous = (t, alpha)
+
+
+def test_default_texture_distance_without_model_is_frequency_statistics() -> None:
+    from salt_alignment.optimise import default_texture_distance
+
+    assert isinstance(default_texture_distance(), FrequencyStatisticsDistance)

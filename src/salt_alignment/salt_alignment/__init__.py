@@ -1,0 +1,8 @@
+"""SALT-ROS data alignment core (SALT Sec. 3.3, Algorithm 1, Appendix B), importable without rclpy.
+
+Modules: ``render`` (voxel hull renderer and point splat), ``pseudo_colour`` (Eq. hsi with batch
+statistics), ``rig`` (co-visible pseudo-camera rig, BEV / origin-view ablations), ``optimise``
+(Eq. t / Eq. r greedy batched search, texture distances), ``metric_net`` + ``metric_cli`` (deep fast
+clustering metric network, ``salt train-metric``), ``synthetic`` (synthetic superframes for tests and
+benchmarks).
+"""

@@ -264,3 +264,16 @@ class StreamingCameraEstimator:
         self.t += float(step_t)
         self.alpha += float(step_a)
         return self.t, self.alpha
+
+
+def default_texture_distance(model_path: str | None = None) -> TextureDistance:
+    """h for Eq. t: the metric network stored at ``model_path`` when given (needs torch), otherwise
+    the network-free ``FrequencyStatisticsDistance``. The bundled small model
+    (``metric_net.bundled_model_path()``) is not the default: trained on two photographs only, it
+    separates natural crops from noise and flat images much less clearly than the frequency
+    statistics do (see ``models/README.md``)."""
+    if model_path:
+        from .metric_net import MetricDistance
+
+        return MetricDistance.load(model_path)
+    return FrequencyStatisticsDistance.natural_default()
