@@ -108,7 +108,8 @@ def test_ground_cylinder_ellipsoid_and_slab_geometry():
     p2 = origin + hits.t[2] * dirs[2]
     assert hits.semantic[2] == C.SIDEWALK and p2[2] == pytest.approx(0.15, abs=1e-3)
     p4 = origin + hits.t[4] * dirs[4]                       # the curb face
-    assert hits.semantic[4] == C.SIDEWALK and p4[1] == pytest.approx(-4.0, abs=1e-4) and p4[2] == pytest.approx(0.05, abs=1e-4)
+    assert hits.semantic[4] == C.SIDEWALK
+    assert p4[1] == pytest.approx(-4.0, abs=1e-4) and p4[2] == pytest.approx(0.05, abs=1e-4)
     np.testing.assert_allclose(hits.normal[4], [0.0, 1.0, 0.0], atol=1e-6)
     assert hits.semantic[3] == ground.default_semantic
     assert (origin + hits.t[3] * dirs[3])[2] == pytest.approx(0, abs=1e-3)
@@ -247,3 +248,20 @@ def test_scenario_classes():
         if scene.ceiling is not None:
             present.add(scene.ceiling.semantic)
         assert classes <= present, (scenario, classes - present)
+
+
+def test_imu_matches_the_ego_motion():
+    frames = list(simulate("urban", "vlp16", 12, seed=0, density=0.05, start_frame=70))   # during the left turn
+    samples = [s for f in frames for s in f.imu]
+    assert len(samples) == 120
+    stamps = np.array([s.stamp_ns for s in samples])
+    assert np.all(np.diff(stamps) == 10_000_000)
+    yaw_rate = np.array([s.angular_velocity[2] for s in samples])
+    heading = [np.arctan2(f.pose[1, 0], f.pose[0, 0]) for f in frames]
+    integrated = float(np.sum(yaw_rate[:-10]) * 0.01)
+    assert integrated == pytest.approx(np.unwrap(heading)[-1] - heading[0], abs=0.03)
+    accel = np.array([s.linear_acceleration for s in samples])
+    assert np.all(np.abs(np.linalg.norm(accel, axis=1) - 9.81) < 6.0)
+    assert np.median(accel[:, 2]) == pytest.approx(9.8, abs=0.3)
+    # Centripetal acceleration points left (+y in base_link) in a left turn.
+    assert np.median(accel[:, 1]) > 0.5

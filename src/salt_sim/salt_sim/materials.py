@@ -74,11 +74,11 @@ def _hash_cells(cells: np.ndarray, salt: np.ndarray) -> np.ndarray:
 
 def texture(points_world: np.ndarray, material: np.ndarray, scene_salt: int) -> np.ndarray:
     """Spatially correlated texture in [-1, 1]: two octaves of hashed cells."""
-    inv_cell = (1.0 / _TEXTURE_CELL[material])[:, None]
+    inv_cell = (1.0 / _TEXTURE_CELL[material]).astype(np.float32)[:, None]
     salt = material.astype(np.int64) + np.int64(scene_salt) * 131
-    scaled = points_world * inv_cell
-    t1 = _hash_cells(np.floor(scaled).astype(np.int64), salt)
-    t2 = _hash_cells(np.floor(scaled * (1.0 / 0.37)).astype(np.int64), salt + 7)
+    scaled = points_world.astype(np.float32) * inv_cell
+    t1 = _hash_cells(np.floor(scaled).astype(np.int32), salt)
+    t2 = _hash_cells(np.floor(scaled * np.float32(1.0 / 0.37)).astype(np.int32), salt + 7)
     return 0.7 * t1 + 0.3 * t2
 
 

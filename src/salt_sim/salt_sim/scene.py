@@ -17,7 +17,7 @@ from salt_sim.ground import Ground, add_region
 from salt_sim.materials import mat
 from salt_sim.primitives import PrimitiveBuilder, Primitives
 from salt_sim.raycast import Ceiling
-from salt_sim.trajectory import Mover, Path, SpeedProfile, ground_aligned_pose
+from salt_sim.trajectory import Mover, Path, SpeedProfile, ground_aligned_poses
 
 SCENARIOS = ("urban", "indoor", "campus")
 _SCENARIO_CODE = {"urban": 1, "indoor": 2, "campus": 3}
@@ -47,24 +47,49 @@ class Scene:
     mount_height: float           # default LiDAR height above base_link
     instance_names: dict[int, str] = field(default_factory=dict)
     _cache: dict = field(default_factory=dict, repr=False)
+    _ego_cache: dict = field(default_factory=dict, repr=False)
+    _state_cache: dict = field(default_factory=dict, repr=False)
+
+    def prepare(self, times: np.ndarray) -> None:
+        """Precompute ego poses and moving-object states at ``times`` (one vectorised call
+        per object instead of one per object and time)."""
+        times = np.asarray(times, dtype=np.float64)
+        keys = [round(float(t), 9) for t in times]
+        todo = [i for i, k in enumerate(keys) if k not in self._ego_cache]
+        if not todo:
+            return
+        if len(self._ego_cache) > 256:
+            self._ego_cache.clear()
+            self._state_cache.clear()
+        t = times[todo]
+        x, y, heading = self.ego.planar(t)
+        for i, pose in zip(todo, ground_aligned_poses(self.ground, x, y, heading), strict=True):
+            self._ego_cache[keys[i]] = pose
+        if self.dynamic:
+            states = [obj.mover.planar(t) for obj in self.dynamic]
+            xs = np.array([st[0] for st in states]).reshape(len(self.dynamic), -1)
+            ys = np.array([st[1] for st in states]).reshape(len(self.dynamic), -1)
+            hs = np.array([st[2] for st in states]).reshape(len(self.dynamic), -1)
+            zs = self.ground.height(xs.ravel(), ys.ravel()).reshape(xs.shape)
+            zs = zs + np.array([obj.mover.z_offset for obj in self.dynamic])[:, None]
+            for column, i in enumerate(todo):
+                self._state_cache[keys[i]] = (xs[:, column], ys[:, column], zs[:, column], hs[:, column])
 
     def primitives_at(self, t: float, near: np.ndarray | None = None, radius: float = np.inf) -> Primitives:
         """Static primitives plus the moving objects at time ``t`` (those within ``radius`` of ``near``)."""
+        if not self.dynamic:
+            return self.static
         key = (round(float(t), 9), None if near is None else tuple(np.round(near[:2], 1)), radius)
         cached = self._cache.get(key)
         if cached is not None:
             return cached
-        if not self.dynamic:
-            return self.static
+        self.prepare(np.array([t]))
+        xs, ys, zs, hs = self._state_cache[round(float(t), 9)]
         builder = PrimitiveBuilder()
-        states = [obj.mover.planar(t) for obj in self.dynamic]
-        xs = np.array([float(st[0]) for st in states])
-        ys = np.array([float(st[1]) for st in states])
-        zs = self.ground.height(xs, ys)
-        for obj, x, y, z, st in zip(self.dynamic, xs, ys, zs, states, strict=True):
+        for obj, x, y, z, heading in zip(self.dynamic, xs, ys, zs, hs, strict=True):
             if near is not None and np.hypot(x - near[0], y - near[1]) > radius:
                 continue
-            obj.draw(builder, float(x), float(y), float(z) + obj.mover.z_offset, float(st[2]), t)
+            obj.draw(builder, float(x), float(y), float(z), float(heading), t)
         result = Primitives.concat([self.static, builder.build()])
         if len(self._cache) > 64:
             self._cache.clear()
@@ -72,8 +97,12 @@ class Scene:
         return result
 
     def ego_pose(self, t: float) -> np.ndarray:
-        x, y, heading = (float(v) for v in self.ego.planar(t))
-        return ground_aligned_pose(self.ground, x, y, heading)
+        key = round(float(t), 9)
+        pose = self._ego_cache.get(key)
+        if pose is None:
+            self.prepare(np.array([t]))
+            pose = self._ego_cache[key]
+        return pose.copy()
 
 
 def build_scene(name: str, seed: int) -> Scene:

@@ -140,12 +140,17 @@ def firing_pattern(model: LidarModel, frame_index: int, density: float = 1.0) ->
         step = 2.0 * np.pi / columns
         # The column grid drifts a little from frame to frame, like a free-running motor.
         start = np.pi - step * ((frame_index * 0.381966) % 1.0)
-        column = np.repeat(np.arange(columns), lasers)
-        azimuth = start - column * step
+        azimuth = start - np.arange(columns) * step
+        # Outer products: trigonometry on columns and lasers only, not on every ray.
+        ca, sa = np.cos(azimuth), np.sin(azimuth)
+        ce, se = np.cos(elevations), np.sin(elevations)
+        directions = np.empty((columns, lasers, 3))
+        directions[:, :, 0] = ca[:, None] * ce[None, :]
+        directions[:, :, 1] = sa[:, None] * ce[None, :]
+        directions[:, :, 2] = se[None, :]
         ring = np.tile(np.arange(lasers, dtype=np.uint16), columns)
-        elevation = np.tile(elevations, columns)
-        time = column * (FRAME_PERIOD_S / columns)
-        return FiringPattern(directions_from_angles(azimuth, elevation), time.astype(np.float64), ring)
+        time = np.repeat(np.arange(columns) * (FRAME_PERIOD_S / columns), lasers)
+        return FiringPattern(directions.reshape(-1, 3), time, ring)
     n = max(16, int(round(model.points_per_frame * density)))
     k = np.arange(n)
     time = k * (FRAME_PERIOD_S / n)

@@ -21,6 +21,7 @@ from salt_sim.sensors import FRAME_PERIOD_S, MountedLidar, firing_pattern, make_
 START_NS = 1_700_000_000_000_000_000
 FRAME_NS = int(FRAME_PERIOD_S * 1e9)
 IMU_RATE_HZ = 100
+IMU_DIFF_S = 0.02   # finite-difference step of the IMU derivatives (smooths the 5 cm path polyline)
 GRAVITY = np.array([0.0, 0.0, 9.80665])
 RIG_REACH_M = 215.0  # moving objects farther than this from base_link are not drawn (beyond every max range)
 
@@ -105,6 +106,7 @@ def _cast_sensor(scene: Scene, sensor: MountedLidar, frame_index: int, config: S
             continue
         # Sector mid times are shared by all sensors, so moving objects are built once per sector.
         t_mid = t_frame + ((k + 0.5) * FRAME_PERIOD_S / config.sectors if config.motion_distortion else 0.0)
+        t_mid = round(t_mid, 9)
         base_pose = scene.ego_pose(t_mid)
         sensor_pose = base_pose @ sensor.extrinsic
         origin = sensor_pose[:3, 3]
@@ -148,21 +150,24 @@ def _cast_sensor(scene: Scene, sensor: MountedLidar, frame_index: int, config: S
 
 
 def _imu_samples(scene: Scene, frame_index: int, rng: np.random.Generator) -> list[ImuSample]:
+    """100 Hz IMU in base_link: yaw rate and accelerations from the path's analytic
+    kinematics (speed profile and curvature), roll/pitch rates from the ground slope."""
     samples = []
     dt = 1.0 / IMU_RATE_HZ
     per_frame = int(round(FRAME_PERIOD_S * IMU_RATE_HZ))
-    for j in range(per_frame):
-        t = frame_index * FRAME_PERIOD_S + j * dt
-        h = 1e-3
-        poses = [scene.ego_pose(t + o) for o in (-h, 0.0, h)]
-        rot = poses[1][:3, :3]
-        velocity_prev = (poses[1][:3, 3] - poses[0][:3, 3]) / h
-        velocity_next = (poses[2][:3, 3] - poses[1][:3, 3]) / h
-        accel_world = (velocity_next - velocity_prev) / h
-        # Angular velocity from the rotation derivative: skew(w) = R^T dR/dt.
-        d_rot = rot.T @ (poses[2][:3, :3] - poses[0][:3, :3]) / (2 * h)
+    times = frame_index * FRAME_PERIOD_S + np.arange(per_frame) * dt
+    heading, speed, accel_t, curvature = scene.ego.kinematics(times)
+    tangent = np.stack([np.cos(heading), np.sin(heading), np.zeros_like(heading)], axis=1)
+    normal = np.stack([-np.sin(heading), np.cos(heading), np.zeros_like(heading)], axis=1)
+    accel_world = accel_t[:, None] * tangent + (speed ** 2 * curvature)[:, None] * normal
+    for j, t in enumerate(times):
+        rot = scene.ego_pose(t)[:3, :3]
+        before, after = scene.ego_pose(t - IMU_DIFF_S)[:3, :3], scene.ego_pose(t + IMU_DIFF_S)[:3, :3]
+        # Body rates from the rotation derivative (skew(w) = R^T dR/dt); yaw rate analytic.
+        d_rot = rot.T @ (after - before) / (2 * IMU_DIFF_S)
         omega = np.array([d_rot[2, 1] - d_rot[1, 2], d_rot[0, 2] - d_rot[2, 0], d_rot[1, 0] - d_rot[0, 1]]) / 2.0
-        specific_force = rot.T @ (accel_world + GRAVITY)
+        omega += rot.T @ np.array([0.0, 0.0, speed[j] * curvature[j]]) - rot.T @ (rot @ omega * [0, 0, 1])
+        specific_force = rot.T @ (accel_world[j] + GRAVITY)
         samples.append(ImuSample(START_NS + frame_index * FRAME_NS + int(round(j * dt * 1e9)), rot,
                                  omega + rng.normal(0.0, 0.002, 3), specific_force + rng.normal(0.0, 0.02, 3)))
     return samples
@@ -182,7 +187,14 @@ def simulate_config(config: SimConfig) -> Iterator[Frame]:
         raise ValueError("density must be in (0, 4]")
     scene = build_scene(config.scenario, config.seed)
     rig = make_rig(config.lidar, scene.mount_height)
+    sector_offsets = (np.arange(config.sectors) + 0.5) * FRAME_PERIOD_S / config.sectors
+    imu_offsets = np.arange(int(round(FRAME_PERIOD_S * IMU_RATE_HZ))) / IMU_RATE_HZ
     for index in range(config.frames):
+        t_frame = (config.start_frame + index) * FRAME_PERIOD_S
+        times = [t_frame + sector_offsets, [t_frame]]
+        if config.imu:
+            times += [t_frame + imu_offsets + o for o in (-IMU_DIFF_S, 0.0, IMU_DIFF_S)]
+        scene.prepare(np.concatenate(times))
         # ``timeline`` counts frames from the start of the scenario's story (ego and
         # objects start moving at timeline 0); ``index`` counts frames of this output.
         timeline = config.start_frame + index

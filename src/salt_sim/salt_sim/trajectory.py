@@ -34,7 +34,7 @@ class Path:
             start, end = b - u1 * cut, b + u2 * cut
             dense.append(start)
             # Quadratic Bezier through the corner: smooth, close to a circular arc.
-            s = np.linspace(0.0, 1.0, 24)[1:, None]
+            s = np.linspace(0.0, 1.0, max(24, int(2 * cut / 0.02)))[1:, None]
             dense.extend((1 - s) ** 2 * start + 2 * (1 - s) * s * b + s ** 2 * end)
         dense.append(pts[-1])
         coarse = np.asarray(dense)
@@ -47,6 +47,11 @@ class Path:
         self.xy = np.stack([np.interp(self.s, s_coarse, coarse[:, 0]), np.interp(self.s, s_coarse, coarse[:, 1])], 1)
         tangent = np.gradient(self.xy, axis=0)
         self.heading = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
+        # Curvature (1/m), smoothed over ~0.5 m so the IMU does not see the polyline's kinks.
+        raw = np.gradient(self.heading, self.s) if self.s.size > 1 else np.zeros(1)
+        width = max(1, int(round(0.5 / spacing)))
+        kernel = np.ones(width) / width
+        self.curvature = np.convolve(np.pad(raw, (width // 2, width - 1 - width // 2), mode="edge"), kernel, "valid")
         self.loop = loop
 
     def at(self, s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -94,6 +99,12 @@ class SpeedProfile:
     def speed(self, t: np.ndarray | float) -> np.ndarray:
         return np.interp(t, self._t, self._v)
 
+    def acceleration(self, t: np.ndarray | float) -> np.ndarray:
+        t = np.asarray(t, dtype=np.float64)
+        slopes = np.append(np.diff(self._v) / np.maximum(np.diff(self._t), 1e-9), 0.0)
+        idx = np.searchsorted(self._t, t, "right") - 1
+        return np.where(idx >= 0, slopes[np.clip(idx, 0, len(slopes) - 1)], 0.0)
+
     def distance(self, t: np.ndarray | float) -> np.ndarray:
         t = np.asarray(t, dtype=np.float64)
         idx = np.clip(np.searchsorted(self._t, t, "right") - 1, 0, len(self._t) - 1)
@@ -114,22 +125,39 @@ class Mover:
     def planar(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.path.at(self.start_s + self.profile.distance(t))
 
+    def kinematics(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(heading, speed, tangential acceleration, curvature) at ``t``, analytically."""
+        t = np.asarray(t, dtype=np.float64)
+        s = self.start_s + self.profile.distance(t)
+        if self.path.loop:
+            s = np.mod(s, self.path.length)
+        s_in = np.clip(s, 0.0, self.path.length)
+        heading = np.interp(s_in, self.path.s, self.path.heading)
+        curvature = np.where(s > self.path.length, 0.0, np.interp(s_in, self.path.s, self.path.curvature))
+        return heading, self.profile.speed(t), self.profile.acceleration(t), curvature
+
+
+def ground_aligned_poses(ground: Ground | None, x: np.ndarray, y: np.ndarray, heading: np.ndarray,
+                         z_offset: float = 0.0) -> np.ndarray:
+    """(K, 4, 4) poses of a wheeled platform standing on the ground (pitch/roll from the slope)."""
+    x, y, heading = (np.atleast_1d(np.asarray(v, dtype=np.float64)) for v in (x, y, heading))
+    if ground is None:
+        z, gx, gy = np.zeros_like(x), np.zeros_like(x), np.zeros_like(x)
+    else:
+        z, gx, gy = ground.height_and_gradient(x, y)
+    up = np.stack([-gx, -gy, np.ones_like(gx)], axis=1)
+    up /= np.linalg.norm(up, axis=1, keepdims=True)
+    forward = np.stack([np.cos(heading), np.sin(heading), np.zeros_like(heading)], axis=1)
+    forward -= np.einsum("ij,ij->i", forward, up)[:, None] * up
+    forward /= np.linalg.norm(forward, axis=1, keepdims=True)
+    left = np.cross(up, forward)
+    poses = np.tile(np.eye(4), (x.size, 1, 1))
+    poses[:, :3, 0], poses[:, :3, 1], poses[:, :3, 2] = forward, left, up
+    poses[:, :3, 3] = np.stack([x, y, z + z_offset], axis=1)
+    return poses
+
 
 def ground_aligned_pose(ground: Ground | None, x: float, y: float, heading: float, z_offset: float = 0.0
                         ) -> np.ndarray:
     """4x4 pose of a wheeled platform standing on the ground (pitch/roll from the slope)."""
-    if ground is None:
-        z, gx, gy = 0.0, 0.0, 0.0
-    else:
-        h, gxa, gya = ground.height_and_gradient(np.array([x]), np.array([y]))
-        z, gx, gy = float(h[0]), float(gxa[0]), float(gya[0])
-    up = np.array([-gx, -gy, 1.0])
-    up /= np.linalg.norm(up)
-    forward = np.array([np.cos(heading), np.sin(heading), 0.0])
-    forward -= (forward @ up) * up
-    forward /= np.linalg.norm(forward)
-    left = np.cross(up, forward)
-    pose = np.eye(4)
-    pose[:3, 0], pose[:3, 1], pose[:3, 2] = forward, left, up
-    pose[:3, 3] = (x, y, z + z_offset)
-    return pose
+    return ground_aligned_poses(ground, np.array([x]), np.array([y]), np.array([heading]), z_offset)[0]
