@@ -178,6 +178,26 @@ try {
     }
     log(`merge: ${result.mergeStatus}`);
 
+    // Split: lasso the left half (on screen) of car C; that part gets a new instance id.
+    await page.keyboard.press('x');
+    const half = await page.evaluate((s) => {
+      const { state, screenOf } = window.saltUi; const xs = []; const ys = [];
+      for (let i = 0; i < state.count; i++) if (state.presegment[i] === s) { const [x, y] = screenOf(i); xs.push(x); ys.push(y); }
+      const rect = document.querySelector('#stage canvas').getBoundingClientRect();
+      const x0 = Math.min(...xs); const x1 = Math.max(...xs); const y0 = Math.min(...ys); const y1 = Math.max(...ys);
+      return { x0: x0 + rect.left - 3, xm: (x0 + x1) / 2 + rect.left, y0: y0 + rect.top - 3, y1: y1 + rect.top + 3 };
+    }, carC);
+    await page.mouse.move(half.x0, half.y0);
+    await page.mouse.down();
+    for (const [x, y] of [[half.xm, half.y0], [half.xm, half.y1], [half.x0, half.y1], [half.x0, half.y0 + 1]]) {
+      await page.mouse.move(x, y, { steps: 6 });
+    }
+    await page.mouse.up();
+    result.splitStatus = await idle();
+    result.splitCarC = [...new Set((await segmentLabels(carC)).map((l) => l >>> 16))].sort((a, b) => a - b);
+    log(`split: ${result.splitStatus}`);
+    await page.keyboard.press('p');
+
     await page.keyboard.press('Control+s');
     await page.waitForFunction(() => /saved/.test(document.querySelector('#status').textContent), null, { timeout: 60000 });
     result.saveStatus = await idle();

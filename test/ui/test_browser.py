@@ -146,9 +146,11 @@ def test_refine_a_run_in_chromium(tmp_path: Path) -> None:
     assert np.all(semantic[presegment == TINY_SEGMENT] == 0)  # never clicked
     assert np.all(semantic[presegment == 240] == BUILDING) and np.all(instance[presegment == 240] == 0)
     assert np.all(semantic[presegment == 150] == ROAD)
-    # Merge put car 2 into car 1's instance; car 3 keeps its own.
+    # Merge put car 2 into car 1's instance; the split gave part of car 3 a new id.
     car_a, car_b, car_c = (set(instance[presegment == c].tolist()) for c in cars)
-    assert car_a == car_b == {auto[cars[0]][0]} and car_c == {auto[cars[2]][0]}
+    assert car_a == car_b == {auto[cars[0]][0]}
+    assert len(result["splitCarC"]) == 2 and auto[cars[2]][0] in result["splitCarC"]
+    assert car_c == set(result["splitCarC"]) and not car_c & car_a
     # Everything else stays unlabelled; Auto Instance cleared the instance ids `salt label` put there.
     untouched = ~np.isin(presegment, [*cars, 240, 150])
     assert np.all(labels[untouched] == 0)

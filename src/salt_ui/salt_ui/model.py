@@ -118,7 +118,7 @@ class LabelModel:
             raise SequenceError(f"{path}: {err}") from err
 
     def _add_classes_found_in_labels(self) -> None:
-        present = np.unique(self.labels & 0xFFFF)
+        present = np.flatnonzero(np.bincount(self.labels & 0xFFFF, minlength=1))
         for class_id in present.tolist():
             if class_id not in self.classes:
                 rng = np.random.default_rng(class_id)
@@ -173,12 +173,15 @@ class LabelModel:
         extent = np.floor((high - low) / voxel_size).astype(np.int64) + 1
         if float(extent[0]) * float(extent[1]) * float(extent[2]) >= 2.0**62:
             raise SequenceError("the cloud is too large for this voxel size")
-        keys = np.zeros(len(xyz), dtype=np.int64)
+        # uint32 keys whenever the grid allows (sorting them costs about half of int64).
+        cells = float(extent[0]) * float(extent[1]) * float(extent[2])
+        dtype = np.uint32 if cells < 2.0**32 else np.int64
+        keys = np.zeros(len(xyz), dtype=dtype)
         scale = np.float32(1.0 / voxel_size)
         for axis in range(3):  # one axis at a time keeps the temporaries at N values
-            cell = ((xyz[:, axis] - low[axis]) * scale).astype(np.int64)  # >= 0, so truncation = floor
-            np.minimum(cell, extent[axis] - 1, out=cell)
-            keys *= extent[axis]
+            cell = ((xyz[:, axis] - low[axis]) * scale).astype(dtype)  # >= 0, so truncation = floor
+            np.minimum(cell, dtype(extent[axis] - 1), out=cell)
+            keys *= dtype(extent[axis])
             keys += cell
         return keys
 
