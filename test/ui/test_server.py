@@ -425,6 +425,17 @@ def test_requests_from_other_origins_are_refused(server: SaltUiServer) -> None:
     assert status == 413
 
 
+def test_page_says_how_to_build_when_the_bundle_is_missing(server: SaltUiServer, tmp_path: Path,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    from salt_ui import server as server_module
+
+    monkeypatch.setattr(server_module, "STATIC_DIR", tmp_path / "no-bundle")
+    status, headers, body = request(server, "GET", "/")
+    assert status == 200 and b"build.sh" in body and headers["Content-Type"].startswith("text/html")
+    status, _, body = request(server, "GET", "/static/app.js")
+    assert status == 404 and "error" in json.loads(body)
+
+
 def test_cli_binds_loopback_prints_the_url_and_rejects_a_bad_folder(run: Path, tmp_path: Path) -> None:
     env = {"PYTHONPATH": f"{ROOT / 'src/salt_common'}:{ROOT / 'src/salt_ui'}", "PATH": "/usr/bin:/bin"}
     bad = subprocess.run([sys.executable, "-m", "salt_ui.cli", str(tmp_path / "missing")], env=env,

@@ -552,11 +552,13 @@ function stepClass(delta) {
 function toggleHidden(id) {
   if (state.hidden.has(id)) state.hidden.delete(id); else state.hidden.add(id);
   renderClassList(); recolor();
+  setStatus(`${className(id)} ${state.hidden.has(id) ? 'hidden (H shows it again, U shows all)' : 'shown'}`);
 }
 
 function showOnly(id) {
   state.hidden = new Set(state.classes.map((c) => c.id).filter((k) => k !== id));
   renderClassList(); recolor();
+  setStatus(`only ${className(id)} shown (U shows all)`);
 }
 
 function showAll() { state.hidden.clear(); renderClassList(); recolor(); }
