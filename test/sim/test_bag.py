@@ -94,3 +94,14 @@ def test_cli_rejects_bad_choices(bad, tmp_path):
     args[bad[0]] = bad[1]
     with pytest.raises(SystemExit):
         main([*sum(([k, v] for k, v in args.items()), []), "--out", str(tmp_path / "x.mcap")])
+
+
+def test_kitti_only_output(tmp_path):
+    seq = tmp_path / "seq"
+    assert main(["--scenario", "indoor", "--lidar", "vlp16,mid360", "--frames", "2", "--density", "0.1",
+                 "--kitti-dir", str(seq), "--quiet"]) == 0
+    assert sk.frame_indices(seq) == [0, 1]
+    assert (seq / "times.txt").read_text().split()[1] == f"{0.1:.9e}"
+    semantic, instance = sk.decode_label(sk.read_labels(seq, 0))
+    assert 53 in set(semantic.tolist()) and np.all(instance[semantic == 49] == 0)
+    assert main(["--scenario", "indoor", "--lidar", "vlp16", "--frames", "1"]) == 2     # no output given

@@ -229,6 +229,8 @@ def test_rigs():
     assert [m.name for m in make_rig("vlp16,mid360", 1.0)] == ["mid360", "vlp16"]
     with pytest.raises(ValueError):
         make_rig("nope", 1.0)
+    with pytest.raises(ValueError):
+        make_rig("vlp16,vlp16", 1.0)
 
 
 def test_scenario_classes():

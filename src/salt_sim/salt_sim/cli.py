@@ -17,7 +17,7 @@ from salt_sim.sensors import MODELS, RIG_NAMES
 
 def _lidar_choice(value: str) -> str:
     names = [n.strip() for n in value.split(",")]
-    if value in RIG_NAMES or (names and all(n in MODELS for n in names)):
+    if value in RIG_NAMES or (names and all(n in MODELS for n in names) and len(set(names)) == len(names)):
         return value
     raise argparse.ArgumentTypeError(f"{value!r}: choose from {', '.join(RIG_NAMES)} (or a comma list of models)")
 

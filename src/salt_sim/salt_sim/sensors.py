@@ -106,6 +106,8 @@ def make_rig(lidar: str, mount_height: float) -> list[MountedLidar]:
         unknown = [n for n in names if n not in MODELS]
         if unknown or not names:
             raise ValueError(f"unknown lidar {unknown or lidar!r}; choose from {', '.join(RIG_NAMES)}")
+        if len(set(names)) != len(names):
+            raise ValueError(f"lidar {lidar!r}: each model at most once (names are topic names)")
         rig = []
         for i, name in enumerate(names):
             height = mount_height if MODELS[name].kind == "spinning" or len(names) == 1 else mount_height - 0.2
