@@ -9,6 +9,7 @@ written once first), ``/imu`` (sensor_msgs/Imu in base_link, 100 Hz).
 from __future__ import annotations
 
 import inspect
+import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -44,12 +45,16 @@ def open_bag_writer(path: str | Path, storage: str | None, compression: str) -> 
     if "compression" in params:
         return BagWriter(path, storage=storage, compression=compression)
     writer = BagWriter(path, storage=storage)
+    inner = getattr(writer, "_writer", None)
     if compression == "zstd" and (storage or "mcap") == "mcap" and Path(path).suffix != ".db3":
+        if inner is None or not hasattr(inner, "set_compression"):
+            warnings.warn("salt_common BagWriter exposes no rosbags writer: writing uncompressed MCAP", stacklevel=2)
+            return writer
         # salt_common.bag.BagWriter has no compression option (yet): set it on the rosbags
         # writer before it is opened. MCAP "storage" compression = zstd chunks.
         from rosbags.rosbag2 import CompressionFormat, CompressionMode
 
-        writer._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        inner.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     return writer
 
 

@@ -1,4 +1,4 @@
-"""``salt sim``: simulate a LiDAR sequence with exact ground truth into a rosbag2.
+"""salt sim: simulate a LiDAR sequence with exact ground truth into a rosbag2.
 
 Example: salt sim --scenario urban --lidar hdl64 --frames 100 --seed 0 --out bags/urban64.mcap
 """
