@@ -201,6 +201,8 @@ def test_scale_100_frames_64_beams(tmp_path: Path) -> None:
     }
     (run / "ui_timings.json").write_text(json.dumps(figures, indent=1))
     print(f"\nsalt ui scale: {json.dumps(figures)}")
+    for folder in ("velodyne", "presegments", "labels"):  # ~0.3 GB; keep only pictures and figures
+        shutil.rmtree(sequence / folder)
     assert points > 10_000_000
     partial = cv2.imread(str(pictures / "ui-scale-clicked.png"))
     full = cv2.imread(str(pictures / "ui-scale-clicked-full-redraw.png"))

@@ -74,6 +74,37 @@ def test_finds_sequence_of_a_run_and_moves_points_into_the_first_frame(run: Path
     assert inspect_sequence(sequence).directory == layout.directory  # a sequence folder directly
 
 
+def test_camera_frame_poses_and_calib_tr_are_undone(tmp_path: Path) -> None:
+    """KITTI poses.txt are camera poses: P_i = Tr L_i Tr^-1; the UI must work in the LiDAR frame."""
+    sequence = tmp_path / "seq"
+    (sequence / "velodyne").mkdir(parents=True)
+    (sequence / "labels").mkdir()
+    rng = np.random.default_rng(1)
+    tr = np.eye(4)
+    tr[:3, :3] = [[0, -1, 0], [0, 0, -1], [1, 0, 0]]  # LiDAR x forward -> camera z forward
+    tr[:3, 3] = [0.1, -0.2, 0.3]
+    lidar_poses, rows = [], []
+    for index in range(3):
+        yaw = 0.2 * index
+        pose = np.eye(4)
+        pose[:3, :3] = [[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1]]
+        pose[:3, 3] = [2.0 * index + 5, index, 0.5]
+        lidar_poses.append(pose)
+        rows.append(" ".join(f"{v:.12e}" for v in (tr @ pose @ np.linalg.inv(tr))[:3].reshape(-1)))
+        points = np.hstack([rng.uniform(-20, 20, (50, 3)), np.zeros((50, 1))]).astype(np.float32)
+        points.tofile(sequence / "velodyne" / f"{index:06d}.bin")
+        np.zeros(50, np.uint32).tofile(sequence / "labels" / f"{index:06d}.label")
+    (sequence / "poses.txt").write_text("\n".join(rows) + "\n")
+    (sequence / "calib.txt").write_text("P0: 1 0 0 0 0 1 0 0 0 0 1 0\nTr: "
+                                        + " ".join(f"{v:.12e}" for v in tr[:3].reshape(-1)) + "\n")
+    data = load_sequence(inspect_sequence(sequence))
+    for index in range(3):
+        raw = np.fromfile(sequence / "velodyne" / f"{index:06d}.bin", dtype=np.float32).reshape(-1, 4)
+        relative = np.linalg.inv(lidar_poses[0]) @ lidar_poses[index]
+        expected = raw[:, :3] @ relative[:3, :3].T + relative[:3, 3]
+        np.testing.assert_allclose(data.xyz[data.offsets[index]: data.offsets[index + 1]], expected, atol=1e-3)
+
+
 def test_rejects_folders_that_are_not_sequences(tmp_path: Path, run: Path) -> None:
     with pytest.raises(SequenceError, match="no SemanticKITTI sequence"):
         inspect_sequence(tmp_path)

@@ -45,6 +45,7 @@ class View:
     representative: np.ndarray  # (M,) int64 original point index per display point
     display_of: np.ndarray  # (stop - first,) int32 display point per original point of the window
     build_s: float
+    geometry: bytes | None = None
 
     @property
     def size(self) -> int:
@@ -224,12 +225,11 @@ class LabelModel:
 
     def view_payload(self, view: View) -> bytes:
         """positions float32 (M, 3) | presegment uint32 (M) | labels uint32 (M), little-endian."""
-        rep = view.representative
-        return b"".join((
-            np.ascontiguousarray(self.data.xyz[rep], dtype="<f4").tobytes(),
-            self.presegment[rep].astype("<u4").tobytes(),
-            self.labels[rep].astype("<u4").tobytes(),
-        ))
+        if view.geometry is None:  # positions and presegments never change: build them once
+            rep = view.representative
+            view.geometry = (np.ascontiguousarray(self.data.xyz[rep], dtype="<f4").tobytes()
+                             + self.presegment[rep].astype("<u4").tobytes())
+        return view.geometry + self.view_labels(view)
 
     def view_labels(self, view: View) -> bytes:
         return self.labels[view.representative].astype("<u4").tobytes()
