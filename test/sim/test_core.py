@@ -267,3 +267,29 @@ def test_imu_matches_the_ego_motion():
     assert np.median(accel[:, 2]) == pytest.approx(9.8, abs=0.3)
     # Centripetal acceleration points left (+y in base_link) in a left turn.
     assert np.median(accel[:, 1]) > 0.5
+
+
+def test_motion_distortion_points_are_in_the_sensor_frame_at_their_firing_time():
+    scene = build_scene("urban", 0)
+    start = 110                                            # ego at ~6.5 m/s after the turn
+    frame = next(simulate("urban", "hdl64", 1, seed=0, density=0.3, start_frame=start))
+    s = frame.sensors[0]
+    poles = scene.static.tables["cylinder"]
+    is_pole = poles.semantic == C.POLE
+    centers, radii = poles.geometry[is_pole][:, :2], poles.geometry[is_pole][:, 4]
+    mask = s.semantic == C.POLE
+    xyz, times = _xyz(s.points[mask]), s.points["time"][mask].astype(np.float64)
+    t0 = start * 0.1
+    errors = {}
+    for name, per_point in (("firing time", True), ("frame stamp", False)):
+        world = np.empty_like(xyz)
+        for t in np.unique(times):
+            sel = times == t
+            pose = scene.ego_pose(round(t0 + t, 6) if per_point else t0) @ s.extrinsic
+            world[sel] = xyz[sel] @ pose[:3, :3].T + pose[:3, 3]
+        d = np.linalg.norm(world[:, None, :2] - centers[None], axis=2)
+        nearest = np.argmin(d, axis=1)
+        errors[name] = np.abs(d[np.arange(len(d)), nearest] - radii[nearest])
+    assert mask.sum() > 30
+    assert np.median(errors["firing time"]) < 0.05
+    assert np.median(errors["frame stamp"]) > 2 * np.median(errors["firing time"])
