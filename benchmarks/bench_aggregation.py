@@ -13,6 +13,7 @@ keyframes, and the cost of building the salt_msgs/Superframe message (rclpy).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -88,7 +89,8 @@ def run(name: str, stream, with_msg: bool) -> None:
     tail = builder.flush()
     keyframes += sum(int(s.is_keyframe) for s in tail)
     line = (f"{name}: {len(frames)} frames of ~{np.mean([len(f[2]) for f in frames]):.0f} pts; superframe "
-            f"median {np.median(push_s) * 1e3:.1f} ms, p90 {np.percentile(push_s, 90) * 1e3:.1f} ms; "
+            f"median {np.median(push_s) * 1e3:.1f} ms, min {np.min(push_s) * 1e3:.1f} ms, "
+            f"p90 {np.percentile(push_s, 90) * 1e3:.1f} ms; "
             f"{np.mean(points):.0f} object pts -> {np.mean(voxels):.0f} voxels per superframe; "
             f"{keyframes} keyframes; at most {buffered} frames buffered")
     if msg_s:
@@ -102,6 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-sim", action="store_true", help="KITTI only (no salt_sim)")
     parser.add_argument("--no-msg", action="store_true", help="leave out the rclpy message timing")
     args = parser.parse_args(argv)
+    print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
     run("KITTI real", kitti_stream(args.frames), not args.no_msg)
     if not args.no_sim:
         try:

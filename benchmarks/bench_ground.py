@@ -19,6 +19,7 @@ cell had before).
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -45,6 +46,10 @@ def median_ms(samples: list[float]) -> float:
     return float(np.median(samples) * 1e3)
 
 
+def min_ms(samples: list[float]) -> float:
+    return float(np.min(samples) * 1e3)
+
+
 def kitti_scans() -> list[np.ndarray]:
     return [np.fromfile(p, dtype=np.float32).reshape(-1, 4) for p in sorted(KITTI_DIR.glob("*.bin"))]
 
@@ -66,7 +71,7 @@ def sim_frames(scenario: str, lidar: str, n_frames: int):
         yield np.concatenate(xyz), np.concatenate(intensity), np.concatenate(semantic), frame.pose
 
 
-def time_split(scans: list[np.ndarray], config: GroundSplitConfig, repeat: int) -> tuple[float, float]:
+def time_split(scans: list[np.ndarray], config: GroundSplitConfig, repeat: int) -> tuple[float, float, float]:
     splitter = GroundSplitter(config)
     split, split_and_field = [], []
     for k in range(repeat):
@@ -79,7 +84,7 @@ def time_split(scans: list[np.ndarray], config: GroundSplitConfig, repeat: int) 
         with_uint8_field(cloud, "ground", splitter.classify(xyz))
         split_and_field.append(time.perf_counter() - started)
         del labels
-    return median_ms(split), median_ms(split_and_field)
+    return median_ms(split), median_ms(split_and_field), min_ms(split)
 
 
 def precision_recall(predicted: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
@@ -94,15 +99,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-sim", action="store_true", help="KITTI only (no salt_sim)")
     args = parser.parse_args(argv)
 
-    print("== ground split speed (ms/frame, median) ==")
+    print(f"== ground split speed (ms/frame, median; load average {os.getloadavg()[0]:.1f} on "
+          f"{os.cpu_count()} CPUs) ==")
     scans = kitti_scans()
     if scans:
         xyz = [s[:, :3] for s in scans]
-        split, with_field = time_split(xyz, GroundSplitConfig(sensor_height_m=1.73), args.repeat)
+        split, with_field, fastest = time_split(xyz, GroundSplitConfig(sensor_height_m=1.73), args.repeat)
         splitter = GroundSplitter(GroundSplitConfig(sensor_height_m=1.73))
         share = np.mean([np.mean(splitter.classify(x) == GROUND) for x in xyz])
         print(f"KITTI real ({len(scans)} scans, {np.mean([len(s) for s in scans]):.0f} pts): "
-              f"split {split:.1f} ms, split + field {with_field:.1f} ms; ground share {share:.2f} "
+              f"split {split:.1f} ms (min {fastest:.1f}), split + field {with_field:.1f} ms; ground share {share:.2f} "
               "(no labels: qualitative only)")
     else:
         print(f"KITTI scans not found in {KITTI_DIR}")
@@ -117,8 +123,10 @@ def main(argv: list[str] | None = None) -> int:
 
     frames = {name: list(sim_frames(name, rig, args.frames)) for name, (rig, _, _) in SCENARIOS.items()}
     urban_xyz = [f[0] for f in frames["urban"]]
-    split, with_field = time_split(urban_xyz, GroundSplitConfig.for_beams(64, sensor_height_m=0.0), args.repeat)
-    print(f"sim urban hdl64 ({np.mean([len(x) for x in urban_xyz]):.0f} pts): split {split:.1f} ms, "
+    split, with_field, fastest = time_split(urban_xyz, GroundSplitConfig.for_beams(64, sensor_height_m=0.0),
+                                            args.repeat)
+    print(f"sim urban hdl64 ({np.mean([len(x) for x in urban_xyz]):.0f} pts): split {split:.1f} ms "
+          f"(min {fastest:.1f}), "
           f"split + field {with_field:.1f} ms")
 
     print("\n== ground split quality vs simulator truth (all frames pooled) ==")
@@ -162,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         np.add.at(table, (ids, class_index), 1)
         purity = table.max(axis=1).sum() / max(len(ids), 1)
         print(f"{name:7s}: first frame (fit) {times[0] * 1e3:.0f} ms, then median {median_ms(times[1:]):.1f} ms"
-              f"/frame ({np.mean([len(i) for i in ids_all]):.0f} ground pts), {clusterer.refits} refits; "
+              f"/frame (min {min_ms(times[1:]):.1f}; {np.mean([len(i) for i in ids_all]):.0f} ground pts), "
+              f"{clusterer.refits} refits; "
               f"purity {purity:.3f}; id consistency {consistent / max(seen, 1):.3f}; {clusterer.n_cells} cells")
     return 0
 
