@@ -1,0 +1,137 @@
+"""One id space for ground clusters and objects, and the final per-point labels of a frame (pure core).
+
+SALT labels ground and objects separately (Sec. 3.4: ``Y_ground`` from fuzzy c-means on a BEV grid,
+``Y_object`` from the pseudo-camera masks) and the annotator receives one segment id per point. The two
+id sets share one space so they never collide:
+
+* ``0``                      unlabelled (only before ``frame_point_labels`` has filled every point),
+* ``1 .. object_id_base - 1`` ground clusters (the ground clusterer's ids 1..clusters),
+* ``object_id_base ..``      object ids, allocated sequence-wide by ``IdAllocator`` (one per prompt).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+NO_VOXEL = np.uint32(0xFFFFFFFF)  # point_voxel value of a ground point (as in salt_aggregation.superframe)
+UNLABELLED = np.uint32(0)
+OBJECT_ID_BASE = 1000
+MAX_ID = 0xFFFFFFFE  # 0xFFFFFFFF stays free as a sentinel
+
+
+class IdAllocator:
+    """Sequence-wide object ids: every call returns ids never returned before (monotone counter)."""
+
+    def __init__(self, first_id: int = OBJECT_ID_BASE):
+        if not 1 <= first_id <= MAX_ID:
+            raise ValueError(f"first_id={first_id!r}: must be in [1, {MAX_ID}]")
+        self.first_id = int(first_id)
+        self._next = int(first_id)
+
+    @property
+    def next_id(self) -> int:
+        return self._next
+
+    @property
+    def allocated(self) -> int:
+        return self._next - self.first_id
+
+    def allocate(self, count: int) -> np.ndarray:
+        """``count`` fresh ids (uint32, increasing)."""
+        count = int(count)
+        if count < 0:
+            raise ValueError(f"count={count}: must be >= 0")
+        if self._next + count - 1 > MAX_ID:
+            raise OverflowError(f"object id space exhausted ({self.allocated} ids allocated)")
+        ids = np.arange(self._next, self._next + count, dtype=np.uint32)
+        self._next += count
+        return ids
+
+    def allocate_one(self) -> int:
+        return int(self.allocate(1)[0])
+
+
+@dataclass(frozen=True)
+class LabelSpace:
+    """Where ground ids end and object ids begin."""
+
+    object_id_base: int = OBJECT_ID_BASE
+
+    def validate_ground(self, ground_ids: np.ndarray) -> np.ndarray:
+        """Ground cluster ids (0 = none) as uint32; raises when one would collide with object ids."""
+        ids = np.asarray(ground_ids)
+        if ids.size and (int(ids.max()) >= self.object_id_base or int(ids.min()) < 0):
+            raise ValueError(f"ground ids must be in [0, {self.object_id_base - 1}] "
+                             f"(got {int(ids.min())}..{int(ids.max())}); raise object_id_base")
+        return ids.astype(np.uint32, copy=False)
+
+    def is_object(self, labels: np.ndarray) -> np.ndarray:
+        return np.asarray(labels) >= self.object_id_base
+
+    def is_ground(self, labels: np.ndarray) -> np.ndarray:
+        labels = np.asarray(labels)
+        return (labels > 0) & (labels < self.object_id_base)
+
+    def allocator(self) -> IdAllocator:
+        return IdAllocator(self.object_id_base)
+
+
+def fill_from_nearest(xyz: np.ndarray, labels: np.ndarray, subset: np.ndarray | None = None) -> np.ndarray:
+    """Labels where every 0 takes the label of the nearest labelled point; with ``subset`` (bool mask)
+    only within the subset (both the points filled and the points they copy from).
+
+    Returns a copy; unchanged where no labelled point is available."""
+    labels = np.array(labels, dtype=np.uint32, copy=True)
+    inside = np.ones(labels.shape, dtype=bool) if subset is None else np.asarray(subset, dtype=bool)
+    todo = (labels == 0) & inside
+    known = (labels != 0) & inside
+    if not todo.any() or not known.any():
+        return labels
+    xyz = np.asarray(xyz, dtype=np.float64)
+    finite = np.isfinite(xyz).all(axis=1)
+    source = np.flatnonzero(known & finite)
+    target = np.flatnonzero(todo & finite)
+    if source.size == 0 or target.size == 0:
+        return labels
+    _, nearest = cKDTree(xyz[source]).query(xyz[target], k=1)
+    labels[target] = labels[source[nearest]]
+    return labels
+
+
+def frame_point_labels(point_voxel: np.ndarray, voxel_labels: np.ndarray, ground_labels: np.ndarray,
+                       xyz: np.ndarray | None = None, *, space: LabelSpace | None = None,
+                       fallback_ground_id: int = 1, fallback_object_id: int | None = None) -> np.ndarray:
+    """Final segment id of every point of one frame's merged cloud.
+
+    ``point_voxel`` (N,) uint32: the superframe's voxel of each of the centre frame's points, ``NO_VOXEL``
+    for ground points; ``voxel_labels`` (V,) uint32 object ids per superframe voxel (0 = unlabelled);
+    ``ground_labels`` (N,) ground cluster ids (only read where ``point_voxel`` is ``NO_VOXEL``; 0 = none).
+
+    Every point gets a non-zero label: unlabelled points take the label of the nearest labelled point of
+    their own kind (object / ground) when ``xyz`` is given, then of any kind; whatever is left (no xyz,
+    or nothing labelled in the frame) gets ``fallback_object_id`` / ``fallback_ground_id``.
+    """
+    space = space or LabelSpace()
+    point_voxel = np.asarray(point_voxel, dtype=np.uint32)
+    voxel_labels = np.asarray(voxel_labels, dtype=np.uint32)
+    ground = space.validate_ground(ground_labels)
+    if ground.shape != point_voxel.shape:
+        raise ValueError(f"ground_labels has {ground.size} entries, point_voxel {point_voxel.size}")
+    is_object = point_voxel != NO_VOXEL
+    if is_object.any() and int(point_voxel[is_object].max()) >= len(voxel_labels):
+        raise ValueError(f"point_voxel refers to voxel {int(point_voxel[is_object].max())} "
+                         f"but only {len(voxel_labels)} voxel labels were given")
+    labels = np.where(is_object, voxel_labels[np.where(is_object, point_voxel, 0)] if len(voxel_labels)
+                      else np.uint32(0), ground).astype(np.uint32)
+    if xyz is not None and (labels == 0).any():
+        labels = fill_from_nearest(xyz, fill_from_nearest(xyz, labels, is_object), ~is_object)
+        labels = fill_from_nearest(xyz, labels)
+    left = labels == 0
+    if left.any():
+        object_fallback = space.object_id_base if fallback_object_id is None else fallback_object_id
+        labels[left & is_object] = object_fallback
+        labels[left & ~is_object] = fallback_ground_id
+    return labels

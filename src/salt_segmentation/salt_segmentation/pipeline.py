@@ -1,0 +1,162 @@
+"""The zero-shot 4D segmentation stage as one streaming core (SALT Sec. 3.4; pure core, no rclpy).
+
+Superframes (with their rendered pseudo-camera views) go in in frame order; final voxel labels come out
+with bounded latency. Per keyframe neighbourhood:
+
+1. at the keyframe: bi-level DBSCAN prompts, one sequence-wide id each (``prompts``);
+2. for each superframe of the neighbourhood and each camera: the prompts moved with the poses and kept
+   where visible; each camera's frames are segmented as one video (``segmenters``; a per-frame backend
+   such as the watershed runs as soon as a frame arrives, a video backend such as SAM2 once the
+   neighbourhood is complete, i.e. when the next keyframe arrives);
+3. Algorithm 2 per superframe, then 4D NMS and smoothing over time (``fusion.TemporalFusion``).
+
+A node converts messages to ``SuperframeInput`` and back; ``label_space.frame_point_labels`` turns a
+``FinalFrame`` into the per-point labels of the centre frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from salt_segmentation.fusion import (
+    FinalFrame,
+    FrameSegmentation,
+    FusionConfig,
+    TemporalFusion,
+    label_leftover_clusters,
+    segment_superframe,
+)
+from salt_segmentation.label_space import IdAllocator, LabelSpace
+from salt_segmentation.prompts import (
+    CameraView,
+    FramePrompt,
+    KeyframePrompts,
+    PromptConfig,
+    make_keyframe_prompts,
+    project_prompts,
+    prompts_in_frame,
+)
+from salt_segmentation.segmenters import (
+    SegmenterConfig,
+    SegmenterFrame,
+    WatershedConfig,
+    WatershedSegmenter,
+    make_segmenter,
+)
+
+
+@dataclass
+class RenderedView:
+    """One pseudo-camera image of a superframe (as in salt_msgs/PseudoImage)."""
+
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32, 0 = empty
+    voxel_index: np.ndarray  # (H, W) uint32, 0xFFFFFFFF = empty
+    k: np.ndarray  # 3x3
+    pose: np.ndarray  # 4x4 camera-in-base (optical frame)
+
+
+@dataclass
+class SuperframeInput:
+    frame_index: int
+    is_keyframe: bool
+    centres: np.ndarray  # (V, 3) voxel centres, base frame of the centre frame
+    voxel_size: float
+    pose: np.ndarray  # 4x4 centre frame's base in odom
+    views: list[RenderedView]  # same cameras, same order, in every superframe
+    counts: np.ndarray | None = None  # (V,) points per voxel (DBSCAN weights)
+    meta: Any = None
+
+
+@dataclass
+class PipelineConfig:
+    prompts: PromptConfig = field(default_factory=PromptConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    segmenter: SegmenterConfig = field(default_factory=WatershedConfig)
+    # voxels no mask reached become clusters with fresh ids (fusion.label_leftover_clusters) instead of
+    # staying unlabelled (not in the paper; off reproduces Algorithm 2 alone)
+    leftover_clusters: bool = True
+    leftover_min_voxels: int = 5
+
+
+@dataclass
+class _Pending:
+    frame: SuperframeInput
+    prompts: list[list[FramePrompt]]  # per camera
+
+
+class ZeroShotSegmentation:
+    """Streaming prompts -> masks -> Algorithm 2 -> 4D NMS / smoothing (see module docstring)."""
+
+    def __init__(self, config: PipelineConfig | None = None, allocator: IdAllocator | None = None,
+                 segmenter: Any | None = None):
+        self.config = config or PipelineConfig()
+        self.config.prompts.validate()
+        self.allocator = allocator or LabelSpace().allocator()
+        self.segmenter = segmenter if segmenter is not None else make_segmenter(self.config.segmenter)
+        self.per_frame = isinstance(self.segmenter, WatershedSegmenter)
+        self.fusion = TemporalFusion(self.config.fusion)
+        self._keyframe: tuple[KeyframePrompts, np.ndarray] | None = None
+        self._pending: list[_Pending] = []
+        self.stats: dict[str, int] = {"frames": 0, "keyframes": 0, "objects": 0, "prompts": 0}
+
+    @property
+    def keyframe_prompts(self) -> KeyframePrompts | None:
+        return self._keyframe[0] if self._keyframe else None
+
+    def push(self, frame: SuperframeInput) -> list[FinalFrame]:
+        out: list[FinalFrame] = []
+        if frame.is_keyframe:
+            out += self._run_pending()  # the previous neighbourhood is complete
+            prompts = make_keyframe_prompts(frame.frame_index, frame.centres, self.allocator, self.config.prompts,
+                                            frame.counts)
+            self._keyframe = (prompts, np.asarray(frame.pose, dtype=np.float64))
+            self.stats["keyframes"] += 1
+            self.stats["objects"] += len(prompts)
+        self.stats["frames"] += 1
+        self._pending.append(_Pending(frame, self._project(frame)))
+        if self.per_frame:
+            out += self._run_pending()
+        return out
+
+    def flush(self) -> list[FinalFrame]:
+        return self._run_pending() + self.fusion.flush()
+
+    def _project(self, frame: SuperframeInput) -> list[list[FramePrompt]]:
+        if self._keyframe is None:
+            return [[] for _ in frame.views]
+        prompts, pose = self._keyframe
+        per_camera = [project_prompts(prompts, pose, frame.pose, CameraView(v.k, v.pose, v.depth), self.config.prompts)
+                      for v in frame.views]
+        self.stats["prompts"] += sum(len(p) for p in per_camera)
+        return per_camera
+
+    def _run_pending(self) -> list[FinalFrame]:
+        if not self._pending:
+            return []
+        pending, self._pending = self._pending, []
+        n_cameras = max(len(p.frame.views) for p in pending)
+        masks_per_camera = []
+        for c in range(n_cameras):
+            frames = [SegmenterFrame(p.frame.views[c].rgb, p.frame.views[c].depth, p.frame.views[c].voxel_index)
+                      for p in pending]
+            masks_per_camera.append(self.segmenter.segment(frames, [p.prompts[c] for p in pending]))
+        out: list[FinalFrame] = []
+        for i, p in enumerate(pending):
+            frame = p.frame
+            camera_masks = [(masks_per_camera[c][i], frame.views[c].voxel_index) for c in range(len(frame.views))]
+            prompt_points = prompts_in_frame([self._keyframe], frame.pose) if self._keyframe else {}
+            segmentation: FrameSegmentation = segment_superframe(frame.centres, frame.voxel_size, camera_masks,
+                                                                 prompt_points, self.config.fusion)
+            if self.config.leftover_clusters:
+                segmentation.labels = label_leftover_clusters(segmentation.labels, frame.centres, frame.voxel_size,
+                                                              self.allocator.allocate, self.config.leftover_min_voxels)
+                segmentation.present_ids = np.union1d(segmentation.present_ids,
+                                                      segmentation.labels[segmentation.labels != 0])
+            out += self.fusion.push(frame.frame_index, segmentation, frame.centres, frame.pose, frame.voxel_size,
+                                    frame.meta)
+            frame.views = []  # images are not needed any more: keep memory flat
+        return out

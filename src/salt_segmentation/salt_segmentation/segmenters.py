@@ -1,0 +1,520 @@
+"""Promptable segmenters behind one interface (SALT Sec. 3.4 and Appendix B; pure core, no rclpy).
+
+``segment(frames, prompts)``: the frames of one pseudo-camera (a video, in frame order) and, per frame,
+the prompts of that frame (``FramePrompt``: object id, positive and negative pixels) -> per frame a dict
+``{object_id: bool mask (H, W)}``. Masks of different objects may overlap; fusion resolves that in 3D.
+
+Backends:
+
+* ``WatershedSegmenter`` (default, weights-free): marker-based watershed (``cv2.watershed``) over the
+  pseudo-image, seeded by the prompts. LiDAR gaps are filled first (morphological closing of the valid
+  mask, nearest-valid fill of depth and colour, median blur); the flooding image carries the pseudo-colour
+  and a depth-discontinuity barrier, and each mask is further cut to the depth-connected region of its
+  seeds, so objects do not bleed across depth edges. Masks are restricted to valid (rendered) pixels.
+* ``Sam2Segmenter``: the SAM2 video predictor of the PyPI ``sam2`` package (checkpoint and model config as
+  parameters; nothing is downloaded). Frames go to a temporary JPEG folder for ``init_state``, every
+  prompt is added with ``add_new_points_or_box`` (the 4D-consistent prompts give every frame its clicks,
+  so a video can be cut into chunks without losing ids), then ``propagate_in_video`` forward and, if asked,
+  in reverse.
+
+``segment_parallel`` runs several videos (cameras, chunks) on a process pool, one segmenter per worker
+process, GPUs assigned round-robin (the paper's parallel SAM2 inference, Appendix B).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Protocol
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from salt_segmentation.prompts import FramePrompt
+
+EMPTY_INDEX = np.uint32(0xFFFFFFFF)
+BACKGROUND = 1  # watershed marker label of empty space and negative clicks; objects are 2..
+
+
+@dataclass
+class SegmenterFrame:
+    """One pseudo-image: ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 (0 = empty) and the per-pixel
+    ``voxel_index`` (H, W) uint32 (0xFFFFFFFF = empty; optional, depth alone decides validity)."""
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    voxel_index: np.ndarray | None = None
+
+    @property
+    def valid(self) -> np.ndarray:
+        if self.voxel_index is not None:
+            return np.asarray(self.voxel_index) != EMPTY_INDEX
+        return np.asarray(self.depth) > 0
+
+
+Masks = dict[int, np.ndarray]
+
+
+class Segmenter(Protocol):
+    def segment(self, frames: Sequence[SegmenterFrame], prompts: Sequence[Sequence[FramePrompt]]) -> list[Masks]:
+        ...
+
+
+def _check_inputs(frames: Sequence[SegmenterFrame], prompts: Sequence[Sequence[FramePrompt]]) -> None:
+    if len(frames) != len(prompts):
+        raise ValueError(f"{len(frames)} frames but prompts for {len(prompts)} frames")
+    for index, frame in enumerate(frames):
+        rgb = np.asarray(frame.rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise ValueError(f"frame {index}: rgb must be (H, W, 3) uint8, got {rgb.shape} {rgb.dtype}")
+        if np.asarray(frame.depth).shape != rgb.shape[:2]:
+            raise ValueError(f"frame {index}: depth {np.asarray(frame.depth).shape} != image {rgb.shape[:2]}")
+        if frame.voxel_index is not None and np.asarray(frame.voxel_index).shape != rgb.shape[:2]:
+            raise ValueError(f"frame {index}: voxel_index shape != image {rgb.shape[:2]}")
+
+
+def masks_to_id_image(masks: Masks, shape: tuple[int, int]) -> np.ndarray:
+    """One id image (SegmentMasks.object_ids): where masks overlap, the smaller mask wins (it is the more
+    specific one; a larger duplicate usually holds it)."""
+    out = np.zeros(shape, dtype=np.uint32)
+    for object_id, mask in sorted(masks.items(), key=lambda item: -int(item[1].sum())):
+        out[mask] = object_id
+    return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Weights-free default: marker-based watershed
+
+
+@dataclass
+class WatershedConfig:
+    close_px: int = 5  # closing kernel over the valid mask: LiDAR gaps narrower than this are filled
+    median_px: int = 5  # median blur of the gap-filled colour image (odd; 0/1 = off)
+    depth_edge_abs_m: float = 0.5  # neighbours differ by > abs + rel * depth: a depth discontinuity
+    depth_edge_rel: float = 0.05
+    seed_radius_px: int = 2  # prompts become discs of this radius in the marker image
+    cut_at_depth_edges: bool = True  # keep only the depth-connected region of a mask's seeds
+    min_mask_px: int = 1  # smaller masks are dropped
+
+    def validate(self) -> None:
+        checks = [
+            ("close_px", 0 <= self.close_px <= 101, "must be in [0, 101]"),
+            ("median_px", self.median_px in (0, 1) or (self.median_px % 2 == 1 and 3 <= self.median_px <= 31),
+             "must be 0, 1 or odd in [3, 31]"),
+            ("depth_edge_abs_m", self.depth_edge_abs_m >= 0.0, "must be >= 0"),
+            ("depth_edge_rel", self.depth_edge_rel >= 0.0, "must be >= 0"),
+            ("seed_radius_px", 0 <= self.seed_radius_px <= 50, "must be in [0, 50]"),
+            ("min_mask_px", self.min_mask_px >= 1, "must be >= 1"),
+        ]
+        for name, ok, reason in checks:
+            if not ok:
+                raise ValueError(f"{name}={getattr(self, name)!r}: {reason}")
+
+
+def fill_gaps(rgb: np.ndarray, depth: np.ndarray, valid: np.ndarray, close_px: int
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(filled region, depth, rgb): the valid mask closed with a ``close_px`` ellipse; inside it, empty
+    pixels take depth and colour of their nearest valid pixel (one exact distance transform)."""
+    region = valid.copy()
+    if close_px >= 2 and valid.any():
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px))
+        region |= cv2.morphologyEx(valid.astype(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
+    if not valid.any() or valid.all():
+        return region, depth.astype(np.float32, copy=True), rgb.copy()
+    _, (rows, cols) = ndimage.distance_transform_edt(~valid, return_indices=True)
+    depth_f = np.where(region, depth[rows, cols], 0.0).astype(np.float32)
+    rgb_f = np.where(region[..., None], rgb[rows, cols], 0).astype(np.uint8)
+    return region, depth_f, rgb_f
+
+
+def depth_edges(depth: np.ndarray, region: np.ndarray, abs_m: float, rel: float) -> np.ndarray:
+    """Pixels on the *far* side of a depth discontinuity with a 4-neighbour (the near side keeps its
+    pixels, so a thin occluder in front is not erased), and region pixels next to empty space."""
+    edge = np.zeros(depth.shape, dtype=bool)
+    for axis in (0, 1):
+        a = np.take(depth, np.arange(depth.shape[axis] - 1), axis=axis)
+        b = np.take(depth, np.arange(1, depth.shape[axis]), axis=axis)
+        both = np.take(region, np.arange(depth.shape[axis] - 1), axis=axis) & \
+            np.take(region, np.arange(1, depth.shape[axis]), axis=axis)
+        jump = both & (np.abs(a - b) > abs_m + rel * np.minimum(a, b))
+        far_is_a = jump & (a > b)
+        far_is_b = jump & (b > a)
+        if axis == 0:
+            edge[:-1] |= far_is_a
+            edge[1:] |= far_is_b
+        else:
+            edge[:, :-1] |= far_is_a
+            edge[:, 1:] |= far_is_b
+    return edge
+
+
+def _disc_offsets(radius: int) -> tuple[np.ndarray, np.ndarray]:
+    r = np.arange(-radius, radius + 1)
+    dr, dc = np.meshgrid(r, r, indexing="ij")
+    inside = dr**2 + dc**2 <= radius**2
+    return dr[inside], dc[inside]
+
+
+class WatershedSegmenter:
+    """Marker-based watershed, per frame (no temporal model: the 4D-consistent prompts carry the ids)."""
+
+    def __init__(self, config: WatershedConfig | None = None):
+        self.config = config or WatershedConfig()
+        self.config.validate()
+
+    def segment(self, frames: Sequence[SegmenterFrame], prompts: Sequence[Sequence[FramePrompt]]) -> list[Masks]:
+        _check_inputs(frames, prompts)
+        return [self.segment_frame(frame, frame_prompts) for frame, frame_prompts in zip(frames, prompts, strict=True)]
+
+    def segment_frame(self, frame: SegmenterFrame, prompts: Sequence[FramePrompt]) -> Masks:
+        cfg = self.config
+        rgb = np.asarray(frame.rgb, dtype=np.uint8)
+        depth = np.asarray(frame.depth, dtype=np.float32)
+        valid = frame.valid & (depth > 0)
+        height, width = depth.shape
+        if not prompts or not valid.any():
+            return {}
+        region, depth_f, rgb_f = fill_gaps(rgb, depth, valid, cfg.close_px)
+        if cfg.median_px >= 3:
+            rgb_f = cv2.medianBlur(rgb_f, cfg.median_px)
+        edge = depth_edges(depth_f, region, cfg.depth_edge_abs_m, cfg.depth_edge_rel)
+        # Flooding image: cv2.watershed floods by the largest channel difference between neighbours, so a
+        # 255 step at depth edges and at empty space makes them the last pixels any basin crosses.
+        grey = cv2.cvtColor(rgb_f, cv2.COLOR_RGB2GRAY)
+        barrier = np.where(edge | ~region, 255, 0).astype(np.uint8)
+        image = np.dstack([grey, barrier, barrier])
+
+        markers = np.zeros((height, width), dtype=np.int32)
+        markers[~region] = BACKGROUND
+        dr, dc = _disc_offsets(cfg.seed_radius_px)
+
+        def disc(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            rows = (pixels[:, 1:2] + dr[None]).ravel()
+            cols = (pixels[:, 0:1] + dc[None]).ravel()
+            keep = (rows >= 0) & (rows < height) & (cols >= 0) & (cols < width)
+            rows, cols = rows[keep], cols[keep]
+            keep = region[rows, cols]
+            return rows[keep], cols[keep]
+
+        negatives = [p.negative for p in prompts if len(p.negative)]
+        if negatives:
+            rows, cols = disc(np.concatenate(negatives).astype(np.int64))
+            markers[rows, cols] = BACKGROUND
+        seeds: list[tuple[int, np.ndarray, np.ndarray]] = []
+        for label, prompt in enumerate(prompts, start=BACKGROUND + 1):
+            positive = np.asarray(prompt.positive, dtype=np.int64).reshape(-1, 2)
+            inside = (positive[:, 0] >= 0) & (positive[:, 0] < width) & (positive[:, 1] >= 0) & \
+                (positive[:, 1] < height)
+            positive = positive[inside]
+            positive = positive[region[positive[:, 1], positive[:, 0]]]
+            if len(positive) == 0:
+                continue
+            # a prompt clicking a marker already drawn (a duplicate of that object) shares its marker:
+            # two markers would split one surface between them
+            taken = markers[positive[:, 1], positive[:, 0]]
+            taken = taken[taken > BACKGROUND]
+            rows, cols = disc(positive)
+            markers[rows, cols] = int(taken[0]) if taken.size else label
+            seeds.append((int(prompt.object_id), positive[:, 1], positive[:, 0]))
+        if not seeds:
+            return {}
+        basins = cv2.watershed(image, markers)
+        # watershed lines (-1) between two basins: give them to a neighbouring basin (3x3 max)
+        lines = basins == -1
+        if lines.any():
+            grown = ndimage.grey_dilation(basins, size=(3, 3))
+            basins = np.where(lines, grown, basins)
+
+        if cfg.cut_at_depth_edges:
+            parts, _ = ndimage.label(region & ~edge)
+        else:
+            parts = region.astype(np.int32)
+        out: Masks = {}
+        for object_id, rows, cols in seeds:
+            # an object's mask: the basins its seeds ended in (a duplicate prompt whose marker another
+            # overwrote gets that one's mask: 3D / 4D NMS see the duplicate) ...
+            own_basins = np.unique(basins[rows, cols])
+            own_basins = own_basins[own_basins > BACKGROUND]
+            if own_basins.size == 0:
+                continue
+            # ... cut to the depth-connected parts holding its seeds (a seed on an edge pixel looks around)
+            own_parts = np.unique(parts[rows, cols])
+            if (own_parts == 0).any():
+                window = parts[max(rows.min() - 2, 0):rows.max() + 3, max(cols.min() - 2, 0):cols.max() + 3]
+                own_parts = np.union1d(own_parts, np.unique(window))
+            own_parts = own_parts[own_parts > 0]
+            mask = np.isin(basins, own_basins) & np.isin(parts, own_parts) & valid
+            if int(mask.sum()) >= cfg.min_mask_px:
+                out[object_id] = out[object_id] | mask if object_id in out else mask
+        return out
+
+
+# --------------------------------------------------------------------------------------------------
+# SAM2 video predictor
+
+
+class Sam2CheckpointError(RuntimeError):
+    """The SAM2 checkpoint is missing, unreadable or does not match the model config."""
+
+
+@dataclass
+class Sam2Config:
+    checkpoint: str | None = None  # path to a SAM2 / SAM2.1 .pt (required unless allow_random_weights)
+    model_config: str = "configs/sam2.1/sam2.1_hiera_t.yaml"  # name inside the sam2 package, or a .yaml path
+    device: str = "cuda"  # "cuda", "cuda:1", "cpu"
+    bf16: bool = True  # bfloat16 autocast where the device supports it (needed on CPU for reverse tracking)
+    chunk_frames: int = 0  # frames per init_state (0 = the whole video); bounds memory on long videos
+    offload_video_to_cpu: bool = False
+    offload_state_to_cpu: bool = False
+    async_loading_frames: bool = False
+    reverse: bool = False  # also propagate backwards (masks: max of both directions' logits)
+    image_size: int | None = None  # override the model input size (e.g. 512 on CPU)
+    fill_hole_area: int | None = None  # None: keep the model's; 0 avoids the missing-_C-extension path
+    mask_threshold: float = 0.0  # logits > threshold -> mask
+    jpeg_quality: int = 95
+    allow_random_weights: bool = False  # tests only: no checkpoint, randomly initialised model
+    hydra_overrides: list[str] = field(default_factory=list)
+
+    def validate(self) -> None:
+        if self.chunk_frames < 0:
+            raise ValueError(f"chunk_frames={self.chunk_frames!r}: must be >= 0")
+        if not 1 <= self.jpeg_quality <= 100:
+            raise ValueError(f"jpeg_quality={self.jpeg_quality!r}: must be in [1, 100]")
+        if self.image_size is not None and (self.image_size < 64 or self.image_size % 16):
+            raise ValueError(f"image_size={self.image_size!r}: must be a multiple of 16, >= 64")
+
+
+def check_checkpoint(path: str | None, allow_random_weights: bool = False) -> Path | None:
+    """The checkpoint path, validated before any model is built; raises ``Sam2CheckpointError`` with the
+    reason (missing path, not a file, empty) so a misconfigured run fails at start-up with a clear message."""
+    if path is None or str(path) == "":
+        if allow_random_weights:
+            return None
+        raise Sam2CheckpointError(
+            "SAM2 backend: no checkpoint given. Set the checkpoint parameter to a SAM2/SAM2.1 .pt file "
+            "(e.g. sam2.1_hiera_tiny.pt from the SAM2 release; nothing is downloaded here) together with the "
+            "matching model config, or use the weights-free watershed backend.")
+    checkpoint = Path(path).expanduser()
+    if not checkpoint.exists():
+        raise Sam2CheckpointError(f"SAM2 checkpoint {str(checkpoint)!r} does not exist")
+    if not checkpoint.is_file():
+        raise Sam2CheckpointError(f"SAM2 checkpoint {str(checkpoint)!r} is not a file")
+    if checkpoint.stat().st_size == 0:
+        raise Sam2CheckpointError(f"SAM2 checkpoint {str(checkpoint)!r} is empty")
+    return checkpoint
+
+
+def build_sam2_predictor(config: Sam2Config) -> Any:
+    """Build the SAM2 video predictor. The checkpoint is checked and read before the model is built, so a
+    bad path or file fails fast with ``Sam2CheckpointError``; a config/checkpoint mismatch too."""
+    config.validate()
+    checkpoint = check_checkpoint(config.checkpoint, config.allow_random_weights)
+    try:
+        import torch  # noqa: F401
+        from sam2.build_sam import build_sam2_video_predictor
+    except ImportError as error:  # pragma: no cover - the venv has them
+        raise RuntimeError(f"SAM2 backend needs torch and the sam2 package: {error}") from error
+    state = _read_checkpoint(checkpoint) if checkpoint is not None else None
+    overrides = list(config.hydra_overrides)
+    if config.image_size is not None:
+        overrides.append(f"++model.image_size={int(config.image_size)}")
+    name = config.model_config
+    try:
+        if Path(name).suffix in (".yaml", ".yml") and Path(name).is_file() and not name.startswith("configs/"):
+            predictor = _build_from_yaml(name, overrides)
+        else:
+            predictor = build_sam2_video_predictor(name, ckpt_path=None, device="cpu",
+                                                   hydra_overrides_extra=overrides)
+    except Exception as error:
+        raise ValueError(f"SAM2 model config {name!r} could not be loaded ({type(error).__name__}: {error}); "
+                         "use a config name inside the sam2 package such as "
+                         "'configs/sam2.1/sam2.1_hiera_t.yaml' or a .yaml file path") from error
+    if state is not None:
+        _load_weights(predictor, state, str(checkpoint), name)
+    return _finish_predictor(predictor, config)
+
+
+def _build_from_yaml(path: str, overrides: list[str]) -> Any:
+    """A config file of one's own (Hydra's compose only takes names inside the package)."""
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.load(path)
+    cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([o.lstrip("+") for o in overrides]))
+    cfg.model._target_ = "sam2.sam2_video_predictor.SAM2VideoPredictor"
+    OmegaConf.resolve(cfg)
+    return instantiate(cfg.model, _recursive_=True)
+
+
+def _read_checkpoint(checkpoint: Path) -> dict[str, Any]:
+    import torch
+
+    try:
+        state = torch.load(str(checkpoint), map_location="cpu", weights_only=True)
+    except Exception as error:
+        raise Sam2CheckpointError(f"SAM2 checkpoint {str(checkpoint)!r} is not a readable torch file "
+                                  f"({type(error).__name__}: {str(error)[:200]})") from error
+    if not isinstance(state, dict) or "model" not in state:
+        raise Sam2CheckpointError(f"SAM2 checkpoint {str(checkpoint)!r} has no 'model' state dict "
+                                  "(is it a SAM2 release checkpoint?)")
+    return state["model"]
+
+
+def _load_weights(predictor: Any, weights: dict[str, Any], checkpoint: str, config_name: str) -> None:
+    missing, unexpected = predictor.load_state_dict(weights, strict=False)
+    if missing or unexpected:
+        raise Sam2CheckpointError(
+            f"SAM2 checkpoint {checkpoint!r} does not match model config {config_name!r}: "
+            f"{len(missing)} missing keys (e.g. {list(missing)[:3]}), {len(unexpected)} unexpected "
+            f"(e.g. {list(unexpected)[:3]}); pick the config of the checkpoint's model size")
+
+
+def _finish_predictor(predictor: Any, config: Sam2Config) -> Any:
+    predictor = predictor.to(config.device)
+    predictor.eval()
+    if config.fill_hole_area is not None:
+        predictor.fill_hole_area = int(config.fill_hole_area)
+    return predictor
+
+
+def _autocast(device: str, enabled: bool) -> contextlib.AbstractContextManager:
+    import torch
+
+    device_type = "cuda" if device.startswith("cuda") else "cpu"
+    if not enabled:
+        return contextlib.nullcontext()
+    if device_type == "cuda" and not torch.cuda.is_bf16_supported():
+        return contextlib.nullcontext()
+    return torch.autocast(device_type, dtype=torch.bfloat16)
+
+
+def _chunks(n: int, size: int) -> Iterator[range]:
+    size = n if size <= 0 else size
+    for start in range(0, n, max(size, 1)):
+        yield range(start, min(start + size, n))
+
+
+class Sam2Segmenter:
+    """SAM2 video predictor behind the segmenter interface (see module docstring)."""
+
+    def __init__(self, config: Sam2Config, predictor: Any | None = None):
+        config.validate()
+        self.config = config
+        self.predictor = predictor if predictor is not None else build_sam2_predictor(config)
+
+    def segment(self, frames: Sequence[SegmenterFrame], prompts: Sequence[Sequence[FramePrompt]]) -> list[Masks]:
+        _check_inputs(frames, prompts)
+        out: list[Masks] = [{} for _ in frames]
+        for chunk in _chunks(len(frames), self.config.chunk_frames):
+            if not any(prompts[i] for i in chunk):
+                continue
+            for offset, masks in self._segment_chunk([frames[i] for i in chunk], [prompts[i] for i in chunk]).items():
+                out[chunk.start + offset] = masks
+        return out
+
+    def _segment_chunk(self, frames: Sequence[SegmenterFrame], prompts: Sequence[Sequence[FramePrompt]]
+                       ) -> dict[int, Masks]:
+        import torch
+
+        cfg = self.config
+        predictor = self.predictor
+        logits: dict[int, dict[int, np.ndarray]] = {}
+        with tempfile.TemporaryDirectory(prefix="salt_sam2_") as folder, torch.inference_mode(), \
+                _autocast(cfg.device, cfg.bf16):
+            for index, frame in enumerate(frames):
+                # init_state reads "<integer>.jpg" files in numeric order
+                bgr = cv2.cvtColor(np.asarray(frame.rgb, dtype=np.uint8), cv2.COLOR_RGB2BGR)
+                if not cv2.imwrite(os.path.join(folder, f"{index:05d}.jpg"), bgr,
+                                   [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality]):
+                    raise OSError(f"could not write frame {index} to {folder}")
+            state = predictor.init_state(video_path=folder, offload_video_to_cpu=cfg.offload_video_to_cpu,
+                                         offload_state_to_cpu=cfg.offload_state_to_cpu,
+                                         async_loading_frames=cfg.async_loading_frames)
+            try:
+                prompted: list[int] = []
+                for index, frame_prompts in enumerate(prompts):
+                    for prompt in frame_prompts:
+                        positive = np.asarray(prompt.positive, dtype=np.float32).reshape(-1, 2)
+                        negative = np.asarray(prompt.negative, dtype=np.float32).reshape(-1, 2)
+                        if len(positive) == 0:
+                            continue
+                        points = np.concatenate([positive, negative])
+                        labels = np.concatenate([np.ones(len(positive), np.int32), np.zeros(len(negative), np.int32)])
+                        predictor.add_new_points_or_box(state, frame_idx=index, obj_id=int(prompt.object_id),
+                                                        points=points, labels=labels)
+                        prompted.append(index)
+                if not prompted:
+                    return {}
+                # forward from the first prompted frame; reverse from the last one back to frame 0
+                directions = [(False, min(prompted))] + ([(True, max(prompted))] if cfg.reverse else [])
+                for reverse, start in directions:
+                    for frame_idx, obj_ids, mask_logits in predictor.propagate_in_video(
+                            state, start_frame_idx=start, reverse=reverse):
+                        scores = mask_logits[:, 0].float().cpu().numpy()
+                        per_frame = logits.setdefault(int(frame_idx), {})
+                        for object_id, score in zip(obj_ids, scores, strict=True):
+                            previous = per_frame.get(int(object_id))
+                            per_frame[int(object_id)] = score if previous is None else np.maximum(previous, score)
+            finally:
+                predictor.reset_state(state)
+                del state
+        out: dict[int, Masks] = {}
+        for index, per_frame in logits.items():
+            valid = frames[index].valid
+            masks = {oid: (score > cfg.mask_threshold) & valid for oid, score in per_frame.items()}
+            out[index] = {oid: m for oid, m in masks.items() if m.any()}
+        return out
+
+
+# --------------------------------------------------------------------------------------------------
+# Factory and process pool
+
+SegmenterConfig = WatershedConfig | Sam2Config
+
+
+def make_segmenter(config: SegmenterConfig | None = None) -> Segmenter:
+    if config is None or isinstance(config, WatershedConfig):
+        return WatershedSegmenter(config)
+    if isinstance(config, Sam2Config):
+        return Sam2Segmenter(config)
+    raise TypeError(f"unknown segmenter config {type(config).__name__}")
+
+
+_WORKER: dict[str, Any] = {}
+
+
+def _worker_init(config: SegmenterConfig, devices: Sequence[str], counter: Any) -> None:
+    with counter.get_lock():
+        rank = counter.value
+        counter.value += 1
+    if isinstance(config, Sam2Config) and devices:
+        config = replace(config, device=devices[rank % len(devices)])
+    _WORKER["segmenter"] = make_segmenter(config)
+
+
+def _worker_run(job: tuple[Sequence[SegmenterFrame], Sequence[Sequence[FramePrompt]]]) -> list[Masks]:
+    return _WORKER["segmenter"].segment(*job)
+
+
+def segment_parallel(config: SegmenterConfig | None,
+                     jobs: Sequence[tuple[Sequence[SegmenterFrame], Sequence[Sequence[FramePrompt]]]],
+                     workers: int = 1, devices: Sequence[str] = ()) -> list[list[Masks]]:
+    """Segment several videos (one per camera or chunk) on ``workers`` processes (spawned: safe with CUDA),
+    each holding its own segmenter; SAM2 workers take ``devices`` round-robin (e.g. ["cuda:0", "cuda:1"]).
+    ``workers <= 1`` runs in this process. Results come back in job order."""
+    config = config or WatershedConfig()
+    if workers <= 1 or len(jobs) <= 1:
+        segmenter = make_segmenter(config)
+        return [segmenter.segment(frames, prompts) for frames, prompts in jobs]
+    import multiprocessing as mp
+
+    context = mp.get_context("spawn")
+    counter = context.Value("i", 0)
+    with context.Pool(processes=min(workers, len(jobs)), initializer=_worker_init,
+                      initargs=(config, list(devices), counter)) as pool:
+        return pool.map(_worker_run, list(jobs), chunksize=1)
