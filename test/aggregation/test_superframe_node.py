@@ -1,7 +1,6 @@
 """Superframe node parameters, and the split -> cluster / superframe nodes end to end in one process."""
 
 import os
-import random
 import time
 
 import numpy as np
@@ -51,10 +50,14 @@ def ros():
     import rclpy
     from rclpy.context import Context
 
+    from salt_bringup.domain import DomainLease
+
+    lease = DomainLease()  # a domain no other run on this machine holds: no cross-talk
     context = Context()
-    rclpy.init(context=context, domain_id=random.randint(100, 200))
+    rclpy.init(context=context, domain_id=lease.domain_id)
     yield context
     rclpy.shutdown(context=context)
+    lease.release()
 
 
 def test_nodes_end_to_end(ros):
