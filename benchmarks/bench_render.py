@@ -4,8 +4,9 @@
 
 A synthetic ~100k-voxel street superframe (salt_alignment.synthetic) rendered at 640x480 by the
 default rig's cameras. Hole fraction: empty pixels inside the morphological closing (7x7) of the
-filled mask, i.e. gaps within surfaces, not the open background. Figures are medians over the runs
-(wall clock) plus the best run; the machine is shared, so run it on a quiet machine.
+filled mask, i.e. gaps within surfaces, not the open background. Columns: renders/s from the median
+and the best wall-clock run, median process CPU ms per render and the rate it implies (robust to
+other load on a shared machine), hole fraction, filled fraction, distinct visible voxels.
 """
 
 from __future__ import annotations
@@ -27,13 +28,16 @@ from salt_alignment.rig import PseudoCameraRig, ground_frame  # noqa: E402
 from salt_alignment.synthetic import make_street_scene  # noqa: E402
 
 
-def timed(fn, repeats: int) -> tuple[list[float], object]:
-    times, result = [], None
+def timed(fn, repeats: int) -> tuple[list[float], list[float], object]:
+    """Wall-clock and process CPU seconds per call (CPU time is less disturbed by other processes
+    on a shared machine; the renderers are single-threaded numpy)."""
+    wall, cpu, result = [], [], None
     for _ in range(repeats):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = fn()
-        times.append(time.perf_counter() - start)
-    return times, result
+        wall.append(time.perf_counter() - start)
+        cpu.append(time.process_time() - start_cpu)
+    return wall, cpu, result
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,13 +63,15 @@ def main(argv: list[str] | None = None) -> int:
         "point splat (centres, 1 px)": lambda cam: render_points(scene.centres, cam, colours),
         "point splat (centres, 3x3 px)": lambda cam: render_points(scene.centres, cam, colours, radius_px=1),
     }
-    print(f"{'renderer':36s} {'median/s':>9s} {'best/s':>8s} {'holes':>7s} {'filled':>7s} {'visible':>8s}")
+    print(f"{'renderer':36s} {'wall med/s':>10s} {'best/s':>7s} {'cpu ms':>7s} {'cpu/s':>6s} "
+          f"{'holes':>6s} {'filled':>6s} {'visible':>7s}")
     for name, fn in variants.items():
-        all_times, holes, filled, visible = [], [], [], []
+        all_times, all_cpu, holes, filled, visible = [], [], [], [], []
         for i, cam in enumerate(cameras):
             fn(cam)  # warm-up
-            times, res = timed(lambda cam=cam, fn=fn: fn(cam), args.repeats)
+            times, cpu, res = timed(lambda cam=cam, fn=fn: fn(cam), args.repeats)
             all_times += times
+            all_cpu += cpu
             holes.append(hole_fraction(res.filled))
             filled.append(float(res.filled.mean()))
             visible.append(res.visible_count())
@@ -75,8 +81,10 @@ def main(argv: list[str] | None = None) -> int:
                 args.save_png.mkdir(parents=True, exist_ok=True)
                 tag = name.split(" (")[0].replace(" ", "_").replace(",", "")
                 cv2.imwrite(str(args.save_png / f"{tag}_cam{i}.png"), res.rgb[..., ::-1])
-        print(f"{name:36s} {1 / statistics.median(all_times):9.1f} {1 / min(all_times):8.1f} "
-              f"{np.mean(holes):7.3f} {np.mean(filled):7.3f} {np.mean(visible):8.0f}")
+        cpu_ms = 1e3 * statistics.median(all_cpu)
+        print(f"{name:36s} {1 / statistics.median(all_times):10.1f} {1 / min(all_times):7.1f} "
+              f"{cpu_ms:7.1f} {1e3 / cpu_ms:6.1f} {np.mean(holes):6.3f} {np.mean(filled):6.3f} "
+              f"{np.mean(visible):7.0f}")
     return 0
 
 

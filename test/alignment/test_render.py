@@ -141,3 +141,25 @@ def test_point_splat_has_more_holes_than_voxels() -> None:
     voxels = render_voxels(centres, 0.1, cam)
     points = render_points(centres, cam)
     assert hole_fraction(voxels.filled) < 0.01 < hole_fraction(points.filled)
+
+
+def test_culling_keeps_voxels_straddling_the_image_border() -> None:
+    # Same voxels rendered into the image and into a 60 px larger canvas: the image is its crop.
+    rng = np.random.default_rng(11)
+    pose = look_at(np.zeros(3), np.array([1.0, 0.0, 0.0]))
+    k = small_k(60.0, 160, 120)
+    cam = PinholeCamera(k, pose, 160, 120)
+    big_k = k.copy()
+    big_k[:2, 2] += 60.0
+    big = PinholeCamera(big_k, pose, 280, 240)
+    # Directions near the image border (|u - cx| ~ 80 px, |v - cy| ~ 60 px at f = 60).
+    depth = rng.uniform(1.0, 4.0, 400)
+    tan_u = rng.choice([-1.0, 1.0], 400) * rng.uniform(1.2, 1.45, 400)
+    tan_v = rng.uniform(-1.1, 1.1, 400)
+    centres = np.column_stack([depth, -tan_u * depth, -tan_v * depth])
+    for rect in (0.0, 2.0):
+        a = render_voxels(centres, 0.25, cam, rect_max_px=rect, chunk_size=64)
+        b = render_voxels(centres, 0.25, big, rect_max_px=rect, chunk_size=64, occlusion_cull=False)
+        crop = b.voxel_index[60:180, 60:220]
+        assert a.filled.sum() > 500
+        assert (a.voxel_index != crop).mean() < 2e-3

@@ -83,8 +83,11 @@ class PinholeCamera:
 
     def world_to_camera(self, points: np.ndarray) -> np.ndarray:
         """Points (N, 3) in the world frame -> camera optical frame."""
-        rotation = self.pose[:3, :3]
-        return (np.asarray(points, dtype=np.float64) - self.pose[:3, 3]) @ rotation
+        rel = np.asarray(points, dtype=np.float64) - self.pose[:3, 3]
+        r = self.pose[:3, :3]
+        # Column-wise fused products: (N, 3) @ (3, 3) through BLAS is slow for a strided 3x3 view.
+        return np.column_stack([rel[:, 0] * r[0, k] + rel[:, 1] * r[1, k] + rel[:, 2] * r[2, k]
+                                for k in range(3)])
 
     def project(self, points_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Camera-frame points (..., 3) -> image coordinates u, v (pixel centres at integers)."""
@@ -145,12 +148,26 @@ def _edge_lines(cu: np.ndarray, cv: np.ndarray, rel: np.ndarray, voxel_size: flo
     return left_p, left_q, right_p, right_q
 
 
-_OCCLUSION_BLOCK = 8  # pixels; 8 bools = one uint64 word in the coverage test
+_OCCLUSION_BLOCK = 4  # pixels; 4 bools = one uint32 word in the coverage test
 
 
-def _occluded(zbuffer: np.ndarray, box: np.ndarray, width: int, height: int) -> np.ndarray:
-    """True for boxes ((4, n): u0, u1, v0, v1) inside blocks of ``_OCCLUSION_BLOCK``^2 pixels that
-    are all drawn already (an integral image of the not-fully-drawn blocks answers each box)."""
+def _block_ranges(u: np.ndarray, v: np.ndarray, radius_u: np.ndarray, radius_v: np.ndarray,
+                  width: int, height: int) -> np.ndarray:
+    """(4, n) flat-index helpers of the ``_OCCLUSION_BLOCK`` blocks a screen disc may touch:
+    row0 * (bw + 1), row1 * (bw + 1), col0, col1 (half-open, in blocks) for the integral image."""
+    b = _OCCLUSION_BLOCK
+    bw = -(-width // b)
+    # Drawn pixels lie within [u - r - 0.5, u + r + 0.5] (hull: ceil/floor, rectangles: rint).
+    c0 = np.clip(np.floor(u - radius_u - 0.5), 0, width - 1).astype(np.int32) // b
+    c1 = np.clip(np.ceil(u + radius_u + 0.5), 0, width - 1).astype(np.int32) // b + 1
+    r0 = np.clip(np.floor(v - radius_v - 0.5), 0, height - 1).astype(np.int32) // b
+    r1 = np.clip(np.ceil(v + radius_v + 0.5), 0, height - 1).astype(np.int32) // b + 1
+    return np.stack([r0 * (bw + 1), r1 * (bw + 1), c0, c1])
+
+
+def _occluded(zbuffer: np.ndarray, blocks: np.ndarray, width: int, height: int) -> np.ndarray:
+    """True for voxels whose blocks (``_block_ranges``) are all fully drawn already: an integral
+    image of the blocks with an empty pixel answers each voxel with 4 lookups."""
     b = _OCCLUSION_BLOCK
     bw, bh = -(-width // b), -(-height // b)
     empty = (zbuffer == EMPTY_INDEX).reshape(height, width)
@@ -158,21 +175,15 @@ def _occluded(zbuffer: np.ndarray, box: np.ndarray, width: int, height: int) -> 
         padded = np.ones((bh * b, bw * b), dtype=bool)
         padded[:height, :width] = empty
         empty = padded
-    # 8 horizontal pixels as one uint64 word: a block is open when any of its 8 words is non-zero.
-    words = np.ascontiguousarray(empty).view(np.uint8).reshape(bh * b, bw, b).view(np.uint64)[..., 0]
+    # b horizontal pixels as one word: a block is open when any of its b words is non-zero.
+    word = {4: np.uint32, 8: np.uint64}[b]
+    words = np.ascontiguousarray(empty).view(np.uint8).reshape(bh * b, bw, b).view(word)[..., 0]
     open_blocks = words.reshape(bh, b, bw).any(axis=1)
     integral = np.zeros((bh + 1, bw + 1), dtype=np.int32)
     integral[1:, 1:] = open_blocks.cumsum(axis=0, dtype=np.int32).cumsum(axis=1, dtype=np.int32)
-    # Pixels the box may touch, clipped to the image, as block ranges [c0, c1] x [r0, r1].
-    c0 = (np.clip(np.floor(box[0] + 0.5), 0, width - 1) // b).astype(np.int32)
-    c1 = (np.clip(np.ceil(box[1] - 0.5), 0, width - 1) // b).astype(np.int32) + 1
-    r0 = (np.clip(np.floor(box[2] + 0.5), 0, height - 1) // b).astype(np.int32)
-    r1 = (np.clip(np.ceil(box[3] - 0.5), 0, height - 1) // b).astype(np.int32) + 1
     flat = integral.ravel()
-    r0 *= bw + 1
-    r1 *= bw + 1
-    n_open = flat[r1 + c1] - flat[r0 + c1] - flat[r1 + c0] + flat[r0 + c0]
-    return n_open == 0
+    r0, r1, c0, c1 = blocks
+    return flat[r1 + c1] - flat[r0 + c1] - flat[r1 + c0] + flat[r0 + c0] == 0
 
 
 _ROW_BUCKETS = (2, 4, 8)  # voxels grouped by row count; each group evaluated as a dense block
@@ -216,6 +227,22 @@ def _row_spans(left_p: np.ndarray, left_q: np.ndarray, right_p: np.ndarray, righ
             np.concatenate(rights))
 
 
+def _draw_rectangles(zbuffer: np.ndarray, col0: np.ndarray, col1: np.ndarray, row0: np.ndarray,
+                     row1: np.ndarray, ranks: np.ndarray, width: int, height: int) -> None:
+    """z-buffer small axis-aligned pixel rectangles [col0, col1] x [row0, row1] as one dense block of
+    (rows, cols, n) candidates; candidates outside a rectangle or the image are dropped."""
+    c0, c1 = col0.astype(np.int32), col1.astype(np.int32)
+    r0, r1 = row0.astype(np.int32), row1.astype(np.int32)
+    n_c, n_r = int((c1 - c0).max()) + 1, int((r1 - r0).max()) + 1
+    cols = c0 + np.arange(n_c, dtype=np.int32)[:, None]  # (n_c, n)
+    rows = r0 + np.arange(n_r, dtype=np.int32)[:, None]  # (n_r, n)
+    col_ok = (cols <= c1) & (cols >= 0) & (cols < width)
+    row_ok = (rows <= r1) & (rows >= 0) & (rows < height)
+    valid = row_ok[:, None, :] & col_ok[None, :, :]  # (n_r, n_c, n)
+    pixel = rows[:, None, :] * np.int32(width) + cols[None, :, :]
+    np.minimum.at(zbuffer, pixel[valid], np.broadcast_to(ranks, valid.shape)[valid])
+
+
 def render_voxels(centres: np.ndarray, voxel_size: float, camera: PinholeCamera,
                   colours: np.ndarray | None = None, *, near: float = 0.05,
                   rect_max_px: float = 2.0, chunk_size: int = 8_192,
@@ -248,18 +275,24 @@ def render_voxels(centres: np.ndarray, voxel_size: float, camera: PinholeCamera,
     inv_z = 1.0 / z
     u = (fx * x + skew * y) * inv_z + cx
     v = fy * y * inv_z + cy
-    radius = (max(abs(fx), abs(fy)) + abs(skew)) * half_diagonal / (z - half_diagonal) + 1.0
-    on_screen = ((u + radius >= -0.5) & (u - radius <= width - 0.5)
-                 & (v + radius >= -0.5) & (v - radius <= height - 0.5))
+    # Bound on the projected offset of any point within the bounding sphere (radius h) of a centre
+    # (x, y, z): |du| <= fx h sqrt(1 + (x/z)^2) / (z - h) (+ the skew term), |dv| likewise.
+    scale = half_diagonal / (z - half_diagonal)
+    tan_x, tan_y = x * inv_z, y * inv_z
+    radius_v = abs(fy) * scale * np.sqrt(1.0 + tan_y * tan_y)
+    radius_u = abs(fx) * scale * np.sqrt(1.0 + tan_x * tan_x) + abs(skew) * scale * np.sqrt(1.0 + tan_y * tan_y)
+    on_screen = ((u + radius_u >= -0.5) & (u - radius_u <= width - 0.5)
+                 & (v + radius_v >= -0.5) & (v - radius_v <= height - 0.5))
     ids = ids[on_screen]
     x, y, z = x[on_screen], y[on_screen], z[on_screen]
-    u, v, radius = u[on_screen], v[on_screen], radius[on_screen]
+    u, v, radius_u, radius_v = u[on_screen], v[on_screen], radius_u[on_screen], radius_v[on_screen]
 
     # Depth rank by Euclidean distance of the centre: the painter order of equal, disjoint cubes.
     sort = np.argsort(x * x + y * y + z * z)
     order = ids[sort]
-    # Conservative screen bounding box of each voxel (bounding-sphere disc), in depth order.
-    box = np.stack([u - radius, u + radius, v - radius, v + radius])[:, sort]
+    # Blocks touched by each voxel's conservative screen disc (bounding sphere), in depth order.
+    blocks = (_block_ranges(u[sort], v[sort], radius_u[sort], radius_v[sort], width, height)
+              if occlusion_cull else None)
     zbuffer = np.full(width * height, EMPTY_INDEX, dtype=np.uint32)
     offsets = ((voxel_size * _CORNER_SIGNS).astype(np.float32) @ rot)  # (8, 3) in camera frame
     ox, oy, oz = offsets[:, 0:1], offsets[:, 1:2], offsets[:, 2:3]
@@ -270,7 +303,7 @@ def render_voxels(centres: np.ndarray, voxel_size: float, camera: PinholeCamera,
         if occlusion_cull and begin > 0:
             # Hierarchical occlusion test: chunks come nearest first, so a voxel whose whole box lies
             # in blocks already fully drawn can own no pixel. Exact (conservative), never approximate.
-            keep = ~_occluded(zbuffer, box[:, begin:begin + chunk_size], width, height)
+            keep = ~_occluded(zbuffer, blocks[:, begin:begin + chunk_size], width, height)
             chunk, ranks = chunk[keep], ranks[keep]
             if chunk.size == 0:
                 continue
@@ -281,19 +314,22 @@ def render_voxels(centres: np.ndarray, voxel_size: float, camera: PinholeCamera,
         cv = fy * corner_y * inv_z8 + cy
         umin, umax = cu.min(axis=0), cu.max(axis=0)
         vmin, vmax = cv.min(axis=0), cv.max(axis=0)
-        rel = origin[:, None] - world[chunk].T
-        left_p, left_q, right_p, right_q = _edge_lines(cu, cv, rel, voxel_size)
-        # Small voxels: rounded bounding rectangle instead (always >= 1 pixel before clipping).
+        # Small voxels: rounded bounding rectangle (always >= 1 pixel before clipping), no hull work.
         small = (umax - umin <= rect_max_px) & (vmax - vmin <= rect_max_px)
-        if small.any():
-            left_p[0, small], right_p[0, small] = np.rint(umin[small]), np.rint(umax[small])
-            left_p[1:, small], right_p[1:, small] = -_BIG, _BIG
-            left_q[:, small] = right_q[:, small] = 0.0
-        row_first = np.where(small, np.rint(vmin), np.ceil(vmin))
-        row_last = np.where(small, np.rint(vmax), np.floor(vmax))
-        first = np.clip(row_first, 0, height).astype(np.int32)
-        n_rows = np.maximum(np.clip(row_last, -1, height - 1).astype(np.int32) - first + 1, 0)
-        owner, rows, left, right = _row_spans(left_p, left_q, right_p, right_q, first, n_rows)
+        s_ids = np.flatnonzero(small)
+        if s_ids.size:
+            _draw_rectangles(zbuffer, np.rint(umin[s_ids]), np.rint(umax[s_ids]), np.rint(vmin[s_ids]),
+                             np.rint(vmax[s_ids]), ranks[s_ids], width, height)
+        if s_ids.size == chunk.size:
+            continue
+        if s_ids.size:  # the rest: exact hulls
+            h_ids = np.flatnonzero(~small)
+            cu, cv, vmin, vmax, chunk, ranks = (cu[:, h_ids], cv[:, h_ids], vmin[h_ids], vmax[h_ids],
+                                                chunk[h_ids], ranks[h_ids])
+        lines = _edge_lines(cu, cv, origin[:, None] - world[chunk].T, voxel_size)
+        first = np.clip(np.ceil(vmin), 0, height).astype(np.int32)
+        n_rows = np.maximum(np.clip(np.floor(vmax), -1, height - 1).astype(np.int32) - first + 1, 0)
+        owner, rows, left, right = _row_spans(*lines, first, n_rows)
         col0 = np.clip(np.ceil(left), 0, width).astype(np.int32)
         col1 = np.clip(np.floor(right), -1, width - 1).astype(np.int32)
         n_cols = np.maximum(col1 - col0 + 1, 0)
