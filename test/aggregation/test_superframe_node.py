@@ -145,3 +145,10 @@ def test_nodes_end_to_end(ros):
     for node in [*stages, probe]:
         executor.remove_node(node)
         node.destroy_node()
+
+
+@pytest.mark.parametrize("argument,name", [("window_frames:=0", "superframe.window_frames"),
+                                           ("voxel_size_m:=-1.0", "superframe.voxel_size_m")])
+def test_main_refuses_a_bad_parameter_at_start(argument, name, capsys):
+    assert superframe_node.main(["node", "--ros-args", "-p", argument]) == 2
+    assert name in capsys.readouterr().err

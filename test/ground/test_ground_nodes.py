@@ -54,3 +54,13 @@ def test_segment_labels():
     ground = np.array([0, 1, 2, 1, 0], np.uint8)
     labels = ground_cluster_node.segment_labels(ground, np.array([3, 7], np.uint32), clusters=20)
     np.testing.assert_array_equal(labels, [0, 3, 21, 7, 0])
+
+
+@pytest.mark.parametrize("module,argument,name", [
+    (ground_split_node, "beams:=0", "ground_split.beams"),
+    (ground_split_node, "indoor:=maybe", "ground_split.indoor"),
+    (ground_cluster_node, "clusters:=1", "ground_cluster.clusters"),
+])
+def test_main_refuses_a_bad_parameter_at_start(module, argument, name, capsys):
+    assert module.main(["node", "--ros-args", "-p", argument]) == 2
+    assert name in capsys.readouterr().err
