@@ -12,7 +12,7 @@ import numpy as np
 from eval_fixtures import write_bags, write_kitti
 
 from salt_eval import cli, report
-from salt_eval.pictures import BACKGROUND, class_bars, render_bev, segment_colours
+from salt_eval.pictures import BACKGROUND, bev_bounds, ceiling_height, class_bars, render_bev, segment_colours
 
 
 def _embedded_pngs(page: str) -> list[np.ndarray]:
@@ -75,3 +75,15 @@ def test_report_finds_the_input_bag_in_run_json(tmp_path: Path):
     assert report.main([str(run)]) == 0
     page = (run / "report.html").read_text()
     assert "semantic-oracle class" in page and "PQ_th" in page
+
+
+def test_ceiling_is_found_indoors_only_and_view_fits_the_points():
+    rng = np.random.default_rng(0)
+    floor = np.c_[rng.uniform(0, 10, (3000, 2)), np.zeros(3000)]
+    walls = np.c_[rng.uniform(0, 10, (1000, 2)), rng.uniform(0, 3, 1000)]
+    ceiling = np.c_[rng.uniform(0, 10, (2000, 2)), np.full(2000, 3.0)]
+    cap = ceiling_height(np.r_[floor, walls, ceiling][:, 2], 0.0)
+    assert cap is not None and 2.5 < cap < 3.0
+    assert ceiling_height(np.r_[floor, walls][:, 2], 0.0) is None
+    cx, cy, half = bev_bounds(np.r_[floor, walls].astype(np.float32), np.array([1.0, 1.0, 0.0]))
+    assert 4.5 < cx < 5.5 and 4.5 < cy < 5.5 and 5.0 <= half < 6.0

@@ -275,7 +275,8 @@ def load_bags(run_dir: str | Path, gt_bag: str | Path, with_points: bool = False
         else:
             pred = np.zeros(gt_label.size, dtype=np.uint32)
         if pred.size != gt_label.size:
-            raise EvalInputError(f"{topic} @ {stamp}: {pred.size} predicted labels, {gt_label.size} ground truth")
+            raise EvalInputError(f"{topic} @ {stamp}: {pred.size} predicted labels, {gt_label.size} ground truth "
+                                 "(was the bag regenerated after the run? run `salt label` again)")
         frames.append(np.full(pred.size, dense[frame_key], dtype=np.int64))
         gt_parts.append(gt_label)
         pred_parts.append(pred)

@@ -483,8 +483,9 @@ def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.
         "(segments of a stuff class merged into one per class per frame)."),
         (f"Matching as in semantic-kitti-api: IoU > {iou_threshold:g} per frame and class, "
         f"segments under {min_points} points are not counted as FP/FN, class 0 (unlabeled) ignored."),
-        (f"PQ/RQ/SQ/PQ_th/PQ_st/mIoU are means over the {int(present.sum())} classes present in the "
-        "ground truth (not over all classes of the map)."),
+        (f"Means over the classes present in the ground truth, not over all classes of the map: mIoU over "
+         f"{int(present.sum())}, PQ/RQ/SQ/PQ_th/PQ_st over the {int(in_pq.sum())} of them with a defined PQ "
+         "(a class with no TP, FP or FN, i.e. only segments under the size limit, is left out)."),
         ("LSTQ = sqrt(S_cls * S_assoc) over the whole sequence (Aygun et al. 2021), predicted segment "
         "ids of thing classes as tracks; S_cls = mIoU."),
     ]

@@ -44,25 +44,48 @@ def class_colour_table(class_map: ClassMap) -> np.ndarray:
     return table
 
 
-def bev_bounds(xyz: np.ndarray, centre: np.ndarray | None = None, max_half_extent: float = 60.0,
+def bev_bounds(xyz: np.ndarray, keep_in_view: np.ndarray | None = None, max_half_extent: float = 60.0,
                percentile: float = 99.0) -> tuple[float, float, float]:
-    """(centre x, centre y, half extent) of a square view covering most points."""
+    """(centre x, centre y, half extent) of a square view around the central ``percentile`` of
+    the points (and ``keep_in_view``, e.g. the sensor), at most ``2 * max_half_extent`` wide."""
     finite = xyz[np.isfinite(xyz).all(axis=1)]
     if finite.shape[0] == 0:
         return 0.0, 0.0, 10.0
-    if centre is None:
-        centre = np.median(finite[:, :2], axis=0)
-    offsets = np.abs(finite[:, :2] - centre[:2]).max(axis=1)
-    half = float(np.clip(np.percentile(offsets, percentile), 5.0, max_half_extent))
+    tail = (100.0 - percentile) / 2.0
+    low = np.percentile(finite[:, :2], tail, axis=0)
+    high = np.percentile(finite[:, :2], 100.0 - tail, axis=0)
+    if keep_in_view is not None:
+        low, high = np.minimum(low, keep_in_view[:2] - 2.0), np.maximum(high, keep_in_view[:2] + 2.0)
+    centre = (low + high) / 2.0
+    half = float(np.clip((high - low).max() / 2.0 * 1.04, 5.0, max_half_extent))
+    if keep_in_view is not None:  # a clipped view still shows the sensor
+        centre = np.clip(centre, keep_in_view[:2] - 0.9 * half, keep_in_view[:2] + 0.9 * half)
     return float(centre[0]), float(centre[1]), half
 
 
+def ceiling_height(z: np.ndarray, base_z: float, min_clearance: float = 2.0, bin_m: float = 0.25,
+                   share: float = 0.05) -> float | None:
+    """Height below a ceiling, if there is one: the lowest 0.25 m layer at least ``min_clearance``
+    above ``base_z`` that holds ``share`` of all points (a roof seen from below; outdoors no
+    layer is that dense). Seen from above, a ceiling would hide the whole room."""
+    z = z[np.isfinite(z)]
+    high = z[z > base_z + min_clearance]
+    if z.size == 0 or high.size < share * z.size:
+        return None
+    counts = np.bincount(((high - base_z - min_clearance) / bin_m).astype(np.int64))
+    dense = np.flatnonzero(counts >= share * z.size)
+    return None if dense.size == 0 else float(base_z + min_clearance + dense[0] * bin_m - 0.1)
+
+
 def render_bev(xyz: np.ndarray, colours: np.ndarray, bounds: tuple[float, float, float],
-               size: int = 560, title: str = "", point_radius: int = 1) -> np.ndarray:
-    """Top view (x right, y up) of ``xyz`` coloured by ``colours`` inside ``bounds``."""
+               size: int = 560, title: str = "", point_radius: int = 1, z_max: float | None = None) -> np.ndarray:
+    """Top view (x right, y up) of ``xyz`` coloured by ``colours`` inside ``bounds``; points
+    above ``z_max`` (a ceiling, see :func:`ceiling_height`) are left out."""
     image = np.full((size, size, 3), BACKGROUND, dtype=np.uint8)
     cx, cy, half = bounds
     finite = np.isfinite(xyz).all(axis=1)
+    if z_max is not None:
+        finite &= xyz[:, 2] <= z_max
     xyz, colours = xyz[finite], colours[finite]
     scale = size / (2.0 * half)
     u = ((xyz[:, 0] - cx + half) * scale).astype(np.int64)

@@ -31,6 +31,7 @@ from salt_eval.io import EvalInputError, SequenceData, is_bag, load_run
 from salt_eval.metrics import CLASS_COLUMNS, SUMMARY_COLUMNS, oracle_point_classes, panoptic_counts
 from salt_eval.pictures import (
     bev_bounds,
+    ceiling_height,
     class_bars,
     class_colour_table,
     class_legend,
@@ -197,15 +198,21 @@ def bev_figures(data: SequenceData, class_map: ClassMap, n_frames: int, details:
     present = [int(c) for c in np.flatnonzero(np.bincount(gt_class, minlength=class_map.n_classes)) if c > 0]
 
     def panels(sel: slice | np.ndarray, bounds: tuple[float, float, float], radius: int, what: str,
-               marks: Callable[[np.ndarray], None]) -> np.ndarray:
+               marks: Callable[[np.ndarray], None], base_z: float) -> np.ndarray:
         xyz = data.xyz[sel]
-        images = [render_bev(xyz, pred_colours[sel], bounds, PANEL, f"prediction: segments ({what})", radius)]
+        cap = ceiling_height(xyz[:, 2], base_z)
+        if cap is not None:
+            what += f", cut at {cap - base_z:.1f} m"
+
+        def view(colours: np.ndarray, title: str) -> np.ndarray:
+            return render_bev(xyz, colours, bounds, PANEL, title, radius, z_max=cap)
+
+        images = [view(pred_colours[sel], f"prediction: segments ({what})")]
         if details is not None:
-            images.append(render_bev(xyz, table[details.oracle[sel]], bounds, PANEL, "prediction: oracle classes",
-                                     radius))
-            images.append(render_bev(xyz, table[gt_class[sel]], bounds, PANEL, "ground truth: classes", radius))
-            status = STATUS_COLOURS[np.where(details.status[sel] < 0, 2, details.status[sel])]
-            images.append(render_bev(xyz, status, bounds, PANEL, "matched (green) / not (red)", radius))
+            images.append(view(table[details.oracle[sel]], "prediction: oracle classes"))
+            images.append(view(table[gt_class[sel]], "ground truth: classes"))
+            images.append(view(STATUS_COLOURS[np.where(details.status[sel] < 0, 2, details.status[sel])],
+                               "matched (green) / not (red)"))
         for image in images:
             marks(image)
         if len(images) == 1:
@@ -218,6 +225,7 @@ def bev_figures(data: SequenceData, class_map: ClassMap, n_frames: int, details:
         sel = data.frame_slice(index)
         origin = data.origins[index] if data.origins is not None else None
         bounds = bev_bounds(data.xyz[sel], origin, max_half_extent=45.0, percentile=97.0)
+        base_z = float(origin[2]) if origin is not None else float(np.nanmedian(data.xyz[sel, 2]))
 
         def sensor(image: np.ndarray, origin: np.ndarray | None = origin,
                    bounds: tuple[float, float, float] = bounds) -> None:
@@ -225,9 +233,9 @@ def bev_figures(data: SequenceData, class_map: ClassMap, n_frames: int, details:
                 u, v = _pixel(origin[None, :2], bounds)[0]
                 cv2.drawMarker(image, (int(u), int(v)), (255, 255, 255), cv2.MARKER_CROSS, 14, 2, cv2.LINE_AA)
 
-        image = panels(sel, bounds, 2, f"frame {data.frame_names[index]}", sensor)
+        image = panels(sel, bounds, 2, f"frame {data.frame_names[index]}", sensor, base_z)
         figures.append(_figure(image, f"Frame {data.frame_names[index]}: {int(sel.stop - sel.start):,} points, "
-                                      f"{2 * bounds[2]:.0f} m wide view centred on the sensor (cross)."))
+                                      f"{2 * bounds[2]:.0f} m wide view; the cross marks the sensor."))
     step = max(1, int(np.ceil(data.frame.size / MAX_ACCUMULATED_POINTS)))
     sel = np.arange(0, data.frame.size, step)
     bounds = bev_bounds(data.xyz[sel], None, max_half_extent=250.0, percentile=99.5)
@@ -238,7 +246,8 @@ def bev_figures(data: SequenceData, class_map: ClassMap, n_frames: int, details:
             cv2.polylines(image, [track], False, (0, 0, 0), 5, cv2.LINE_AA)
             cv2.polylines(image, [track], False, (255, 255, 255), 2, cv2.LINE_AA)
 
-    image = panels(sel, bounds, 1, "all frames", trajectory)
+    base_z = float(np.median(data.origins[:, 2])) if data.origins is not None else float(np.nanmedian(data.xyz[sel, 2]))
+    image = panels(sel, bounds, 1, "all frames", trajectory, base_z)
     sampling = "all points" if step == 1 else f"1 of every {step} points"
     figures.append(_figure(image, f"Accumulated over {data.n_frames} frames ({sampling}), trajectory in white."))
     if details is not None and present:
@@ -301,7 +310,8 @@ def build_report(run_dir: Path, result: dict[str, Any] | None, data: SequenceDat
                         "right: the same segments coloured by their semantic-oracle class. Bottom left: "
                         "ground-truth classes. Bottom right: green where the point's segment is matched "
                         "(IoU &gt; 0.5) to its ground-truth segment, red where not (split, merged, wrong class "
-                        "or unlabelled), grey = ignored. The cross marks the sensor.</p>")
+                        "or unlabelled), grey = ignored. The cross marks the sensor. Indoors, points above the ceiling "
+                        "height are left out so the room is visible.</p>")
         else:
             body.append("<p>Predicted segments (one colour per segment id, grey = unlabelled); no ground truth "
                         "to compare with. The cross marks the sensor.</p>")
