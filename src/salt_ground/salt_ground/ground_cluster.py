@@ -35,7 +35,10 @@ class GroundClusterConfig:
     clusters: int = 20  # fuzzy c-means clusters; ground ids are 1..clusters
     window: int = 5  # odd side of the intensity-histogram window, in cells
     bins: int = 10  # equal-frequency intensity bins
-    fuzziness: float = 2.0  # c-means exponent m
+    # c-means exponent m: 1.5 rather than the usual 2 -- with m = 2 many of the 20 centres
+    # collapse onto the mean of the 10-D histograms (the known FCM high-dimension problem);
+    # on simulated streets 1.5 uses every cluster and raises purity (bench_ground.py)
+    fuzziness: float = 1.5
     fit_error: float = 1e-4  # c-means stopping criterion
     fit_max_iter: int = 100
     predict_max_iter: int = 2  # centres are fixed when predicting: memberships converge at once

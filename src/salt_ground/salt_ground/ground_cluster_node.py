@@ -49,7 +49,8 @@ PARAMS = [
     ParamSpec("clusters", 20, "fuzzy c-means clusters; ground ids are 1..clusters", min_value=2, max_value=1000),
     ParamSpec("window_cells", 5, "side of the intensity-histogram window, cells (odd)", min_value=1, max_value=129),
     ParamSpec("bins", 10, "equal-frequency intensity bins of the histogram", min_value=2, max_value=256),
-    ParamSpec("fuzziness", 2.0, "c-means exponent m", min_value=1.01, max_value=10.0),
+    ParamSpec("fuzziness", 1.5, "c-means exponent m (2 lets many centres collapse onto one)",
+              min_value=1.01, max_value=10.0),
     ParamSpec("refit_every_frames", 50, "refit the centres every this many frames (0 = never)",
               min_value=0, max_value=1_000_000),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
