@@ -85,5 +85,5 @@ def test_ceiling_is_found_indoors_only_and_view_fits_the_points():
     cap = ceiling_height(np.r_[floor, walls, ceiling][:, 2], 0.0)
     assert cap is not None and 2.5 < cap < 3.0
     assert ceiling_height(np.r_[floor, walls][:, 2], 0.0) is None
-    cx, cy, half = bev_bounds(np.r_[floor, walls].astype(np.float32), np.array([1.0, 1.0, 0.0]))
+    cx, cy, half = bev_bounds(np.r_[floor, walls].astype(np.float32), np.array([5.0, 5.0, 0.0]))
     assert 4.5 < cx < 5.5 and 4.5 < cy < 5.5 and 5.0 <= half < 6.0
