@@ -177,11 +177,30 @@ def _constant(speed: float) -> SpeedProfile:
 
 
 def _add_walker(dynamic: list[DynamicObject], ids: _Ids, rng: np.random.Generator, path: Path,
-                start_s: float, z_offset: float = 0.0) -> None:
-    speed = float(rng.uniform(1.0, 1.6))
+                start_s: float, z_offset: float = 0.0, speed: float | None = None,
+                profile: SpeedProfile | None = None) -> None:
+    speed = float(rng.uniform(1.0, 1.6)) if speed is None else speed
     inst = ids.new("person")
-    dynamic.append(DynamicObject("person", C.MOVING_PERSON, inst, Mover(path, _constant(speed), start_s, z_offset),
+    mover = Mover(path, profile or _constant(speed), start_s, z_offset)
+    dynamic.append(DynamicObject("person", C.MOVING_PERSON, inst, mover,
                                  _person_drawer(float(rng.uniform(1.55, 1.92)), C.MOVING_PERSON, inst, speed)))
+
+
+def _sidewalk_loops(dynamic: list[DynamicObject], ids: _Ids, rng: np.random.Generator, along_x: bool,
+                    inner: float, side: int, spans: list[tuple[float, float]], z_offset: float) -> None:
+    """Walkers on one sidewalk: each walks its own loop (out on one lane, back on the next).
+    Spans sharing lanes (0 and 1, 2 and 3) must not overlap, so nobody walks through anybody
+    and nobody leaves the sidewalk."""
+    for k, (a, c) in enumerate(spans):
+        pair = (k // 2) % 2           # spans 0, 1 use lanes 0, 1; spans 2, 3 lanes 2, 3 (0.6 m apart)
+        lane_a = side * (inner + 0.4 + 1.2 * pair)
+        lane_b = side * (inner + 1.0 + 1.2 * pair)
+        if along_x:
+            corners = [(a, lane_a), (c, lane_a), (c, lane_b), (a, lane_b)]
+        else:
+            corners = [(lane_a, a), (lane_a, c), (lane_b, c), (lane_b, a)]
+        path = Path(corners, radius=0.2, loop=True)
+        _add_walker(dynamic, ids, rng, path, float(rng.uniform(0.0, path.length)), z_offset)
 
 
 # --------------------------------------------------------------------------- urban
@@ -313,9 +332,15 @@ def _urban(rng: np.random.Generator, seed: int) -> Scene:
 
     # Moving objects.
     dynamic: list[DynamicObject] = []
-    for y, heading_sign, start, speed in ((1.75, -1, rng.uniform(25, 60), rng.uniform(9, 13)),
-                                          (-1.75, 1, rng.uniform(8, 15), rng.uniform(7, 9)),
-                                          (1.75, -1, rng.uniform(90, 130), rng.uniform(10, 14))):
+    # Cars get intersection time slots so none crosses another's path: the first oncoming
+    # car passes the crossing at t < 1.5 s, a car turns left from the cross road at t ~ 3-4 s,
+    # the ego turns at t ~ 7.5-9.5 s, then the second oncoming car (t 11-14 s) and the cross
+    # road car (t 15.5-18 s). ``start`` = signed distance to the crossing at t = 0.
+    oncoming_speed = float(rng.uniform(9, 13))
+    for y, heading_sign, start, speed in (
+            (1.75, -1, oncoming_speed * rng.uniform(0.3, 1.5), oncoming_speed),
+            (-1.75, 1, rng.uniform(8, 15), rng.uniform(7, 9)),                     # ahead of the ego
+            (1.75, -1, oncoming_speed * rng.uniform(11, 14), oncoming_speed)):
         path = Path([(heading_sign * -extent * 2, y), (heading_sign * extent * 2, y)])
         s0 = start + extent * 2 if heading_sign > 0 else extent * 2 - start
         inst = ids.new("car")
@@ -323,28 +348,37 @@ def _urban(rng: np.random.Generator, seed: int) -> Scene:
         dynamic.append(DynamicObject("car", C.MOVING_CAR, inst, Mover(path, _constant(speed), s0),
                                      _car_drawer(size, C.MOVING_CAR, inst, float(rng.uniform(0.4, 1.6)))))
     cross_path = Path([(-1.75, extent * 2), (-1.75, -extent * 2)])
+    cross_speed = float(rng.uniform(8, 11))
     inst = ids.new("car")
     dynamic.append(DynamicObject("car", C.MOVING_CAR, inst,
-                                 Mover(cross_path, _constant(rng.uniform(8, 11)), extent * 2 - rng.uniform(55, 70)),
+                                 Mover(cross_path, _constant(cross_speed),
+                                       extent * 2 - cross_speed * rng.uniform(15.5, 18.0)),
                                  _car_drawer("sedan", C.MOVING_CAR, inst, 1.0)))
-    for _ in range(8):
-        side = rng.choice([-1, 1])
-        y = side * rng.uniform(main_half + 0.6, main_half + walk_main - 0.4)
-        direction = rng.choice([-1, 1])
-        path = Path([(-direction * extent, y), (direction * extent, y)])
-        _add_walker(dynamic, ids, rng, path, float(rng.uniform(extent - 40, extent + 40)), curb)
-    for _ in range(3):
-        side = rng.choice([-1, 1])
-        x = side * rng.uniform(cross_half + 0.5, cross_half + walk_cross - 0.5)
-        direction = rng.choice([-1, 1])
-        path = Path([(x, -direction * extent), (x, direction * extent)])
-        _add_walker(dynamic, ids, rng, path, float(rng.uniform(extent - 30, extent + 30)), curb)
-    for y, direction, start in ((-3.0, 1, rng.uniform(-20, 25)), (3.0, -1, rng.uniform(-20, 30))):
+    for side in (-1, 1):
+        spans = [(-float(rng.uniform(40, 90)), -cross_half - 1.0), (cross_half + 1.0, float(rng.uniform(40, 90)))]
+        spans += [(-float(rng.uniform(25, 60)), -cross_half - 1.0), (cross_half + 1.0, float(rng.uniform(25, 60)))]
+        _sidewalk_loops(dynamic, ids, rng, True, main_half, side, spans, curb)
+        # Cross-road sidewalks: one loop each, north-west and south-east of the junction.
+        north = side < 0
+        span = ((main_half + walk_main + 1.0, float(rng.uniform(30, 70))) if north
+                else (-float(rng.uniform(30, 70)), -main_half - walk_main - 1.0))
+        _sidewalk_loops(dynamic, ids, rng, False, cross_half, side, [span], curb)
+    # Cyclists at the lane edges cross the junction at t 4.5-6.5 s (between the turning car and the ego).
+    for y, direction in ((-3.2, 1), (3.2, -1)):
+        speed = float(rng.uniform(4, 6))
+        start = -direction * speed * rng.uniform(4.5, 6.5)          # x at t = 0
         path = Path([(-direction * extent * 2, y), (direction * extent * 2, y)])
         inst = ids.new("cyclist")
         dynamic.append(DynamicObject("cyclist", C.MOVING_BICYCLIST, inst,
-                                     Mover(path, _constant(rng.uniform(4, 6)), extent * 2 + direction * start),
+                                     Mover(path, _constant(speed), extent * 2 + direction * start),
                                      _cyclist_drawer(C.MOVING_BICYCLIST, inst)))
+
+    # A car coming down the cross road turns left into the main road, in front of the waiting ego
+    # (slower than the car already ahead in that lane).
+    turn_path = Path([(-1.75, 80.0), (-1.75, -1.75), (extent * 2, -1.75)], radius=5.0)
+    inst = ids.new("car")
+    dynamic.append(DynamicObject("car", C.MOVING_CAR, inst, Mover(turn_path, _constant(6.5), 58.0),
+                                 _car_drawer("suv", C.MOVING_CAR, inst, 0.7)))
 
     # Ego: drive, brake to a stop before the stop line, wait, turn left into the cross road.
     ego_path = Path([(-21.5, -1.75), (1.75, -1.75), (1.75, extent * 2)], radius=6.0)
@@ -395,7 +429,7 @@ def _indoor(rng: np.random.Generator, seed: int) -> Scene:
         return None
 
     # Table groups with chairs, sofas, manmade objects; kept away from the wheelchair path.
-    zones = [(-18.0, -6.0, -2.8, 2.5), (-18.0, -7.0, 5.3, 9.3), (2.0, 12.0, -3.2, 2.2), (-17.5, 13.0, -9.4, -7.0)]
+    zones = [(-18.0, -6.0, -2.0, 2.5), (-18.0, -7.0, 5.3, 9.0), (2.0, 12.0, -2.2, 2.2), (-17.5, 13.0, -9.4, -8.6)]
     for zone in zones[:3]:
         for _ in range(int(rng.integers(2, 4))):
             spot = place(zone, 1.6)
@@ -409,7 +443,7 @@ def _indoor(rng: np.random.Generator, seed: int) -> Scene:
                 cx = spot[0] + np.cos(yaw) * along - np.sin(yaw) * side * 0.75
                 cy = spot[1] + np.sin(yaw) * along + np.cos(yaw) * side * 0.75
                 O.add_chair(b, cx, cy, yaw + (np.pi / 2 if side > 0 else -np.pi / 2), ids.new("chair"))
-    for zone in (zones[2], zones[1], zones[3]):
+    for zone in (zones[2], zones[1]):
         for _ in range(int(rng.integers(1, 3))):
             spot = place(zone, 1.3)
             if spot is not None:
@@ -430,12 +464,16 @@ def _indoor(rng: np.random.Generator, seed: int) -> Scene:
             b.box((x, y, height - 0.05), (1.2, 0.3, 0.1), 0.0, C.MANMADE, 0, mat("metal"), 1.5)
 
     dynamic: list[DynamicObject] = []
-    walk_paths = [Path([(-18.0, -6.2), (18.0, -6.2), (18.0, -4.0), (-18.0, -4.0)], radius=0.8, loop=True),
-                  Path([(-16.0, 6.0), (10.0, 6.0), (10.0, 8.2), (-16.0, 8.2)], radius=0.8, loop=True),
-                  Path([(16.5, -8.5), (16.5, 8.5), (14.0, 8.5), (14.0, -8.5)], radius=0.8, loop=True)]
-    for i in range(5):
-        path = walk_paths[i % len(walk_paths)]
-        _add_walker(dynamic, ids, rng, path, float(rng.uniform(0, path.length)))
+    # Walking loops clear of the wheelchair path, the furniture zones and each other.
+    walk_paths = [Path([(-18.0, -6.0), (12.0, -6.0), (12.0, -7.0), (-18.0, -7.0)], radius=0.4, loop=True),
+                  Path([(0.5, 5.0), (11.0, 5.0), (11.0, 6.2), (0.5, 6.2)], radius=0.4, loop=True),
+                  Path([(17.4, -8.5), (17.4, 8.5), (16.2, 8.5), (16.2, -8.5)], radius=0.4, loop=True)]
+    # Walkers sharing a loop share its speed and keep half a loop apart.
+    for i, path in enumerate(walk_paths):
+        speed = float(rng.uniform(0.9, 1.4))
+        first = float(rng.uniform(0, path.length))
+        for k in range(2 if i < 2 else 1):
+            _add_walker(dynamic, ids, rng, path, first + k * path.length / 2, speed=speed)
 
     # Wheelchair loop: a left turn after ~2 s, a stop at ~9 s, through the doorway later.
     ego_path = Path([(12.0, -5.0), (15.0, -5.0), (15.0, 7.0), (-2.0, 7.0), (-2.0, -5.0)], radius=1.5, loop=True)
@@ -536,29 +574,37 @@ def _campus(rng: np.random.Generator, seed: int) -> Scene:
                           str(rng.choice(sizes[:3])), C.CAR, ids.new("car"), rng.uniform(0.3, 1.8))
 
     dynamic: list[DynamicObject] = []
-    for y, direction, start, speed in ((1.75, -1, rng.uniform(30, 60), rng.uniform(6, 9)),
+    # Time slots keep paths apart: the group crosses the road at x ~ 6-8 (t ~ 2-9 s), the
+    # oncoming car and cyclist pass it afterwards but pass the branch before the ego turns
+    # into it (t ~ 9-12 s); the other car and cyclist start ahead of the ego. ``start`` = x at t = 0.
+    oncoming = float(rng.uniform(6, 9))
+    for y, direction, start, speed in ((1.75, -1, 7.0 + oncoming * rng.uniform(9.0, 10.0), oncoming),
                                        (-1.75, 1, rng.uniform(10, 20), rng.uniform(5, 7))):
         path = Path([(-direction * extent * 2, y), (direction * extent * 2, y)])
         inst = ids.new("car")
         dynamic.append(DynamicObject("car", C.MOVING_CAR, inst,
                                      Mover(path, _constant(speed), extent * 2 + direction * start),
                                      _car_drawer(str(rng.choice(sizes)), C.MOVING_CAR, inst, 1.0)))
-    for y, direction, start in ((-2.6, 1, rng.uniform(-10, 10)), (2.6, -1, rng.uniform(5, 30))):
+    for y, direction in ((-3.1, 1), (3.1, -1)):
+        speed = float(rng.uniform(3.5, 5.5))
+        start = rng.uniform(12, 25) if direction > 0 else 7.0 + speed * rng.uniform(9.5, 11.0)
         path = Path([(-direction * extent * 2, y), (direction * extent * 2, y)])
         inst = ids.new("cyclist")
         dynamic.append(DynamicObject("cyclist", C.MOVING_BICYCLIST, inst,
-                                     Mover(path, _constant(rng.uniform(3.5, 5.5)), extent * 2 + direction * start),
+                                     Mover(path, _constant(speed), extent * 2 + direction * start),
                                      _cyclist_drawer(C.MOVING_BICYCLIST, inst)))
-    for _ in range(10):
-        side = rng.choice([-1, 1])
-        y = side * rng.uniform(half + 0.5, half + walk - 0.5)
-        direction = rng.choice([-1, 1])
-        path = Path([(-direction * extent, y), (direction * extent, y)])
-        _add_walker(dynamic, ids, rng, path, float(rng.uniform(extent - 30, extent + 30)), curb)
-    # A group crossing the road in front of the ego vehicle (it stops for them).
+    _sidewalk_loops(dynamic, ids, rng, True, half, 1, [(-60.0, 15.0), (28.0, 90.0), (-30.0, 10.0), (40.0, 80.0)],
+                    curb)
+    _sidewalk_loops(dynamic, ids, rng, True, half, -1, [(-12.0, 90.0), (-95.0, -48.0), (0.0, 50.0)], curb)
+    # A group crossing the road in front of the ego vehicle (it stops for them); they stop
+    # on the far side, on the grass.
     for k in range(3):
+        speed = float(rng.uniform(1.0, 1.6))
+        start_s = 3.0 + 0.6 * k + float(rng.uniform(-0.3, 0.3))
+        walk_for = (15.0 - 0.5 * k - start_s) / speed
         path = Path([(6.0 + 0.8 * k, -8.0), (6.0 + 0.8 * k, 8.0)])
-        _add_walker(dynamic, ids, rng, path, 3.0 + 0.6 * k + float(rng.uniform(-0.3, 0.3)))
+        _add_walker(dynamic, ids, rng, path, start_s, speed=speed,
+                    profile=SpeedProfile(speed, (("hold", walk_for, 0.0), ("to", 0.0, 1.5))))
 
     # Ego: stop for the crossing group (t ~ 2.6-3.6 s), pull away, turn left into the branch (t ~ 9-12 s).
     ego_path = Path([(-8.0, -1.75), (branch_x + 1.75, -1.75), (branch_x + 1.75, extent * 2)], radius=8.0)
