@@ -163,3 +163,21 @@ def test_culling_keeps_voxels_straddling_the_image_border() -> None:
         crop = b.voxel_index[60:180, 60:220]
         assert a.filled.sum() > 500
         assert (a.voxel_index != crop).mean() < 2e-3
+
+
+@pytest.mark.parametrize("region", [r for r in range(27) if r != 13])
+def test_hull_fill_equals_brute_force_from_every_viewing_region(region: int) -> None:
+    # The camera centre in each of the 26 regions around the voxel (below / inside / above each slab).
+    rng = np.random.default_rng(100 + region)
+    side = np.array([region % 3, (region // 3) % 3, region // 9]) - 1
+    size = 1.0
+    centre = np.array([0.3, -0.2, 0.1])
+    offset = np.where(side == 0, rng.uniform(-0.45, 0.45, 3), side * rng.uniform(1.0, 2.5, 3))
+    eye = centre + offset * size
+    cam = PinholeCamera(small_k(30.0, 80, 60), look_at(eye, centre + rng.normal(0, 0.05, 3),
+                                                       up=(0.3, 0.2, 1.0)), 80, 60)
+    expected, dist = brute_force_hull(centre, size, cam)
+    got = render_voxels(centre[None], size, cam, rect_max_px=0, near=0.01).filled
+    assert expected.sum() > 20
+    mismatch = got != expected
+    assert np.all(np.abs(dist[mismatch]) < 1e-3), np.abs(dist[mismatch]).max()

@@ -186,9 +186,6 @@ def _occluded(zbuffer: np.ndarray, blocks: np.ndarray, width: int, height: int) 
     return flat[r1 + c1] - flat[r0 + c1] - flat[r1 + c0] + flat[r0 + c0] == 0
 
 
-_ROW_BUCKETS = (2, 4, 8)  # voxels grouped by row count; each group evaluated as a dense block
-
-
 def _row_spans(left_p: np.ndarray, left_q: np.ndarray, right_p: np.ndarray, right_q: np.ndarray,
                first: np.ndarray, n_rows: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -197,15 +194,15 @@ def _row_spans(left_p: np.ndarray, left_q: np.ndarray, right_p: np.ndarray, righ
     Voxels are grouped by their row count; a group with at most R rows is evaluated as dense (R, m)
     blocks by broadcasting (no per-row gathers), rows past a voxel's count are dropped."""
     owners, rows, lefts, rights = [], [], [], []
-    lower = 0
-    for upper in (*_ROW_BUCKETS, None):
-        in_group = n_rows > lower if upper is None else (n_rows > lower) & (n_rows <= upper)
-        sel = np.flatnonzero(in_group)
-        lower = upper or 0
+    lower, upper = 0, 2
+    most = int(n_rows.max(initial=0))
+    while lower < most:  # groups of (lower, upper] rows, upper doubling: at most 2x dense waste
+        sel = np.flatnonzero((n_rows > lower) & (n_rows <= upper))
+        lower, upper = upper, 2 * upper
         if sel.size == 0:
             continue
         count = n_rows[sel]
-        depth = int(count.max()) if upper is None else upper
+        depth = int(count.max())
         offset = np.arange(depth, dtype=np.int32)[:, None]
         row = first[sel] + offset  # (R, m)
         v = row.astype(np.float32)
