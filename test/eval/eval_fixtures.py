@@ -52,9 +52,11 @@ def write_kitti(tmp_path: Path, nan_in_gt: bool = False) -> tuple[Path, Path]:
     return run, gt_seq
 
 
-def write_bags(tmp_path: Path) -> tuple[Path, Path]:
-    """A simulated bag (clouds, /gt labels, tf_static, /gt/pose) and a run's labels.mcap."""
-    gt_bag, run = tmp_path / "sim.mcap", tmp_path / "run"
+def write_bags(tmp_path: Path, gt_name: str = "sim.mcap") -> tuple[Path, Path]:
+    """A simulated bag (clouds, /gt labels, tf_static, /gt/pose) and a run's labels.mcap.
+
+    ``gt_name`` without a .mcap/.db3 suffix gives a rosbag2 folder (metadata.yaml)."""
+    gt_bag, run = tmp_path / gt_name, tmp_path / "run"
     run.mkdir()
     tf_type, pose_type = "tf2_msgs/msg/TFMessage", "geometry_msgs/msg/PoseStamped"
     Transform = msg_class("geometry_msgs/msg/TransformStamped")

@@ -11,7 +11,7 @@ from eval_fixtures import N_FRAMES, frame_arrays, write_bags, write_kitti
 
 from salt_common import semantic_kitti
 from salt_eval import cli
-from salt_eval.io import EvalInputError, load, load_bags, load_kitti
+from salt_eval.io import EvalInputError, is_bag, load, load_bags, load_kitti
 
 
 @pytest.mark.parametrize("nan_in_gt", [False, True])
@@ -60,6 +60,14 @@ def test_bag_round_trip(tmp_path: Path):
     # sensor 1.5 m above base_link, base_link at x = 1 in world for frame 1
     np.testing.assert_allclose(data.xyz[data.frame_slice(1)], xyz1 + [1.0, 0, 1.5], atol=1e-5)
     assert load(run, gt_bag, missing="skip").frame.size == 400
+
+
+@pytest.mark.parametrize("gt_name", ["sim_folder", "sim.db3"])
+def test_bag_folder_and_sqlite_ground_truth(tmp_path: Path, gt_name: str):
+    gt_bag, run = write_bags(tmp_path, gt_name)
+    assert is_bag(gt_bag)
+    data = load(run, gt_bag, with_points=True, missing="skip")
+    assert data.frame_names == ["000000", "000001"] and data.frame.size == 400
 
 
 def test_bag_clouds_the_run_missed_count_as_unlabelled(tmp_path: Path):
