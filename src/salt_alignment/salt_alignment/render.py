@@ -5,20 +5,23 @@ projected with a pinhole camera and the convex hull of the projected corners is 
 by the voxel's distance to the camera. The cost is O(8 v) projections plus the covered pixels,
 instead of O(m v) for sampling m points per voxel.
 
-How the hull is filled without a per-voxel loop:
+How the hull is filled without a per-voxel loop (all steps vectorised over voxels):
 
-* The silhouette of a convex cube is the set of its edges shared by a front-facing and a
-  back-facing face (4 edges when one face is seen, 6 when two or three are). Facing is a sign test of
-  the camera centre against the voxel's slabs, so the silhouette of every voxel is found at once.
-* The projected hull is the intersection of the half-planes of its silhouette edges. Each row of
-  pixels of a voxel's bounding box therefore meets the hull in one span
-  ``[max(left bounds), min(right bounds)]``: the half-plane tests run per (voxel, row), not per pixel.
+* Cull: voxels entirely behind the near plane, or whose bounding sphere cannot touch the image
+  (exact bound on the projected offset, wider towards the image border), are dropped first.
+* Sort by the Euclidean distance of the centre (the painter order of equal, disjoint cubes) and work
+  nearest first in chunks that share one z-buffer.
+* Occlusion cull (exact): before a chunk, an integral image of 4x4-pixel blocks that still have an
+  empty pixel drops every voxel whose screen bound lies in completely drawn blocks.
+* Small voxels (hull extent <= ``rect_max_px``, 60 % of a typical superframe's visible voxels) are
+  drawn as their rounded bounding rectangle: no hull work, and never lost between pixel centres.
+* The silhouette of a cube depends only on which side of its three slabs the camera centre lies
+  (27 regions): a lookup table gives the 4- or 6-corner loop, counter-clockwise in the image. Its
+  edges are half-planes; a convex hull meets each pixel row in one span
+  ``[max(left bounds), min(right bounds)]``, so the tests run per (voxel, row) as dense blocks of
+  voxels with similar row counts, not per pixel.
 * Spans are expanded to pixel ids with ``np.repeat`` and z-buffered with ``np.minimum.at`` on the
   voxel's depth rank (a guaranteed "nearest wins", unlike fancy assignment with repeated indices).
-* Voxels whose hull extent is at most ``rect_max_px`` pixels are drawn as their rounded bounding
-  rectangle, so far voxels never fall between pixel centres (no holes) and skip the hull work.
-* Voxels entirely behind the near plane or outside the image are culled first from their centres and a
-  conservative screen radius.
 
 Pixel convention (OpenCV): pixel (row r, column c) has its centre at image coordinates (u=c, v=r);
 a pixel belongs to a hull when its centre lies inside it (closed boundary).
