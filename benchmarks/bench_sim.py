@@ -27,6 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lidar", default="hdl64")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--density", type=float, default=1.0)
+    parser.add_argument("--workers", type=int, default=1, help="parallel frame processes (2 = both cores)")
     args = parser.parse_args(argv)
 
     start = time.perf_counter()
@@ -35,17 +36,22 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     cpu_start = time.process_time()
     points = 0
-    for frame in simulate(args.scenario, args.lidar, args.frames, args.seed, density=args.density):
+    for frame in simulate(args.scenario, args.lidar, args.frames, args.seed, density=args.density,
+                          workers=args.workers):
         points += sum(len(s.points) for s in frame.sensors)
     elapsed = time.perf_counter() - start
     cpu = time.process_time() - cpu_start
     fps = args.frames / elapsed
-    print(f"scenario={args.scenario} lidar={args.lidar} density={args.density} frames={args.frames}")
+    print(f"scenario={args.scenario} lidar={args.lidar} density={args.density} frames={args.frames} "
+          f"workers={args.workers}")
     print(f"scene build: {scene_s * 1000:.0f} ms")
     print(f"generation: {fps:.2f} frames/s ({elapsed / args.frames * 1000:.0f} ms/frame, "
           f"{points / args.frames:.0f} points/frame, {points / elapsed / 1e6:.2f} Mpoints/s)")
-    # On a shared machine wall time includes waiting for a core; CPU time does not.
-    print(f"cpu time: {args.frames / cpu:.2f} frames/s of process CPU time ({cpu / args.frames * 1000:.0f} ms/frame)")
+    # On a shared machine wall time includes waiting for a core; CPU time does not
+    # (with workers > 1 it counts this process only, so it is printed for workers = 1).
+    if args.workers == 1:
+        print(f"cpu time: {args.frames / cpu:.2f} frames/s of process CPU time "
+              f"({cpu / args.frames * 1000:.0f} ms/frame)")
     return 0
 
 

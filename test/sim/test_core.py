@@ -293,3 +293,18 @@ def test_motion_distortion_points_are_in_the_sensor_frame_at_their_firing_time()
     assert mask.sum() > 30
     assert np.median(errors["firing time"]) < 0.05
     assert np.median(errors["frame stamp"]) > 2 * np.median(errors["firing time"])
+
+
+def test_parallel_workers_give_the_same_frames():
+    serial = list(simulate("campus", "vlp16,hap", 3, seed=2, density=0.1, start_frame=4))
+    parallel = list(simulate("campus", "vlp16,hap", 3, seed=2, density=0.1, start_frame=4, workers=2))
+    single = next(simulate("campus", "vlp16,hap", 1, seed=2, density=0.1, start_frame=6))
+    assert [f.index for f in parallel] == [0, 1, 2]
+    for a, b in zip(serial, parallel, strict=True):
+        assert a.stamp_ns == b.stamp_ns and np.array_equal(a.pose, b.pose)
+        for sa, sb in zip(a.sensors, b.sensors, strict=True):
+            assert sa.points.tobytes() == sb.points.tobytes() and sa.labels.tobytes() == sb.labels.tobytes()
+        assert [s.linear_acceleration.tobytes() for s in a.imu] == [s.linear_acceleration.tobytes() for s in b.imu]
+    # A frame does not depend on the frames made before it.
+    for sa, sb in zip(serial[2].sensors, single.sensors, strict=True):
+        assert sa.points.tobytes() == sb.points.tobytes()

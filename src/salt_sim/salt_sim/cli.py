@@ -44,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="cast the whole sweep from the pose at the frame stamp")
     parser.add_argument("--compression", choices=("zstd", "none"), default="zstd",
                         help="MCAP chunk compression (default zstd)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="processes generating frames in parallel (same output whatever the number)")
     parser.add_argument("--force", action="store_true", help="overwrite an existing output")
     parser.add_argument("--quiet", action="store_true")
     return parser
@@ -90,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
             rate = (frame.index + 1) / (time.perf_counter() - start)
             print(f"salt sim: frame {frame.index + 1}/{args.frames} ({rate:.1f} frames/s)", file=sys.stderr)
 
-    summary = write_outputs(simulate_config(config), rig, args.out, args.storage, args.kitti_dir,
+    summary = write_outputs(simulate_config(config, max(1, args.workers)), rig, args.out, args.storage, args.kitti_dir,
                             args.compression, progress, START_NS + args.start_frame * FRAME_NS)
     if not args.quiet:
         per_frame = ", ".join(f"{name}: {count / summary['frames']:.0f}" for name, count in summary["points"].items())

@@ -50,6 +50,11 @@ class Scene:
     _ego_cache: dict = field(default_factory=dict, repr=False)
     _state_cache: dict = field(default_factory=dict, repr=False)
 
+    def clear_caches(self) -> None:
+        self._cache.clear()
+        self._ego_cache.clear()
+        self._state_cache.clear()
+
     def prepare(self, times: np.ndarray) -> None:
         """Precompute ego poses and moving-object states at ``times`` (one vectorised call
         per object instead of one per object and time)."""

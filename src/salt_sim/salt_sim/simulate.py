@@ -174,37 +174,68 @@ def _imu_samples(scene: Scene, frame_index: int, rng: np.random.Generator) -> li
 
 
 def simulate(scenario: str, lidar: str, frames: int, seed: int = 0, *, density: float = 1.0, imu: bool = True,
-             motion_distortion: bool = True, sectors: int = 10, start_frame: int = 0) -> Iterator[Frame]:
-    """Frames of a procedurally generated sequence; the same arguments give the same data."""
+             motion_distortion: bool = True, sectors: int = 10, start_frame: int = 0, workers: int = 1
+             ) -> Iterator[Frame]:
+    """Frames of a procedurally generated sequence; the same arguments give the same data
+    (whatever ``workers``: frames are independent, each seeded by (seed, frame, sensor))."""
     config = SimConfig(scenario, lidar, frames, seed, density, imu, motion_distortion, sectors, start_frame)
-    yield from simulate_config(config)
+    yield from simulate_config(config, workers)
 
 
-def simulate_config(config: SimConfig) -> Iterator[Frame]:
+def _check(config: SimConfig) -> None:
     if config.frames < 0 or config.start_frame < 0:
         raise ValueError("frames and start_frame must be >= 0")
     if not 0.0 < config.density <= 4.0:
         raise ValueError("density must be in (0, 4]")
+
+
+def _make_frame(scene: Scene, rig: list[MountedLidar], config: SimConfig, index: int) -> Frame:
+    # ``timeline`` counts frames from the start of the scenario's story (ego and objects
+    # start moving at timeline 0); ``index`` counts frames of this output.
+    timeline = config.start_frame + index
+    t_frame = timeline * FRAME_PERIOD_S
+    # Each frame starts from empty caches, so its numbers never depend on which frames were
+    # made before it (or in which process).
+    scene.clear_caches()
+    times = [t_frame + (np.arange(config.sectors) + 0.5) * FRAME_PERIOD_S / config.sectors, [t_frame]]
+    if config.imu:
+        imu_offsets = np.arange(int(round(FRAME_PERIOD_S * IMU_RATE_HZ))) / IMU_RATE_HZ
+        times += [t_frame + imu_offsets + o for o in (-IMU_DIFF_S, 0.0, IMU_DIFF_S)]
+    scene.prepare(np.concatenate(times))
+    sensors = []
+    for sensor_index, sensor in enumerate(rig):
+        rng = np.random.default_rng([int(config.seed), timeline, sensor_index, 17])
+        sensors.append(_cast_sensor(scene, sensor, timeline, config, rng))
+    imu_rng = np.random.default_rng([int(config.seed), timeline, 99])
+    imu = _imu_samples(scene, timeline, imu_rng) if config.imu else []
+    return Frame(index, START_NS + timeline * FRAME_NS, scene.ego_pose(t_frame), sensors, imu)
+
+
+_WORKER: dict = {}
+
+
+def _worker_init(config: SimConfig) -> None:
+    scene = build_scene(config.scenario, config.seed)
+    _WORKER.update(config=config, scene=scene, rig=make_rig(config.lidar, scene.mount_height))
+
+
+def _worker_frame(index: int) -> Frame:
+    return _make_frame(_WORKER["scene"], _WORKER["rig"], _WORKER["config"], index)
+
+
+def simulate_config(config: SimConfig, workers: int = 1) -> Iterator[Frame]:
+    _check(config)
+    if workers > 1 and config.frames > 1:
+        import multiprocessing
+
+        context = multiprocessing.get_context("fork")
+        with context.Pool(min(workers, config.frames), _worker_init, (config,)) as pool:
+            yield from pool.imap(_worker_frame, range(config.frames))
+        return
     scene = build_scene(config.scenario, config.seed)
     rig = make_rig(config.lidar, scene.mount_height)
-    sector_offsets = (np.arange(config.sectors) + 0.5) * FRAME_PERIOD_S / config.sectors
-    imu_offsets = np.arange(int(round(FRAME_PERIOD_S * IMU_RATE_HZ))) / IMU_RATE_HZ
     for index in range(config.frames):
-        t_frame = (config.start_frame + index) * FRAME_PERIOD_S
-        times = [t_frame + sector_offsets, [t_frame]]
-        if config.imu:
-            times += [t_frame + imu_offsets + o for o in (-IMU_DIFF_S, 0.0, IMU_DIFF_S)]
-        scene.prepare(np.concatenate(times))
-        # ``timeline`` counts frames from the start of the scenario's story (ego and
-        # objects start moving at timeline 0); ``index`` counts frames of this output.
-        timeline = config.start_frame + index
-        sensors = []
-        for sensor_index, sensor in enumerate(rig):
-            rng = np.random.default_rng([int(config.seed), timeline, sensor_index, 17])
-            sensors.append(_cast_sensor(scene, sensor, timeline, config, rng))
-        imu_rng = np.random.default_rng([int(config.seed), timeline, 99])
-        imu = _imu_samples(scene, timeline, imu_rng) if config.imu else []
-        yield Frame(index, START_NS + timeline * FRAME_NS, scene.ego_pose(timeline * FRAME_PERIOD_S), sensors, imu)
+        yield _make_frame(scene, rig, config, index)
 
 
 def rig_for(config: SimConfig) -> list[MountedLidar]:
