@@ -27,6 +27,9 @@ class FrameSynchroniser:
     tolerance_ns: int
     max_pending_frames: int = 2
     _pending: list[PendingFrame] = field(default_factory=list)
+    # Clouds of other LiDARs that came before their primary cloud (topics are not ordered
+    # against each other in DDS): held until the primary arrives or they cannot match.
+    _early: list[tuple[str, int, Any]] = field(default_factory=list)
     _latest_stamp: dict[str, int] = field(default_factory=dict)
     unmatched: list[str] = field(default_factory=list)  # reports of clouds that joined no frame
 
@@ -41,19 +44,42 @@ class FrameSynchroniser:
         self._latest_stamp[topic] = max(stamp_ns, self._latest_stamp.get(topic, stamp_ns))
         if topic == self.primary:
             self._pending.append(PendingFrame(stamp_ns, {topic: (stamp_ns, msg)}))
+            early, self._early = self._early, []
+            for item in early:
+                self._attach(*item)
+            self._expire_early(stamp_ns)
         else:
             self._attach(topic, stamp_ns, msg)
         return self._release(final=False)
 
+    def _expire_early(self, primary_stamp_ns: int) -> None:
+        """An early cloud older than the newest primary cloud minus the tolerance can no longer match."""
+        keep = []
+        for topic, stamp_ns, msg in self._early:
+            if stamp_ns < primary_stamp_ns - self.tolerance_ns:
+                self.unmatched.append(f"topic '{topic}': cloud stamped {stamp_ns} ns matches no frame "
+                                      f"within {self.tolerance_ns / 1e6:.1f} ms; not merged")
+            else:
+                keep.append((topic, stamp_ns, msg))
+        self._early = keep
+
     def flush(self) -> list[PendingFrame]:
         """End of stream: every pending frame goes out, missing sensors reported."""
+        for topic, stamp_ns, _ in self._early:
+            self.unmatched.append(f"topic '{topic}': cloud stamped {stamp_ns} ns came after the last frame; "
+                                  "not merged")
+        self._early = []
         return self._release(final=True)
 
     def _attach(self, topic: str, stamp_ns: int, msg: Any) -> None:
         candidates = [f for f in self._pending if abs(f.stamp_ns - stamp_ns) <= self.tolerance_ns]
         if not candidates:
-            self.unmatched.append(f"topic '{topic}': cloud stamped {stamp_ns} ns matches no frame "
-                                  f"within {self.tolerance_ns / 1e6:.1f} ms; not merged")
+            newest = self._pending[-1].stamp_ns if self._pending else None
+            if newest is None or stamp_ns > newest - self.tolerance_ns:
+                self._early.append((topic, stamp_ns, msg))  # its primary cloud may still come
+            else:
+                self.unmatched.append(f"topic '{topic}': cloud stamped {stamp_ns} ns matches no frame "
+                                      f"within {self.tolerance_ns / 1e6:.1f} ms; not merged")
             return
         best = min(candidates, key=lambda f: abs(f.stamp_ns - stamp_ns))
         if topic in best.clouds:

@@ -48,6 +48,18 @@ BASELINE = NodeSpec("baseline_labeler", "salt_segmentation.baseline_node", "Base
 WRITER = NodeSpec("writer", "salt_bringup.writer_node", "WriterNode",
                   inputs=("/salt/scan", "/salt/labels", "/salt/scan/end", "/salt/labels/end", "/salt/player/end"))
 
+GROUND_SPLIT = NodeSpec("ground_split", "salt_ground.ground_split_node", "GroundSplitNode",
+                        inputs=("/salt/scan", "/salt/scan/end"), end_topic="/salt/scan_split/end")
+GROUND_CLUSTER = NodeSpec("ground_cluster", "salt_ground.ground_cluster_node", "GroundClusterNode",
+                          inputs=("/salt/scan_split", "/salt/scan_split/end"), end_topic="/salt/ground_labels/end")
+BASELINE_ON_GROUND = NodeSpec("baseline_labeler", "salt_segmentation.baseline_node", "BaselineLabelerNode",
+                              inputs=("/salt/scan_split", "/salt/scan_split/end", "/salt/ground_labels",
+                                      "/salt/ground_labels/end"), end_topic="/salt/labels/end")
+
 GRAPHS = {
+    # Issue-2 baseline: per scan Patchwork++ ground (one segment) + voxel clusters.
     "baseline": GraphSpec("baseline", (ODOMETRY, BASELINE, WRITER), CONFIG_DIR / "baseline.yaml"),
+    # The same clustering, with the ground stages: ground split node + fuzzy c-means ground ids.
+    "baseline_ground": GraphSpec("baseline_ground", (ODOMETRY, GROUND_SPLIT, GROUND_CLUSTER, BASELINE_ON_GROUND,
+                                                     WRITER), CONFIG_DIR / "baseline_ground.yaml"),
 }

@@ -68,6 +68,7 @@ def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | Non
     }
     if summary is not None and bag is not None:
         topics = lidar_topics or summary.lidar_topics
+        facts["writer"]["source_bag"] = str(bag)
         facts["player"] = {"bag_path": str(bag), "lidar_topics": topics, "ready_topics": graph.ready_topics()}
         facts["odometry"] = {"lidar_topics": topics, "lidar_extrinsics": extrinsics_param(summary, topics),
                              "base_frame": summary.base_frame}

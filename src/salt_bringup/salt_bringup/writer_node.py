@@ -25,6 +25,7 @@ from salt_msgs.msg import FrameAck, PointLabels, Scan, StreamEnd
 
 PARAMS = [
     ParamSpec("out_dir", "", "run folder to write into"),
+    ParamSpec("source_bag", "", "the replayed bag (recorded in run.json; empty for live runs)"),
     ParamSpec("labels_topic", "/salt/labels", "segment ids aligned with the merged /salt/scan cloud"),
     ParamSpec("write_mcap", True, "write RUN/labels.mcap"),
     ParamSpec("write_kitti", True, "write RUN/semantic_kitti/sequences/00"),
@@ -185,6 +186,7 @@ class WriterNode(Node):
         if self.bag:
             self.bag.close()
         summary = {
+            "bag": self.params["source_bag"] or None,
             "frames_in": frames_expected,
             "frames_out": self.frames_done,
             "player_messages": self.player_counts,

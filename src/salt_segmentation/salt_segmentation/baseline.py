@@ -12,6 +12,8 @@ from salt_segmentation.voxel_clusters import cluster_points
 
 GROUND_SEGMENT_ID = 1
 FIRST_OBJECT_ID = 2
+# With ground clusters, objects start above the ground id range (as salt_segmentation.label_space).
+OBJECT_ID_BASE_WITH_GROUND = 1000
 
 
 @dataclass
@@ -31,4 +33,18 @@ def label_scan(xyz: np.ndarray, config: BaselineConfig) -> np.ndarray:
     objects = np.flatnonzero(~ground)
     clusters = cluster_points(xyz[objects], config.voxel_size_m, config.min_cluster_points)
     labels[objects] = np.where(clusters > 0, clusters + (FIRST_OBJECT_ID - 1), 0)
+    return labels
+
+
+def label_scan_with_ground(xyz: np.ndarray, ground_mask: np.ndarray, ground_ids: np.ndarray,
+                           config: BaselineConfig) -> np.ndarray:
+    """Like ``label_scan`` but the ground split and ground segment ids come from the ground
+    stages (Patchwork++ node + fuzzy c-means clusters); objects are ids 1000 and up."""
+    labels = np.zeros(len(xyz), dtype=np.uint32)
+    if len(xyz) == 0:
+        return labels
+    labels[ground_mask] = ground_ids[ground_mask]
+    objects = np.flatnonzero(~ground_mask)
+    clusters = cluster_points(xyz[objects], config.voxel_size_m, config.min_cluster_points)
+    labels[objects] = np.where(clusters > 0, clusters + (OBJECT_ID_BASE_WITH_GROUND - 1), 0)
     return labels

@@ -9,13 +9,13 @@ import numpy as np
 from rclpy.node import Node
 
 from salt_common.params import ParamSpec, declare_parameters
-from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, xyz_of
-from salt_common.ros_msgs import u32_array
+from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
+from salt_common.ros_msgs import as_u32, u32_array
 from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
 from salt_common.stream import EndOfStream
 from salt_ground.ground_split import GroundSplitConfig
 from salt_msgs.msg import PointLabels, Scan, StreamEnd
-from salt_segmentation.baseline import BaselineConfig, label_scan
+from salt_segmentation.baseline import BaselineConfig, label_scan, label_scan_with_ground
 
 PARAMS = [
     ParamSpec("voxel_size_m", 0.5, "voxel edge for clustering object points, m", min_value=0.01, max_value=10.0),
@@ -25,6 +25,10 @@ PARAMS = [
               min_value=-10.0, max_value=10.0),
     ParamSpec("max_range_m", 80.0, "Patchwork++ maximum range, m", min_value=1.0, max_value=1000.0),
     ParamSpec("input_topic", "/salt/scan", "merged scans to label"),
+    ParamSpec("ground_source", "patchwork", "'patchwork': split the ground here, ground = one segment; "
+              "'ground_stages': take the 'ground' field of the input scan (ground_split node) and the ground "
+              "cluster ids of ground_labels_topic (ground_cluster node)", choices=("patchwork", "ground_stages")),
+    ParamSpec("ground_labels_topic", "/salt/ground_labels", "ground cluster ids (ground_source 'ground_stages')"),
     ParamSpec("output_topic", "/salt/labels", "segment ids aligned with the merged cloud"),
     ParamSpec("end_timeout_s", 60.0, "after the end of stream, how long to wait for scans in flight",
               min_value=0.0, max_value=3600.0),
@@ -41,21 +45,53 @@ class BaselineLabelerNode(Node):
                                      max_range_m=self.params["max_range_m"]))
         self.input_topic = self.params["input_topic"]
         self.output_topic = self.params["output_topic"]
-        self.end = EndOfStream()
+        self.use_ground_stages = self.params["ground_source"] == "ground_stages"
+        self.pending_scans: dict[int, Scan] = {}
+        self.pending_ground: dict[int, PointLabels] = {}
+        ground_topic = self.params["ground_labels_topic"]
+        self.end = EndOfStream(required=(self.input_topic, ground_topic) if self.use_ground_stages else ())
         self.frames_out = 0
         self.stage_ms: list[float] = []
         self.pub = self.create_publisher(PointLabels, self.output_topic, data_qos())
         self.end_pub = self.create_publisher(StreamEnd, end_topic(self.output_topic), control_qos())
         self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos())
+        if self.use_ground_stages:
+            self.create_subscription(PointLabels, ground_topic, self.on_ground, data_qos())
+            self.create_subscription(StreamEnd, end_topic(ground_topic), self.on_ground_end, control_qos())
         self.create_subscription(StreamEnd, end_topic(self.input_topic), self.on_end, control_qos())
         self.create_timer(0.2, self.check_end)
 
     def on_scan(self, scan: Scan) -> None:
-        started = time.perf_counter()
         self.end.count(self.input_topic)
+        if not self.use_ground_stages:
+            self.label(scan, None)
+            return
+        self.pending_scans[scan.frame_index] = scan
+        self._join(scan.frame_index)
+
+    def on_ground(self, ground: PointLabels) -> None:
+        self.end.count(self.params["ground_labels_topic"])
+        self.pending_ground[ground.frame_index] = ground
+        self._join(ground.frame_index)
+
+    def _join(self, index: int) -> None:
+        if index in self.pending_scans and index in self.pending_ground:
+            self.label(self.pending_scans.pop(index), self.pending_ground.pop(index))
+
+    def label(self, scan: Scan, ground: PointLabels | None) -> None:
+        started = time.perf_counter()
         try:
-            xyz = xyz_of(pointcloud2_to_array(scan.cloud, self.input_topic), self.input_topic)
-            labels = label_scan(xyz, self.config)
+            points = pointcloud2_to_array(scan.cloud, self.input_topic)
+            xyz = xyz_of(points, self.input_topic)
+            if ground is None:
+                labels = label_scan(xyz, self.config)
+            else:
+                ground_mask = field_as(points, "ground", np.uint8, self.input_topic) > 0
+                ground_ids = as_u32(ground.labels)
+                if len(ground_ids) != len(xyz):
+                    raise PointCloudError(self.params["ground_labels_topic"], "labels",
+                                          f"{len(ground_ids)} ground labels for {len(xyz)} points")
+                labels = label_scan_with_ground(xyz, ground_mask, ground_ids, self.config)
         except PointCloudError as error:
             self.get_logger().error(f"frame {scan.frame_index}: {error}; all points unlabelled")
             labels = np.zeros(int(scan.cloud.width) * int(scan.cloud.height), np.uint32)
@@ -70,11 +106,20 @@ class BaselineLabelerNode(Node):
         self.frames_out += 1
         self.stage_ms.append((time.perf_counter() - started) * 1e3)
 
+    def on_ground_end(self, msg: StreamEnd) -> None:
+        self.end.announce({self.params["ground_labels_topic"]: int(msg.frames_sent)})
+
     def on_end(self, msg: StreamEnd) -> None:
         self.end.announce({self.input_topic: stream_end_counts(msg).get(self.input_topic, msg.frames_sent)})
 
     def check_end(self) -> None:
         if self.end.ready(self.params["end_timeout_s"]):
+            for index in sorted(self.pending_scans):
+                # Never lose a frame: without its ground labels it gets the self-contained baseline.
+                self.get_logger().error(f"frame {index}: no ground labels arrived; labelled with the "
+                                        "Patchwork++ baseline instead")
+                self.label(self.pending_scans.pop(index), None)
+            self.pending_ground.clear()
             self.end_pub.publish(make_stream_end(self, {self.output_topic: self.frames_out}, self.frames_out,
                                                  "end_of_stream", self.stage_ms))
             median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
