@@ -68,3 +68,17 @@ def test_ablation_views() -> None:
 def test_pitch_range_keeps_ground_visible() -> None:
     a, b = pitch_range(6.0, max_ground_range=60.0)
     assert np.isclose(np.tan(a) * 60.0, 6.0) and a < b <= np.deg2rad(80)
+
+
+def test_cameras_for_mode_selects_rig_or_ablation() -> None:
+    import pytest
+
+    from salt_alignment.rig import cameras_for_mode
+
+    rig = PseudoCameraRig.build()
+    ground = ground_frame([1, 0, 0], [0, 0, 1], 0.0)
+    assert len(cameras_for_mode("pseudo", rig, ground, 6.0, 0.3)) == 8
+    assert len(cameras_for_mode("bev", rig, ground, 6.0, 0.3)) == 1
+    assert len(cameras_for_mode("origin", rig, ground, 6.0, 0.3)) == 1
+    with pytest.raises(ValueError):
+        cameras_for_mode("fisheye", rig, ground, 6.0, 0.3)

@@ -181,3 +181,21 @@ def axes_meeting_point(cameras: list[PinholeCamera]) -> tuple[np.ndarray, float]
     worst = max(np.linalg.norm((eye - np.outer(c.pose[:3, 2], c.pose[:3, 2])) @ (point - c.pose[:3, 3]))
                 for c in cameras)
     return point, float(worst)
+
+
+RIG_MODES = ("pseudo", "bev", "origin")
+
+
+def cameras_for_mode(mode: str, rig: PseudoCameraRig, ground: np.ndarray, t: float, alpha: float,
+                     sensor_in_base: np.ndarray | None = None, bev_height_m: float = 40.0
+                     ) -> list[PinholeCamera]:
+    """Cameras of the selected view (a node parameter): ``pseudo`` = the optimised co-visible rig,
+    ``bev`` / ``origin`` = the single-camera ablation views of the paper's Table "ablation"."""
+    g = rig.geometry
+    if mode == "pseudo":
+        return rig.cameras(ground, t, alpha)
+    if mode == "bev":
+        return [bev_rig(ground, bev_height_m, g.width, g.height, g.fx, g.fy)]
+    if mode == "origin":
+        return [origin_view_rig(sensor_in_base, ground, g.width, g.height, g.fx, g.fy)]
+    raise ValueError(f"unknown rig mode {mode!r}; expected one of {RIG_MODES}")
