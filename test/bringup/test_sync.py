@@ -16,6 +16,7 @@ def test_two_lidars_wait_for_each_other():
     assert sync.add("/a", 0, "a0") == []
     (frame,) = sync.add("/b", 10 * MS, "b0")
     assert set(frame.clouds) == {"/a", "/b"} and frame.missing == []
+    assert frame.stamp_ns == 0  # the primary's stamp
 
 
 def test_stopped_sensor_is_reported_and_others_go_on():
@@ -29,29 +30,38 @@ def test_stopped_sensor_is_reported_and_others_go_on():
     assert len(rest) == 2 and rest[0].missing == ["/b"]
 
 
-def test_late_cloud_without_frame_is_reported_not_lost_silently():
-    sync = FrameSynchroniser(["/a", "/b"], 20 * MS)
-    sync.add("/a", 0, "a0")
-    sync.add("/b", 500 * MS, "b-late")  # could still belong to a primary cloud at 500 ms
-    assert not sync.unmatched
-    sync.add("/a", 600 * MS, "a1")
-    assert any("matches no frame" in note for note in sync.unmatched)
+def test_stopped_primary_does_not_stop_the_others():
+    sync = FrameSynchroniser(["/a", "/b"], 50 * MS)
+    out = []
+    for i in range(5):
+        if i < 2:
+            out += sync.add("/a", i * 100 * MS, f"a{i}")
+        out += sync.add("/b", i * 100 * MS, f"b{i}")
+    out += sync.flush()
+    assert len(out) == 5
+    assert [f.missing for f in out[2:]] == [["/a"]] * 3
 
 
-def test_secondary_before_its_primary_is_held_not_dropped():
+def test_secondary_before_its_primary_joins_the_same_frame():
     sync = FrameSynchroniser(["/a", "/b", "/c"], 50 * MS)
     assert sync.add("/b", 0, "b0") == []
     assert sync.add("/c", 0, "c0") == []
     (frame,) = sync.add("/a", 0, "a0")
-    assert set(frame.clouds) == {"/a", "/b", "/c"} and not sync.unmatched
+    assert set(frame.clouds) == {"/a", "/b", "/c"}
     assert sync.add("/c", 100 * MS, "c1") == []
     assert sync.add("/b", 100 * MS, "b1") == []
     (frame,) = sync.add("/a", 100 * MS, "a1")
-    assert frame.missing == [] and not sync.unmatched
+    assert frame.missing == []
 
 
-def test_late_cloud_after_stream_end_is_reported():
-    sync = FrameSynchroniser(["/a", "/b"], 50 * MS)
-    sync.add("/b", 900 * MS, "b-stray")
-    assert sync.flush() == []
-    assert any("after the last frame" in note for note in sync.unmatched)
+def test_far_cloud_starts_its_own_frame_instead_of_being_dropped():
+    sync = FrameSynchroniser(["/a", "/b"], 20 * MS)
+    frames = sync.add("/a", 0, "a0") + sync.add("/b", 500 * MS, "b-late") + sync.flush()
+    assert [sorted(f.clouds) for f in frames] == [["/a"], ["/b"]]
+
+
+def test_duplicate_cloud_of_one_lidar_makes_a_second_frame():
+    sync = FrameSynchroniser(["/a"], 50 * MS)
+    first = sync.add("/a", 0, "a0")
+    second = sync.add("/a", 0, "a0-again")
+    assert len(first) == len(second) == 1

@@ -1,0 +1,53 @@
+"""The graphs on the simulated demo bags: the ground stages improve on the baseline,
+and a multi-LiDAR rig whose sensor stops mid-bag still labels every frame."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from salt_common.bag import BagWriter, read_messages
+from salt_eval.io import load
+from salt_eval.metrics import evaluate_sequence
+
+BAGS = Path(__file__).resolve().parents[2] / "bags"
+
+
+def salt_label(bag: Path, out: Path, *options: str) -> dict:
+    result = subprocess.run([sys.executable, "-m", "salt_bringup.cli", "label", str(bag), "--out", str(out),
+                             *options], capture_output=True, text=True, timeout=300, check=False)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return json.loads((out / "run.json").read_text())
+
+
+def test_ground_stages_beat_the_single_ground_segment(tmp_path):
+    bag = BAGS / "urban64.mcap"
+    salt_label(bag, tmp_path / "baseline")
+    summary = salt_label(bag, tmp_path / "ground", "--graph", "baseline_ground")
+    assert summary["frames_out"] == summary["frames_in"] == 20
+    assert {"ground_split", "ground_cluster", "baseline_labeler"} <= set(summary["stage_ms_median"])
+    pq = {}
+    for name in ("baseline", "ground"):
+        data = load(tmp_path / name, bag)
+        pq[name] = evaluate_sequence(data.frame, data.gt_label, data.pred_segment).summary["PQ"]
+    assert pq["ground"] > pq["baseline"] + 5, pq
+
+
+def test_sensor_that_stops_mid_bag(tmp_path):
+    bag = tmp_path / "campus_hap_stops.mcap"
+    kept = {}
+    with BagWriter(bag) as writer:
+        for topic, msgtype, stamp, raw in read_messages(BAGS / "campus3.mcap", raw=True):
+            if topic == "/lidar/hap/points" and kept.get(topic, 0) >= 10:
+                continue
+            kept[topic] = kept.get(topic, 0) + 1
+            writer.write_raw(topic, msgtype, stamp, raw)
+    summary = salt_label(bag, tmp_path / "run")
+    assert summary["frames_out"] == summary["frames_in"] == 20
+    late = [f for f in summary["frames"] if f["frame"] >= 10]
+    assert all(any("/lidar/hap/points" in w for w in f["warnings"]) for f in late)
+    counts = {}
+    for topic, _, _, _ in read_messages(tmp_path / "run" / "labels.mcap", raw=True):
+        counts[topic] = counts.get(topic, 0) + 1
+    assert counts["/salt/labels/hap"] == 10, counts
+    assert counts["/salt/labels/vlp32"] == counts["/salt/labels/mid360"] == 20
