@@ -296,3 +296,29 @@ def test_leftover_clusters_join_the_segment_they_belong_to_or_get_fresh_ids():
     assert (out[:n2] == 1000).all()
     assert len(np.unique(out[n2:-1])) == 1 and out[n2] == 5000
     assert out[-1] == 0
+
+
+def test_overlap_smoothing_matches_new_ids_to_the_previous_segment_they_cover():
+    from salt_segmentation.fusion import matched_by_overlap
+
+    prev_ids = np.array([1, 1, 1, 1, 2, 2], np.uint32)
+    prev_keys = np.array([10, 11, 12, 13, 20, 21], np.int64)
+    cur_ids = np.array([7, 7, 7, 2, 2, 9, 9], np.uint32)  # 7 covers 3 of 1's voxels; 9 lands nowhere
+    cur_keys = np.array([10, 11, 99, 20, 21, 50, 51], np.int64)
+    assert matched_by_overlap(cur_ids, cur_keys, prev_ids, prev_keys, 0.5) == [(7, 1)]
+    assert matched_by_overlap(cur_ids, cur_keys, prev_ids, prev_keys, 0.7) == []  # 2/3 of 7 only
+
+
+def test_overlap_smoothing_keeps_ids_when_boxes_change_size():
+    # the keyframe change brings a new id (1050) whose box is only half as long (partial view): the box rule
+    # fails (size ratio 0.5), the voxel overlap keeps the id
+    def cube(object_id, x0, length):
+        c = box_voxels((x0, 0, 0), (x0 + length, 1, 1), solid=True)
+        return c, np.full(len(c), object_id, np.uint32)
+
+    frames = []
+    for object_id, length in ((1000, 4.0), (1000, 4.0), (1050, 2.0), (1050, 2.0)):
+        c, lab = cube(object_id, 0.0, length)
+        frames.append((FrameSegmentation(lab, np.zeros((0, 2), np.uint32), np.unique(lab)), c))
+    assert ids_of(run(FusionConfig(window_frames=1), frames)) == [{1000}] * 4
+    assert ids_of(run(FusionConfig(window_frames=1, overlap_fraction=0.0), frames))[2] == {1050}

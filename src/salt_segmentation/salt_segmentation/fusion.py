@@ -63,6 +63,11 @@ class FusionConfig:
     use_smoothing: bool = True
     smoothing_distance_m: float = 2.0
     smoothing_size_ratio: float = 0.8
+    # extension of the smoothing (not in the paper): a segment whose id is new in frame t also inherits the
+    # id of the previous frame's segment covering more than this fraction of its voxels (odometry-frame
+    # voxel overlap, one-to-one); it keeps ids through keyframe changes where partial views change the box
+    # size, and gives fresh-id leftover clusters a stable id. 0 disables it; off with use_smoothing.
+    overlap_fraction: float = 0.5
     window_frames: int = 10  # latency: frame t is final when frame t + window has arrived
 
     def validate(self) -> None:
@@ -78,6 +83,7 @@ class FusionConfig:
             ("min_common_frames", self.min_common_frames >= 1, "must be >= 1"),
             ("smoothing_distance_m", self.smoothing_distance_m >= 0.0, "must be >= 0"),
             ("smoothing_size_ratio", 0.0 <= self.smoothing_size_ratio <= 1.0, "must be in [0, 1]"),
+            ("overlap_fraction", 0.0 <= self.overlap_fraction <= 1.0, "must be in [0, 1]"),
             ("window_frames", self.window_frames >= 0, "must be >= 0"),
         ]
         for name, ok, reason in checks:
@@ -497,6 +503,44 @@ def matched_by_smoothing(current: Boxes, previous: Boxes, distance_m: float, siz
     return out
 
 
+def matched_by_overlap(current_ids: np.ndarray, current_keys: np.ndarray, previous_ids: np.ndarray,
+                       previous_keys: np.ndarray, fraction: float) -> list[tuple[int, int]]:
+    """Overlap smoothing matches (current id, previous id): per labelled voxel its packed odometry-frame voxel
+    key and id, in both frames. A current segment whose id is absent from the previous frame is matched to
+    the previous segment (whose id is absent from the current frame) holding more than ``fraction`` of its
+    voxels; one-to-one, largest overlaps first."""
+    if current_ids.size == 0 or previous_ids.size == 0 or fraction <= 0.0:
+        return []
+    order = np.argsort(previous_keys, kind="stable")
+    sorted_keys, sorted_ids = previous_keys[order], previous_ids[order]
+    pos = np.minimum(np.searchsorted(sorted_keys, current_keys), sorted_keys.size - 1)
+    hit = sorted_keys[pos] == current_keys
+    cur_present = np.unique(current_ids)
+    prev_present = np.unique(previous_ids)
+    new = ~np.isin(current_ids, prev_present)
+    gone = ~np.isin(sorted_ids[pos], cur_present)
+    use = hit & new & gone
+    if not use.any():
+        return []
+    key, count = np.unique((current_ids[use].astype(np.int64) << 32) | sorted_ids[pos[use]].astype(np.int64),
+                           return_counts=True)
+    cur, prev = key >> 32, key & 0xFFFFFFFF
+    size_ids, sizes = np.unique(current_ids, return_counts=True)
+    share = count / sizes[np.searchsorted(size_ids, cur)]
+    rank = np.argsort(-share, kind="stable")
+    used_cur, used_prev, out = set(), set(), []
+    for i in rank:
+        if share[i] <= fraction:
+            break
+        c, p = int(cur[i]), int(prev[i])
+        if c in used_cur or p in used_prev:
+            continue
+        used_cur.add(c)
+        used_prev.add(p)
+        out.append((c, p))
+    return out
+
+
 @dataclass
 class FinalFrame:
     frame_index: int
@@ -536,6 +580,7 @@ class TemporalFusion:
         self._eq: dict[tuple[int, int], int] = {}
         self._previous: Boxes | None = None
         self._previous_index: int | None = None
+        self._previous_voxels: tuple[np.ndarray, np.ndarray] | None = None  # (ids, packed odometry voxel keys)
         self._last_pushed: int | None = None
 
     @property
@@ -596,14 +641,24 @@ class TemporalFusion:
         world = frame.centres.astype(np.float64) @ frame.pose[:3, :3].T + frame.pose[:3, 3]
         boxes = label_boxes(labels, world, 0.5 * frame.voxel_size)
         consecutive = self._previous_index is not None and frame.frame_index - self._previous_index <= 1
+        world_keys = _pack(voxel_keys(world[nz], frame.voxel_size))
         if cfg.use_smoothing and self._previous is not None and consecutive:
             matches = matched_by_smoothing(boxes, self._previous, cfg.smoothing_distance_m, cfg.smoothing_size_ratio)
             for current_id, previous_id in matches:
                 self.union.union(current_id, previous_id)
             if matches:
                 labels[nz] = self.union.roots(labels[nz])
+            if self._previous_voxels is not None and cfg.overlap_fraction > 0.0:
+                overlap = matched_by_overlap(labels[nz], world_keys, *self._previous_voxels, cfg.overlap_fraction)
+                for current_id, previous_id in overlap:
+                    self.union.union(current_id, previous_id)
+                if overlap:
+                    labels[nz] = self.union.roots(labels[nz])
+                matches += overlap
+            if matches:
                 boxes = label_boxes(labels, world, 0.5 * frame.voxel_size)
         self._previous, self._previous_index = boxes, frame.frame_index
+        self._previous_voxels = (labels[nz].copy(), world_keys)
         self._prune(frame.frame_index)
         return FinalFrame(frame.frame_index, labels, frame.meta)
 
