@@ -53,10 +53,21 @@ def test_street_ground_precision_recall():
     assert precision >= 0.97 and recall >= 0.9, (precision, recall)
 
 
-def test_estimator_is_reused_per_config():
+def test_splitter_is_shared_per_config_and_scans_are_independent(capfd):
     config = GroundSplitConfig()
     assert splitter_for(config) is splitter_for(GroundSplitConfig())
     assert splitter_for(config) is not splitter_for(GroundSplitConfig(sensor_height_m=1.5))
+    xyz, truth = street_scan()
+    splitter = GroundSplitter(config)
+    first = splitter.ground_mask(xyz)
+    for seed in range(1, 4):
+        splitter.ground_mask(street_scan(seed)[0])
+    # by default a scan starts from the configured thresholds: the same scan, the same answer
+    np.testing.assert_array_equal(splitter.ground_mask(xyz), first)
+    adaptive = GroundSplitter(GroundSplitConfig(adaptive=True))
+    assert adaptive._estimator("ground") is adaptive._estimator("ground")
+    assert splitter._estimator("ground") is not splitter._estimator("ground")
+    assert "INITIALIZATION" not in capfd.readouterr().out  # Patchwork++'s constructor print is muted
 
 
 def test_tiny_scan_is_all_objects():
@@ -125,8 +136,7 @@ def test_sixteen_beam_preset_and_validation():
 @pytest.mark.skipif(not KITTI.exists(), reason="real KITTI scan not in this checkout's shared data")
 def test_real_kitti_scan_ground_is_low_and_flat():
     scan = np.fromfile(KITTI, dtype=np.float32).reshape(-1, 4)
-    # a fresh estimator: the shared ones carry adaptive thresholds over from earlier scans
-    mask = GroundSplitter(GroundSplitConfig()).ground_mask(scan[:, :3])
+    mask = split_ground(scan[:, :3], GroundSplitConfig())
     assert 0.5 < mask.mean() < 0.65
     height = np.abs(scan[mask, 2] + 1.73)  # KITTI's Velodyne is 1.73 m above the road
     assert np.median(height) < 0.2 and np.percentile(height, 90) < 0.4  # kerbs and slopes: not all flat

@@ -4,13 +4,19 @@
 indoor mode, as the SALT code does: the object points are mirrored in z and split again,
 so the ceiling becomes the "ground" of the mirrored cloud.
 
-Patchwork++ estimators are built once per configuration and reused: building one is cheap,
-but the estimator keeps adaptive elevation / flatness thresholds across scans (its
-temporal ground revert), which only works when the same estimator sees the whole stream.
+A Patchwork++ estimator adapts its elevation / flatness thresholds (and its sensor height)
+to the scans it has seen. By default every scan starts from the configured thresholds
+(a fresh estimator per scan: 0.04 ms, from Parameters built once per config): measured,
+carrying the thresholds over never helped and sometimes hurt (simulated indoor 16-beam
+floor recall 0.83 instead of 0.99, ceiling 0.93 instead of 0.97; synthetic streets 0.96
+instead of 1.0; urban unchanged). ``adaptive=True`` keeps one estimator for the stream.
 """
 
 from __future__ import annotations
 
+import os
+import threading
+from collections.abc import Callable
 from dataclasses import astuple, dataclass, field, replace
 
 import numpy as np
@@ -42,6 +48,15 @@ class GroundSplitConfig:
     # this from the median height of their set go back to objects (low furniture, wall feet
     # that sparse sensors let into tilted patches). Meant for indoor scenes; 0 = off.
     flat_band_m: float = 0.0
+    # > 0: in each local_cell_m square, ground points more than this above the cell's
+    # lowest ground point go back to objects: flat tops of
+    # cars and walls that far patches let through (Patchwork++ checks elevation near the
+    # sensor only). Slopes and kerbs stay ground. 0 = off.
+    local_band_m: float = 0.5
+    local_cell_m: float = 4.0
+    # Patchwork++'s region-wise vertical plane fitting (RVPF)
+    vertical_plane_fitting: bool = True
+    adaptive: bool = False  # True: one estimator for the stream, its adapted thresholds carried over
     extra: dict[str, float] = field(default_factory=dict)  # any other Parameters() attribute
 
     @classmethod
@@ -76,6 +91,8 @@ class GroundSplitConfig:
             ("ceiling_height_m", 0.1 <= self.ceiling_height_m <= 20.0, "must be in [0.1, 20] m"),
             ("min_origin_height_m", 0.1 <= self.min_origin_height_m <= 10.0, "must be in [0.1, 10] m"),
             ("flat_band_m", 0.0 <= self.flat_band_m <= 5.0, "must be in [0, 5] m"),
+            ("local_band_m", 0.0 <= self.local_band_m <= 10.0, "must be in [0, 10] m"),
+            ("local_cell_m", 0.5 <= self.local_cell_m <= 100.0, "must be in [0.5, 100] m"),
             ("num_min_pts", self.num_min_pts >= 3, "must be >= 3"),
             ("th_dist_m", 0.0 < self.th_dist_m <= 1.0, "must be in (0, 1] m"),
             ("th_seeds_m", 0.0 < self.th_seeds_m <= 2.0, "must be in (0, 2] m"),
@@ -101,6 +118,7 @@ def _parameters(config: GroundSplitConfig, sensor_height_m: float) -> pypatchwor
     params.uprightness_thr = float(config.uprightness_thr)
     params.num_rings_each_zone = [int(v) for v in config.num_rings_each_zone]
     params.num_sectors_each_zone = [int(v) for v in config.num_sectors_each_zone]
+    params.enable_RVPF = bool(config.vertical_plane_fitting)
     params.enable_RNR = False  # xyz-only input: reflected-noise removal needs raw intensities
     params.intensity_thr = 0.2  # unused without RNR, but the binding leaves it uninitialised
     params.verbose = False
@@ -111,22 +129,48 @@ def _parameters(config: GroundSplitConfig, sensor_height_m: float) -> pypatchwor
     return params
 
 
+_STDOUT_LOCK = threading.Lock()
+
+
+def _quietly(factory: Callable[[], pypatchworkpp.patchworkpp]) -> pypatchworkpp.patchworkpp:
+    """Build an estimator with fd 1 on /dev/null: its constructor prints a line to stdout."""
+    with _STDOUT_LOCK:
+        saved = os.dup(1)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 1)
+            return factory()
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(devnull)
+
+
 class GroundSplitter:
-    """Reusable Patchwork++ estimators (ground, and ceiling when indoor) for one config."""
+    """Patchwork++ ground (and, indoors, ceiling) split for one config."""
 
     def __init__(self, config: GroundSplitConfig):
         config.validate()
         self.config = config
         # Patchwork++ sees z - shift: the ground (z = -sensor_height) at -fit_height
-        self._ground_height = max(config.sensor_height_m, config.min_origin_height_m)
-        self._ground_shift = self._ground_height - config.sensor_height_m
-        self._ground = pypatchworkpp.patchworkpp(_parameters(config, self._ground_height))
-        self._ceiling = None
+        ground_height = max(config.sensor_height_m, config.min_origin_height_m)
+        self._ground_shift = ground_height - config.sensor_height_m
+        self._ground_params = _parameters(config, ground_height)
+        self._ceiling_params = None
         if config.indoor:
             # mirrored cloud: the ceiling (z = +ceiling_height) becomes a floor at -ceiling_height
-            self._ceiling_height = max(config.ceiling_height_m, config.min_origin_height_m)
-            self._ceiling_shift = self._ceiling_height - config.ceiling_height_m
-            self._ceiling = pypatchworkpp.patchworkpp(_parameters(config, self._ceiling_height))
+            ceiling_height = max(config.ceiling_height_m, config.min_origin_height_m)
+            self._ceiling_shift = ceiling_height - config.ceiling_height_m
+            self._ceiling_params = _parameters(config, ceiling_height)
+        self._kept: dict[str, pypatchworkpp.patchworkpp] = {}
+
+    def _estimator(self, which: str) -> pypatchworkpp.patchworkpp:
+        params = self._ground_params if which == "ground" else self._ceiling_params
+        if not self.config.adaptive:
+            return _quietly(lambda: pypatchworkpp.patchworkpp(params))
+        if which not in self._kept:
+            self._kept[which] = _quietly(lambda: pypatchworkpp.patchworkpp(params))
+        return self._kept[which]
 
     @staticmethod
     def _indices(estimator: pypatchworkpp.patchworkpp, xyz: np.ndarray, z_scale: float,
@@ -141,7 +185,7 @@ class GroundSplitter:
     def ground_mask(self, xyz: np.ndarray) -> np.ndarray:
         mask = np.zeros(len(xyz), dtype=bool)
         if len(xyz) >= 10:
-            mask[self._indices(self._ground, xyz, 1.0, self._ground_shift)] = True
+            mask[self._indices(self._estimator("ground"), xyz, 1.0, self._ground_shift)] = True
         return mask
 
     def classify(self, xyz: np.ndarray) -> np.ndarray:
@@ -153,17 +197,20 @@ class GroundSplitter:
         """
         labels = self.ground_mask(xyz).view(np.uint8).copy()
         z = np.asarray(xyz)[:, 2]
-        if self._ceiling is not None:
+        if self.config.indoor:
             middle = (self.config.ceiling_height_m - self.config.sensor_height_m) / 2.0
             labels[(labels == GROUND) & (z > middle)] = OBJECT
         self._keep_flat(labels, z, GROUND)
-        if self._ceiling is None:
+        self._keep_locally_low(labels, np.asarray(xyz), GROUND, 1.0)
+        if not self.config.indoor:
             return labels
         objects = np.flatnonzero(labels == OBJECT)
         if len(objects) >= 10:
-            found = objects[self._indices(self._ceiling, np.asarray(xyz)[objects], -1.0, self._ceiling_shift)]
+            ceiling = self._estimator("ceiling")
+            found = objects[self._indices(ceiling, np.asarray(xyz)[objects], -1.0, self._ceiling_shift)]
             labels[found[z[found] > middle]] = CEILING
             self._keep_flat(labels, z, CEILING)
+            self._keep_locally_low(labels, np.asarray(xyz), CEILING, -1.0)
         return labels
 
     def _keep_flat(self, labels: np.ndarray, z: np.ndarray, label: int) -> None:
@@ -174,6 +221,31 @@ class GroundSplitter:
         if len(members):
             level = np.median(z[members])
             labels[members[np.abs(z[members] - level) > band]] = OBJECT
+
+    def _keep_locally_low(self, labels: np.ndarray, xyz: np.ndarray, label: int, z_sign: float) -> None:
+        """Points of ``label`` more than local_band_m above the lowest point of that label in
+        their local_cell_m square (below the highest, for the ceiling) become objects.
+
+        The lowest point is a robust level here: Patchwork++ keeps only points within
+        th_dist of their patch plane, so ground has no outliers below it.
+        """
+        band, cell = self.config.local_band_m, self.config.local_cell_m
+        members = np.flatnonzero(labels == label)
+        if band <= 0.0 or len(members) < 10:
+            return
+        cell_x = np.floor(xyz[members, 0] * (1.0 / cell)).astype(np.int64)
+        cell_y = np.floor(xyz[members, 1] * (1.0 / cell)).astype(np.int64)
+        cell_x -= cell_x.min()
+        cell_y -= cell_y.min()
+        n_y = int(cell_y.max()) + 1
+        n_cells = (int(cell_x.max()) + 1) * n_y
+        if n_cells > 16_000_000:
+            return  # points spread over thousands of km: leave them alone
+        index = cell_x * n_y + cell_y
+        height = xyz[members, 2] * z_sign
+        low = np.full(n_cells, np.inf, dtype=height.dtype)  # same dtype: ufunc.at's fast path
+        np.minimum.at(low, index, height)
+        labels[members[height > low[index] + band]] = OBJECT
 
 
 _SPLITTERS: dict[tuple, GroundSplitter] = {}

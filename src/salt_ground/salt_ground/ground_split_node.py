@@ -46,6 +46,11 @@ PARAMS = [
               min_value=0.1, max_value=20.0),
     ParamSpec("flat_band_m", 0.1, "indoor only: floor and ceiling points farther than this from their "
               "median height go back to objects (furniture, wall feet); 0 = off", min_value=0.0, max_value=5.0),
+    ParamSpec("local_band_m", 0.5, "ground points more than this above the lowest ground point of their "
+              "4 m square go back to objects (car roofs, wall tops in far patches); 0 = off",
+              min_value=0.0, max_value=10.0),
+    ParamSpec("adaptive", False, "keep one Patchwork++ estimator for the stream (its adapted thresholds "
+              "carry over); false: every scan starts from the configured thresholds"),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
 ]
@@ -59,6 +64,8 @@ def config_from_params(values: dict[str, Any]) -> GroundSplitConfig:
         "indoor": bool(values["indoor"]),
         "ceiling_height_m": float(values["ceiling_height_m"]),
         "flat_band_m": float(values["flat_band_m"]) if values["indoor"] else 0.0,
+        "local_band_m": float(values["local_band_m"]),
+        "adaptive": bool(values["adaptive"]),
     }
     if values["max_range_m"] > 0.0:
         overrides["max_range_m"] = float(values["max_range_m"])
