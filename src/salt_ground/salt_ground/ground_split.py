@@ -135,7 +135,10 @@ _STDOUT_LOCK = threading.Lock()
 def _quietly(factory: Callable[[], pypatchworkpp.patchworkpp]) -> pypatchworkpp.patchworkpp:
     """Build an estimator with fd 1 on /dev/null: its constructor prints a line to stdout."""
     with _STDOUT_LOCK:
-        saved = os.dup(1)
+        try:
+            saved = os.dup(1)
+        except OSError:  # no stdout at all: nothing to mute
+            return factory()
         devnull = os.open(os.devnull, os.O_WRONLY)
         try:
             os.dup2(devnull, 1)
