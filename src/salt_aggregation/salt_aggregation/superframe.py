@@ -109,7 +109,16 @@ def voxelise(xyz: np.ndarray, intensity: np.ndarray, voxel_size_m: float, transp
     point_voxel = np.empty(n, dtype=np.uint32)
     point_voxel[order] = np.cumsum(is_start, dtype=np.uint32) - 1
     values = np.asarray(intensity, dtype=np.float32)[order]
-    keys = (cells[:, order[starts]] + low[:, None]).T
+    if sum(bits) <= 63:  # decode the voxel keys from the sorted packed keys (no gather)
+        voxel_key = sorted_key[starts]
+        keys = np.empty((len(starts), 3), dtype=np.int64)
+        keys[:, 2] = voxel_key & ((1 << bits[2]) - 1)
+        voxel_key = voxel_key >> bits[2]
+        keys[:, 1] = voxel_key & ((1 << bits[1]) - 1)
+        keys[:, 0] = voxel_key >> bits[1]
+        keys += low
+    else:
+        keys = (cells[:, order[starts]] + low[:, None]).T
     return Voxels(
         keys=keys,
         centres=((keys + 0.5) * voxel_size_m).astype(np.float32),
