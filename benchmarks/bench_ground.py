@@ -31,8 +31,9 @@ for _package in ("salt_common", "salt_ground", "salt_sim"):
     sys.path.insert(0, str(ROOT / "src" / _package))
 
 from salt_common.pointcloud import structured  # noqa: E402
+from salt_common.transforms import transform_points  # noqa: E402
 from salt_ground.cloud_fields import with_uint8_field  # noqa: E402
-from salt_ground.ground_cluster import GroundClusterer, transform_points  # noqa: E402
+from salt_ground.ground_cluster import GroundClusterer  # noqa: E402
 from salt_ground.ground_split import CEILING, GROUND, GroundSplitConfig, GroundSplitter  # noqa: E402
 
 KITTI_DIR = Path("/work/shared/data/kitti-00-real/velodyne")

@@ -24,6 +24,11 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 from skfuzzy.cluster import cmeans, cmeans_predict
 
+# re-exported for callers that move ground points into the world frame with it
+from salt_common.transforms import transform_points
+
+__all__ = ["GroundClusterConfig", "GroundClusterer", "transform_points"]
+
 TILE_BITS = 6
 TILE = 1 << TILE_BITS  # cells per tile side
 TILE_CELLS = TILE * TILE
@@ -310,8 +315,3 @@ class GroundClusterer:
         out[known] = self._id.reshape(-1)[flat[known]]
         return out
 
-
-def transform_points(pose: np.ndarray, xyz: np.ndarray) -> np.ndarray:
-    """Points (N, 3) moved by a 4x4 pose (e.g. base frame -> world)."""
-    pose = np.asarray(pose, dtype=np.float64)
-    return np.asarray(xyz, dtype=np.float64) @ pose[:3, :3].T + pose[:3, 3]

@@ -32,12 +32,8 @@ from salt_common.ros_stage import (
     stream_end_counts,
 )
 from salt_common.stream import EndOfStream
-from salt_common.transforms import pose_msg_to_matrix
-from salt_ground.ground_cluster import (
-    GroundClusterConfig,
-    GroundClusterer,
-    transform_points,
-)
+from salt_common.transforms import pose_msg_to_matrix, transform_points
+from salt_ground.ground_cluster import GroundClusterConfig, GroundClusterer
 from salt_ground.ground_split import CEILING, GROUND
 from salt_msgs.msg import PointLabels, Scan, StreamEnd
 
