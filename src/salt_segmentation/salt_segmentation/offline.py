@@ -21,7 +21,7 @@ from salt_alignment.pseudo_colour import ColourStatistics, PseudoColourConfig, p
 from salt_alignment.render import PinholeCamera, RenderResult, render_voxels
 from salt_alignment.rig import PseudoCameraRig, RigGeometry, bev_rig, ground_frame, origin_view_rig
 from salt_ground.ground_cluster import GroundClusterConfig, GroundClusterer, transform_points
-from salt_ground.ground_split import GroundSplitConfig, split_ground
+from salt_ground.ground_split import CEILING, GROUND, GroundSplitConfig, classify_ground
 from salt_segmentation.label_space import LabelSpace, frame_point_labels
 from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
 
@@ -40,6 +40,7 @@ class OfflineConfig:
     rig_height_m: float = 6.0  # t
     rig_pitch_deg: float = 20.0  # alpha
     colour: PseudoColourConfig = field(default_factory=PseudoColourConfig)
+    ceiling_id: int = 999  # indoor (ground.indoor): the ceiling is one stuff segment in the ground id range
 
 
 @dataclass
@@ -76,12 +77,14 @@ class OfflineLabeler:
     def push(self, frame_index: int, xyz: np.ndarray, intensity: np.ndarray, pose: np.ndarray) -> list[LabelledFrame]:
         xyz = np.asarray(xyz, dtype=np.float32)
         intensity = np.asarray(intensity, dtype=np.float32)
-        is_ground = split_ground(xyz, self.config.ground) if len(xyz) else np.zeros(0, bool)
+        kind = classify_ground(xyz, self.config.ground) if len(xyz) else np.zeros(0, np.uint8)
+        is_ground = kind == GROUND
         ground_ids = np.zeros(len(xyz), dtype=np.uint32)
         if is_ground.any():
             ground_ids[is_ground] = self.ground.add_frame(transform_points(pose, xyz[is_ground]), intensity[is_ground])
+        ground_ids[kind == CEILING] = self.config.ceiling_id
         self._frames[int(frame_index)] = (xyz, ground_ids, np.zeros(0, np.uint32))
-        return self._segment(self.superframes.push(frame_index, pose, xyz, intensity, ~is_ground))
+        return self._segment(self.superframes.push(frame_index, pose, xyz, intensity, kind == 0))
 
     def flush(self) -> list[LabelledFrame]:
         out = self._segment(self.superframes.flush())
