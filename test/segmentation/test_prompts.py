@@ -157,3 +157,13 @@ def test_hidden_positive_falls_back_to_a_visible_face_centre():
     (fp,) = project_prompts(prompts, np.eye(4), np.eye(4), view, SMALL)
     col, row = fp.positive[0]
     assert render.voxel_index[row, col] != 0xFFFFFFFF
+
+
+def test_dbscan_on_cells_matches_dbscan_on_voxels():
+    world, truth = two_objects_world()
+    config = PromptConfig(fine_eps_m=0.6, fine_min_samples=5, coarse_eps_m=1.2, coarse_min_samples=8)
+    fine, coarse = bilevel_dbscan(world, config)
+    fast_fine, fast_coarse = bilevel_dbscan(world, PromptConfig(**{**config.__dict__, "dbscan_cell_m": 0.4}))
+    for labels in (fine, fast_fine, coarse, fast_coarse):
+        assert len(np.unique(labels[truth == 1])) == 1 and len(np.unique(labels[truth == 2])) == 1
+        assert labels[truth == 1][0] != labels[truth == 2][0] and (labels >= 0).all()

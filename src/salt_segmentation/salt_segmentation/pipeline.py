@@ -42,6 +42,7 @@ from salt_segmentation.prompts import (
 from salt_segmentation.segmenters import (
     SegmenterConfig,
     SegmenterFrame,
+    SegmenterPool,
     WatershedConfig,
     WatershedSegmenter,
     make_segmenter,
@@ -80,6 +81,9 @@ class PipelineConfig:
     # staying unlabelled (not in the paper; off reproduces Algorithm 2 alone)
     leftover_clusters: bool = True
     leftover_min_voxels: int = 5
+    # cameras segmented in parallel worker processes (SegmenterPool; worth it for SAM2 on several GPUs)
+    workers: int = 1
+    devices: tuple[str, ...] = ()
 
 
 @dataclass
@@ -96,8 +100,14 @@ class ZeroShotSegmentation:
         self.config = config or PipelineConfig()
         self.config.prompts.validate()
         self.allocator = allocator or LabelSpace().allocator()
-        self.segmenter = segmenter if segmenter is not None else make_segmenter(self.config.segmenter)
-        self.per_frame = isinstance(self.segmenter, WatershedSegmenter)
+        self.pool: SegmenterPool | None = None
+        if segmenter is None and self.config.workers > 1:
+            self.pool = SegmenterPool(self.config.segmenter, self.config.workers, self.config.devices)
+            self.per_frame = isinstance(self.config.segmenter, WatershedConfig)
+            self.segmenter = None
+        else:
+            self.segmenter = segmenter if segmenter is not None else make_segmenter(self.config.segmenter)
+            self.per_frame = isinstance(self.segmenter, WatershedSegmenter)
         self.fusion = TemporalFusion(self.config.fusion)
         self._keyframe: tuple[KeyframePrompts, np.ndarray] | None = None
         self._pending: list[_Pending] = []
@@ -123,7 +133,11 @@ class ZeroShotSegmentation:
         return out
 
     def flush(self) -> list[FinalFrame]:
-        return self._run_pending() + self.fusion.flush()
+        out = self._run_pending() + self.fusion.flush()
+        if self.pool is not None:
+            self.pool.close()
+            self.pool = None
+        return out
 
     def _project(self, frame: SuperframeInput) -> list[list[FramePrompt]]:
         if self._keyframe is None:
@@ -139,11 +153,15 @@ class ZeroShotSegmentation:
             return []
         pending, self._pending = self._pending, []
         n_cameras = max(len(p.frame.views) for p in pending)
-        masks_per_camera = []
+        jobs = []
         for c in range(n_cameras):
             frames = [SegmenterFrame(p.frame.views[c].rgb, p.frame.views[c].depth, p.frame.views[c].voxel_index)
                       for p in pending]
-            masks_per_camera.append(self.segmenter.segment(frames, [p.prompts[c] for p in pending]))
+            jobs.append((frames, [p.prompts[c] for p in pending]))
+        if self.pool is not None:
+            masks_per_camera = self.pool.map(jobs)
+        else:
+            masks_per_camera = [self.segmenter.segment(frames, prompts) for frames, prompts in jobs]
         out: list[FinalFrame] = []
         for i, p in enumerate(pending):
             frame = p.frame

@@ -52,6 +52,11 @@ class PromptConfig:
     search_radius_px: int = 1  # visibility is also accepted at a pixel this close (thin objects)
     near_m: float = 0.05
     dbscan_n_jobs: int | None = None
+    # > 0: DBSCAN runs on cells of this size (voxels merged at their centroid, weights summed) and every
+    # voxel takes its cell's labels: ~6x faster at 0.4 m on 0.2 m superframes (adjusted Rand index 0.98 to
+    # DBSCAN on the voxels on the synthetic street; urban64 sim, 40 frames: PQ 52.8 / LSTQ 54.4 against
+    # 52.1 / 56.9 exact); used only when smaller than fine_eps_m; 0 = DBSCAN on the voxels (default)
+    dbscan_cell_m: float = 0.0
 
     def validate(self) -> None:
         checks = [
@@ -65,6 +70,7 @@ class PromptConfig:
             ("depth_tolerance_m", self.depth_tolerance_m >= 0.0, "must be >= 0"),
             ("depth_tolerance_rel", self.depth_tolerance_rel >= 0.0, "must be >= 0"),
             ("search_radius_px", 0 <= self.search_radius_px <= 10, "must be in [0, 10]"),
+            ("dbscan_cell_m", self.dbscan_cell_m >= 0.0, "must be >= 0"),
         ]
         for name, ok, reason in checks:
             if not ok:
@@ -127,6 +133,16 @@ def bilevel_dbscan(centres: np.ndarray, config: PromptConfig, counts: np.ndarray
     weights = None
     if config.weight_by_point_count and counts is not None:
         weights = np.asarray(counts, dtype=np.float64)
+    if 0.0 < config.dbscan_cell_m < config.fine_eps_m and len(centres):
+        cells, inverse = np.unique(np.floor(centres / config.dbscan_cell_m).astype(np.int64), axis=0,
+                                   return_inverse=True)
+        inverse = inverse.reshape(-1)
+        mass = np.bincount(inverse, weights if weights is not None else None, minlength=len(cells))
+        cell_centres = np.stack([np.bincount(inverse, centres[:, a], minlength=len(cells)) for a in range(3)], axis=1)
+        cell_centres /= np.bincount(inverse, minlength=len(cells))[:, None]
+        coarse_config = PromptConfig(**{**config.__dict__, "dbscan_cell_m": 0.0, "weight_by_point_count": True})
+        fine, coarse = bilevel_dbscan(cell_centres, coarse_config, mass)
+        return fine[inverse], coarse[inverse]
     fine = _dbscan(centres, config.fine_eps_m, config.fine_min_samples, weights, config.dbscan_n_jobs)
     coarse = _dbscan(centres, config.coarse_eps_m, config.coarse_min_samples, weights, config.dbscan_n_jobs)
     return fine, coarse

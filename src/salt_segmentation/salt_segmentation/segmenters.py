@@ -501,20 +501,50 @@ def _worker_run(job: tuple[Sequence[SegmenterFrame], Sequence[Sequence[FrameProm
     return _WORKER["segmenter"].segment(*job)
 
 
-def segment_parallel(config: SegmenterConfig | None,
-                     jobs: Sequence[tuple[Sequence[SegmenterFrame], Sequence[Sequence[FramePrompt]]]],
-                     workers: int = 1, devices: Sequence[str] = ()) -> list[list[Masks]]:
-    """Segment several videos (one per camera or chunk) on ``workers`` processes (spawned: safe with CUDA),
-    each holding its own segmenter; SAM2 workers take ``devices`` round-robin (e.g. ["cuda:0", "cuda:1"]).
-    ``workers <= 1`` runs in this process. Results come back in job order."""
-    config = config or WatershedConfig()
-    if workers <= 1 or len(jobs) <= 1:
-        segmenter = make_segmenter(config)
-        return [segmenter.segment(frames, prompts) for frames, prompts in jobs]
-    import multiprocessing as mp
+Job = tuple[Sequence[SegmenterFrame], Sequence[Sequence[FramePrompt]]]
 
-    context = mp.get_context("spawn")
-    counter = context.Value("i", 0)
-    with context.Pool(processes=min(workers, len(jobs)), initializer=_worker_init,
-                      initargs=(config, list(devices), counter)) as pool:
-        return pool.map(_worker_run, list(jobs), chunksize=1)
+
+class SegmenterPool:
+    """A persistent pool of worker processes (spawned: safe with CUDA), each holding its own segmenter (a
+    SAM2 model is built once per worker, not per call); SAM2 workers take ``devices`` round-robin, e.g.
+    ["cuda:0", "cuda:1"]. ``workers <= 1`` runs in this process. Use as a context manager or ``close()``."""
+
+    def __init__(self, config: SegmenterConfig | None = None, workers: int = 1, devices: Sequence[str] = ()):
+        self.config = config or WatershedConfig()
+        self.workers = int(workers)
+        self._local: Segmenter | None = None
+        self._pool: Any = None
+        if self.workers <= 1:
+            self._local = make_segmenter(self.config)
+        else:
+            import multiprocessing as mp
+
+            context = mp.get_context("spawn")
+            counter = context.Value("i", 0)
+            self._pool = context.Pool(processes=self.workers, initializer=_worker_init,
+                                      initargs=(self.config, list(devices), counter))
+
+    def map(self, jobs: Sequence[Job]) -> list[list[Masks]]:
+        """Segment several videos (one per camera or chunk); results in job order."""
+        if self._local is not None:
+            return [self._local.segment(frames, prompts) for frames, prompts in jobs]
+        return self._pool.map(_worker_run, list(jobs), chunksize=1)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool.join()
+            self._pool = None
+
+    def __enter__(self) -> SegmenterPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def segment_parallel(config: SegmenterConfig | None, jobs: Sequence[Job], workers: int = 1,
+                     devices: Sequence[str] = ()) -> list[list[Masks]]:
+    """One-shot ``SegmenterPool``: segment ``jobs`` on ``workers`` processes and shut the pool down."""
+    with SegmenterPool(config, min(workers, max(len(jobs), 1)), devices) as pool:
+        return pool.map(jobs)
