@@ -20,23 +20,35 @@ def test_two_lidars_wait_for_each_other():
 
 
 def test_stopped_sensor_is_reported_and_others_go_on():
-    sync = FrameSynchroniser(["/a", "/b"], 50 * MS, max_pending_frames=2)
+    sync = FrameSynchroniser(["/a", "/b"], 50 * MS, max_wait_s=1.0)
+    assert sync.add("/a", 0, "a0", now_s=0.0) == []
+    assert sync.add("/a", 100 * MS, "a1", now_s=0.1) == []  # /b may only lag: wait
+    out = sync.poll(now_s=1.5)  # /b silent for longer than max_wait_s: stalled
+    assert [f.missing for f in out] == [["/b"]] * 2
+    assert "/b" in sync.stalled and any("sent nothing" in n for n in sync.unmatched)
+    (frame,) = sync.add("/a", 200 * MS, "a2", now_s=1.6)  # no more waiting for a stalled sensor
+    assert frame.missing == ["/b"]
+    sync.add("/b", 300 * MS, "b3", now_s=1.7)
+    assert "/b" not in sync.stalled
+
+
+def test_a_burst_of_one_topic_does_not_split_frames():
+    sync = FrameSynchroniser(["/a", "/b"], 50 * MS, max_wait_s=1.0)
     out = []
-    for i in range(4):
-        out += sync.add("/a", i * 100 * MS, f"a{i}")
-    assert [f.stamp_ns for f in out] == [0, 100 * MS]
-    assert all(f.missing == ["/b"] for f in out)
-    rest = sync.flush()
-    assert len(rest) == 2 and rest[0].missing == ["/b"]
+    for i in range(8):
+        out += sync.add("/a", i * 100 * MS, f"a{i}", now_s=0.01 * i)
+    for i in range(8):
+        out += sync.add("/b", i * 100 * MS, f"b{i}", now_s=0.1 + 0.01 * i)
+    assert len(out) == 8 and all(f.missing == [] for f in out)
 
 
 def test_stopped_primary_does_not_stop_the_others():
-    sync = FrameSynchroniser(["/a", "/b"], 50 * MS)
+    sync = FrameSynchroniser(["/a", "/b"], 50 * MS, max_wait_s=0.5)
     out = []
     for i in range(5):
         if i < 2:
-            out += sync.add("/a", i * 100 * MS, f"a{i}")
-        out += sync.add("/b", i * 100 * MS, f"b{i}")
+            out += sync.add("/a", i * 100 * MS, f"a{i}", now_s=i)
+        out += sync.add("/b", i * 100 * MS, f"b{i}", now_s=i)
     out += sync.flush()
     assert len(out) == 5
     assert [f.missing for f in out[2:]] == [["/a"]] * 3

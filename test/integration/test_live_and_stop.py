@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from salt_bringup.convert import kitti_to_bag
+from salt_bringup.domain import DomainLease
 
 KITTI_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data" / "kitti-00-real" / "velodyne"
 
@@ -68,7 +69,9 @@ def test_live_until_ctrl_c_writes_the_outputs(tmp_path):
         pytest.skip(f"real KITTI scans not found in {KITTI_DIR}")
     params = tmp_path / "live.yaml"
     params.write_text("odometry:\n  ros__parameters:\n    lidar_topics: [/lidar/velodyne/points]\n")
-    domain = 200 + os.getpid() % 30
+    lease = DomainLease()  # a domain no other salt run holds; released for `salt live` to take
+    domain = lease.domain_id
+    lease.release()
     run = tmp_path / "run"
     salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "live", "--out", str(run), "--params",
                              str(params), "--domain-id", str(domain)], stderr=subprocess.PIPE, text=True)

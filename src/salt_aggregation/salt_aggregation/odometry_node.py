@@ -34,8 +34,10 @@ PARAMS = [
     ParamSpec("odom_frame", "odom", "frame the poses are expressed in"),
     ParamSpec("sync_tolerance_ms", 50.0, "largest stamp difference between clouds of one frame, ms",
               min_value=0.0, max_value=1000.0),
-    ParamSpec("max_pending_frames", 2, "newer primary clouds after which a frame is released without "
-              "the LiDARs that have not delivered", min_value=1, max_value=100),
+    ParamSpec("max_wait_s", 1.0, "wall time a frame waits for a silent LiDAR before it goes on without "
+              "it (the LiDAR is then not waited for until it sends again), s", min_value=0.0, max_value=60.0),
+    ParamSpec("max_pending_frames", 64, "frames held at most while waiting for LiDARs (memory bound)",
+              min_value=1, max_value=10000),
     ParamSpec("odometry_backend", "kiss_icp", "pose estimator", choices=("kiss_icp", "none")),
     ParamSpec("max_range_m", 100.0, "KISS-ICP maximum range, m", min_value=1.0, max_value=1000.0),
     ParamSpec("min_range_m", 0.5, "KISS-ICP minimum range, m", min_value=0.0, max_value=100.0),
@@ -58,7 +60,7 @@ class OdometryNode(Node):
         fixed = {t: float(s) for t, s in zip(topics, scales, strict=False) if s > 0}
         self.normaliser = IntensityNormaliser(fixed_scales=fixed)
         self.sync = FrameSynchroniser(topics, int(self.params["sync_tolerance_ms"] * 1e6),
-                                      self.params["max_pending_frames"])
+                                      self.params["max_wait_s"], self.params["max_pending_frames"])
         self.odometry = Odometry(OdometryConfig(
             backend=self.params["odometry_backend"], max_range_m=self.params["max_range_m"],
             min_range_m=self.params["min_range_m"], voxel_size_m=self.params["voxel_size_m"]))
@@ -75,6 +77,7 @@ class OdometryNode(Node):
             self.create_subscription(PointCloud2, topic, lambda msg, t=topic: self.on_cloud(t, msg), data_qos())
         self.create_subscription(StreamEnd, self.params["input_end_topic"], self.on_end, control_qos())
         self.create_timer(0.2, self.check_end)
+        self.create_timer(0.1, self.poll_sync)
         self.get_logger().info(f"merging {topics} into /salt/scan ({self.params['odometry_backend']})")
 
     def _parse_extrinsics(self, topics: list[str], flat: list[float]) -> dict[str, np.ndarray]:
@@ -88,6 +91,11 @@ class OdometryNode(Node):
     def on_cloud(self, topic: str, msg: PointCloud2) -> None:
         self.end.count(topic)
         for frame in self.sync.add(topic, stamp_to_ns(msg.header.stamp), msg):
+            self.publish_frame(frame)
+        self._report_unmatched()
+
+    def poll_sync(self) -> None:
+        for frame in self.sync.poll():
             self.publish_frame(frame)
         self._report_unmatched()
 

@@ -174,8 +174,13 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
 
         monitor = MonitorNode()
         executor.add_node(monitor)
+        from salt_common.ros_stage import ReadinessReporter
+
+        readiness = []
         for spec in nodes_to_start(graph, with_player):
             nodes[spec.name] = spec.load_class()()
+            if spec.name != PLAYER.name:
+                readiness.append(ReadinessReporter(nodes[spec.name]))
             executor.add_node(nodes[spec.name])
         writer, player = nodes["writer"], nodes.get(PLAYER.name)
         last_progress, last_done, flush_deadline = time.monotonic(), 0, float("inf")

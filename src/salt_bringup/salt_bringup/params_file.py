@@ -63,13 +63,12 @@ def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | Non
                          out_dir: Path, lidar_topics: list[str] | None) -> dict:
     """Defaults of the graph < facts of the bag < the user's file."""
     params = load_params(graph.default_params)
-    facts: dict[str, dict[str, Any]] = {
-        "writer": {"out_dir": str(out_dir), "stage_end_topics": graph.stage_end_topics() or [""]},
-    }
+    facts: dict[str, dict[str, Any]] = {node.name: {"ready_links": graph.ready_topics()} for node in graph.nodes}
+    facts["writer"].update({"out_dir": str(out_dir), "stage_end_topics": graph.stage_end_topics() or [""]})
     if summary is not None and bag is not None:
         topics = lidar_topics or summary.lidar_topics
         facts["writer"]["source_bag"] = str(bag)
-        facts["player"] = {"bag_path": str(bag), "lidar_topics": topics, "ready_topics": graph.ready_topics()}
+        facts["player"] = {"bag_path": str(bag), "lidar_topics": topics, "ready_nodes": [n.name for n in graph.nodes]}
         facts["odometry"] = {"lidar_topics": topics, "lidar_extrinsics": extrinsics_param(summary, topics),
                              "base_frame": summary.base_frame}
     params = merge_params(params, facts)

@@ -9,11 +9,12 @@ import threading
 import time
 
 from rclpy.node import Node
+from std_msgs.msg import String
 
 from salt_bringup.bag_index import REPLAYED_TYPES, summarise_bag
 from salt_common.bag import BagDamage, read_messages
 from salt_common.params import ParamSpec, declare_parameters
-from salt_common.ros_stage import control_qos, data_qos, make_stream_end, run_node
+from salt_common.ros_stage import READY_TOPIC, control_qos, data_qos, make_stream_end, run_node
 from salt_msgs.msg import FrameAck, StreamEnd
 
 PARAMS = [
@@ -25,8 +26,8 @@ PARAMS = [
     ParamSpec("lockstep", True, "wait for the writer's acknowledgement so no frame is ever dropped"),
     ParamSpec("window_frames", 8, "lockstep: frames in flight at most (larger than the stages' "
               "windows summed, else the graph deadlocks)", min_value=1, max_value=10000),
-    ParamSpec("ready_topics", [""], "'topic=N' entries: wait until each topic has N subscribers "
-              "before replaying (the graph is up)"),
+    ParamSpec("ready_nodes", [""], "nodes that must report on /salt/ready (every link of theirs matched) "
+              "before replaying"),
     ParamSpec("ready_timeout_s", 60.0, "longest wait for the graph to come up, s", min_value=0.0,
               max_value=3600.0),
     ParamSpec("ack_timeout_s", 300.0, "lockstep: longest wait for one acknowledgement, s",
@@ -66,7 +67,9 @@ class PlayerNode(Node):
         self.end_pub = self.create_publisher(StreamEnd, END_TOPIC, control_qos())
         self.frames_done = 0
         self.ack_event = threading.Condition()
-        self.create_subscription(FrameAck, ACK_TOPIC, self.on_ack, data_qos())
+        self.ack_sub = self.create_subscription(FrameAck, ACK_TOPIC, self.on_ack, data_qos())
+        self.ready_nodes: set[str] = set()
+        self.create_subscription(String, READY_TOPIC, self.on_ready, control_qos())
         self.sent: dict[str, int] = {t: 0 for t in self.publishers_by_topic}
         self.finished = threading.Event()
         self.failed: str | None = None
@@ -82,22 +85,24 @@ class PlayerNode(Node):
             self.frames_done = max(self.frames_done, int(msg.frames_done))
             self.ack_event.notify_all()
 
+    def on_ready(self, msg: String) -> None:
+        self.ready_nodes.add(msg.data)
+
     def _wait_for_graph(self) -> None:
+        """Until every node's links are matched, and the player's own: each LiDAR publisher
+        with a subscriber, and (lockstep) the acknowledgements with a publisher."""
         deadline = time.monotonic() + self.params["ready_timeout_s"]
-        wanted = {}
-        for entry in self.params["ready_topics"]:
-            if entry:
-                topic, _, count = entry.partition("=")
-                wanted[topic] = int(count or 1)
-        for topic in self.lidar_topics:
-            wanted.setdefault(topic, 1)
+        wanted_nodes = {n for n in self.params["ready_nodes"] if n}
         while True:
-            short = {t: n for t, n in wanted.items() if self.count_subscribers(t) < n}
-            if not short:
+            missing = sorted(wanted_nodes - self.ready_nodes)
+            unmatched = [t for t in self.lidar_topics if self.publishers_by_topic[t].get_subscription_count() < 1]
+            if self.params["lockstep"] and self.ack_sub.get_publisher_count() < 1:
+                unmatched.append(ACK_TOPIC)
+            if not missing and not unmatched:
                 break
             if time.monotonic() > deadline:
-                raise TimeoutError(f"graph not up after {self.params['ready_timeout_s']} s: "
-                                   f"topics without enough subscribers: {short}")
+                raise TimeoutError(f"graph not up after {self.params['ready_timeout_s']} s: nodes not ready "
+                                   f"{missing}, topics of the player not matched {unmatched}")
             time.sleep(0.05)
         time.sleep(self.params["start_delay_s"])
 

@@ -47,6 +47,72 @@ def stream_end_counts(msg: StreamEnd) -> dict[str, int]:
     return dict(zip(msg.topics, (int(c) for c in msg.counts), strict=True))
 
 
+READY_TOPIC = "/salt/ready"
+
+
+class ReadinessReporter:
+    """Says on /salt/ready when every publisher of this node has matched all the
+    subscribers the graph has for its topic (parameter ``ready_links``: 'topic=N').
+
+    The player starts only when every node has said so, so no stage publishes into a
+    link DDS has not matched yet (a subscriber discovered late misses those messages),
+    and a link that never matches is named instead of hanging the run.
+    """
+
+    def __init__(self, node: Any, warn_after_s: float = 10.0):
+        import time
+
+        from rcl_interfaces.msg import ParameterDescriptor
+        from std_msgs.msg import String
+
+        from salt_common.params import ParamSpec
+
+        if not node.has_parameter("ready_links"):
+            node.declare_parameter("ready_links", [""], ParameterDescriptor(
+                description="'topic=N': subscribers each of this node's publishers must match before it "
+                            "reports ready (filled by `salt` from the graph)"))
+        entries = ParamSpec("ready_links", [""], "").validate(node.get_parameter("ready_links").value)
+        self.wanted = {}
+        for entry in entries:
+            if entry:
+                topic, _, count = entry.partition("=")
+                self.wanted[topic] = int(count or 1)
+        self.node = node
+        self.ready = False
+        self.started = time.monotonic()
+        self.warned_at = self.started
+        self.warn_after_s = warn_after_s
+        self._clock = time.monotonic
+        self._msg = String(data=node.get_name())
+        self.pub = node.create_publisher(String, READY_TOPIC, control_qos())
+        self.timer = node.create_timer(0.05, self.check)
+
+    def shortfall(self) -> dict[str, tuple[int, int]]:
+        """topic -> (matched, wanted) for the links not matched yet."""
+        matched: dict[str, int] = {}
+        for publisher in self.node.publishers:
+            if publisher.topic_name in self.wanted:
+                matched[publisher.topic_name] = max(matched.get(publisher.topic_name, 0),
+                                                    publisher.get_subscription_count())
+        return {t: (matched.get(t, 0), n) for t, n in self.wanted.items()
+                if t in matched and matched[t] < n}
+
+    def check(self) -> None:
+        if self.ready:
+            return
+        short = self.shortfall()
+        if not short:
+            self.ready = True
+            self.pub.publish(self._msg)
+            self.timer.cancel()
+            return
+        if self._clock() - self.warned_at > self.warn_after_s:
+            self.warned_at = self._clock()
+            self.node.get_logger().warning(
+                "DDS has not matched every link yet: " + ", ".join(
+                    f"'{t}' {m} of {n} subscribers" for t, (m, n) in short.items()))
+
+
 def run_node(node_factory: Any, argv: list[str] | None = None, until: Any = None,
              exit_code: Any = None) -> int:
     """Standard ``main``: init, build the node, spin until shutdown or ``until(node)``.
@@ -64,6 +130,7 @@ def run_node(node_factory: Any, argv: list[str] | None = None, until: Any = None
     status = 0
     try:
         node = node_factory()
+        readiness = ReadinessReporter(node)  # noqa: F841 - lives as long as the node
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not (until and until(node)):

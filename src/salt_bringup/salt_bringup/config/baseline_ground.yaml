@@ -13,7 +13,8 @@ odometry:
   ros__parameters:
     odometry_backend: kiss_icp
     sync_tolerance_ms: 50.0
-    max_pending_frames: 2
+    max_wait_s: 1.0
+    max_pending_frames: 64
     max_range_m: 100.0
     min_range_m: 0.5
     voxel_size_m: 0.0
