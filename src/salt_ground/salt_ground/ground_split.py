@@ -273,3 +273,14 @@ def split_ground(xyz: np.ndarray, config: GroundSplitConfig) -> np.ndarray:
 def classify_ground(xyz: np.ndarray, config: GroundSplitConfig) -> np.ndarray:
     """uint8 (N,): 0 object, 1 ground, 2 ceiling (ceiling only with ``config.indoor``)."""
     return splitter_for(config).classify(xyz)
+
+
+def estimate_sensor_height(xyz: np.ndarray, min_range_m: float = 3.0, max_range_m: float = 30.0) -> float:
+    """Height of the frame origin above the ground, from one scan: the ground is the low
+    end (5th percentile) of the heights of points 3-30 m away in xy. Good enough to
+    choose between a sensor frame (KITTI: ~1.73 m) and a base frame on the ground (~0 m)."""
+    ranges = np.hypot(xyz[:, 0], xyz[:, 1])
+    near = xyz[(ranges > min_range_m) & (ranges < max_range_m), 2]
+    if near.size < 100:
+        return 0.0
+    return float(max(-np.percentile(near, 5), 0.0))

@@ -13,7 +13,7 @@ from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_arr
 from salt_common.ros_msgs import as_u32, u32_array
 from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
 from salt_common.stream import EndOfStream
-from salt_ground.ground_split import GroundSplitConfig
+from salt_ground.ground_split import GroundSplitConfig, estimate_sensor_height
 from salt_msgs.msg import PointLabels, Scan, StreamEnd
 from salt_segmentation.baseline import BaselineConfig, label_scan, label_scan_with_ground
 
@@ -21,8 +21,10 @@ PARAMS = [
     ParamSpec("voxel_size_m", 0.5, "voxel edge for clustering object points, m", min_value=0.01, max_value=10.0),
     ParamSpec("min_cluster_points", 10, "clusters with fewer points stay unlabelled (id 0)",
               min_value=1, max_value=100000),
-    ParamSpec("sensor_height_m", 1.73, "height of the base frame above the ground, m (Patchwork++)",
-              min_value=-10.0, max_value=10.0),
+    ParamSpec("sensor_height_m", 0.0, "height of the base frame above the ground, m (Patchwork++); "
+              "used when auto_sensor_height is false", min_value=-10.0, max_value=10.0),
+    ParamSpec("auto_sensor_height", True, "estimate sensor_height_m from the first scan (KITTI's Velodyne "
+              "frame ~1.73 m, a base frame on the ground ~0 m) and keep it"),
     ParamSpec("max_range_m", 80.0, "Patchwork++ maximum range, m", min_value=1.0, max_value=1000.0),
     ParamSpec("input_topic", "/salt/scan", "merged scans to label"),
     ParamSpec("ground_source", "patchwork", "'patchwork': split the ground here, ground = one segment; "
@@ -47,6 +49,7 @@ class BaselineLabelerNode(Node):
         self.output_topic = self.params["output_topic"]
         self.use_ground_stages = self.params["ground_source"] == "ground_stages"
         self.pending_scans: dict[int, Scan] = {}
+        self.height_estimated = False
         self.pending_ground: dict[int, PointLabels] = {}
         ground_topic = self.params["ground_labels_topic"]
         self.end = EndOfStream(required=(self.input_topic, ground_topic) if self.use_ground_stages else ())
@@ -83,6 +86,11 @@ class BaselineLabelerNode(Node):
         try:
             points = pointcloud2_to_array(scan.cloud, self.input_topic)
             xyz = xyz_of(points, self.input_topic)
+            if self.params["auto_sensor_height"] and not self.height_estimated and len(xyz) >= 100:
+                self.config.ground.sensor_height_m = estimate_sensor_height(xyz)
+                self.height_estimated = True
+                self.get_logger().info(f"sensor height estimated from frame {scan.frame_index}: "
+                                       f"{self.config.ground.sensor_height_m:.2f} m")
             if ground is None:
                 labels = label_scan(xyz, self.config)
             else:

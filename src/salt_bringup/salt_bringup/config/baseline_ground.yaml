@@ -28,7 +28,7 @@ baseline_labeler:
     ground_labels_topic: /salt/ground_labels
     voxel_size_m: 0.5
     min_cluster_points: 10
-    sensor_height_m: 1.73
+    auto_sensor_height: true
     max_range_m: 80.0
     end_timeout_s: 60.0
 writer:
