@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--density", type=float, default=0.2)
     parser.add_argument("--cameras", type=int, default=8)
     parser.add_argument("--variants", default="baseline,salt", help="baseline,salt,3d_nms_only,"
-                        "4d_nms_without_smoothing,no_4d_nms,bev,origin,no_leftovers")
+                        "4d_nms_without_smoothing,no_4d_nms,bev,origin,no_leftovers,box_smoothing_only")
     args = parser.parse_args(argv)
     started = time.perf_counter()
     frames = [(f.index, *merged_scan(f), f.pose) for f in simulate(args.scenario, args.lidar, args.frames, args.seed,
@@ -61,6 +61,10 @@ def main(argv: list[str] | None = None) -> int:
                 view = variant
             elif variant == "no_leftovers":
                 pipeline.leftover_clusters = False
+            elif variant == "box_smoothing_only":  # the paper's smoothing rule alone
+                pipeline.fusion.overlap_fraction = 0.0
+            elif variant.startswith("overlap"):  # e.g. overlap70: overlap smoothing at 0.7
+                pipeline.fusion.overlap_fraction = int(variant[len("overlap"):]) / 100.0
             config = OfflineConfig(pipeline=pipeline, view=view, cameras=args.cameras)
             if args.scenario == "indoor":  # the sim's hall: base_link on the floor, 3 m ceiling
                 config.ground = GroundSplitConfig(sensor_height_m=0.0, indoor=True, ceiling_height_m=3.0)

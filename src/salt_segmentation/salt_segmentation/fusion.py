@@ -67,7 +67,7 @@ class FusionConfig:
     # id of the previous frame's segment covering more than this fraction of its voxels (odometry-frame
     # voxel overlap, one-to-one); it keeps ids through keyframe changes where partial views change the box
     # size, and gives fresh-id leftover clusters a stable id. 0 disables it; off with use_smoothing.
-    overlap_fraction: float = 0.5
+    overlap_fraction: float = 0.7
     window_frames: int = 10  # latency: frame t is final when frame t + window has arrived
 
     def validate(self) -> None:
