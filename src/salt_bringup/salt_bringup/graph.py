@@ -56,10 +56,22 @@ BASELINE_ON_GROUND = NodeSpec("baseline_labeler", "salt_segmentation.baseline_no
                               inputs=("/salt/scan_split", "/salt/scan_split/end", "/salt/ground_labels",
                                       "/salt/ground_labels/end"), end_topic="/salt/labels/end")
 
+SUPERFRAME = NodeSpec("superframe", "salt_aggregation.superframe_node", "SuperframeNode",
+                      inputs=("/salt/scan_split", "/salt/scan_split/end"), end_topic="/salt/superframe/end")
+PSEUDO_CAMERA = NodeSpec("pseudo_camera", "salt_alignment.pseudo_camera_node", "PseudoCameraNode",
+                         inputs=("/salt/superframe", "/salt/superframe/end"), end_topic="/salt/pseudo_image/end")
+SEGMENTATION = NodeSpec("segmentation", "salt_segmentation.segmentation_node", "SegmentationNode",
+                        inputs=("/salt/superframe", "/salt/superframe/end", "/salt/pseudo_image",
+                                "/salt/pseudo_image/end", "/salt/ground_labels", "/salt/ground_labels/end"),
+                        end_topic="/salt/labels/end")
+
 GRAPHS = {
     # Issue-2 baseline: per scan Patchwork++ ground (one segment) + voxel clusters.
     "baseline": GraphSpec("baseline", (ODOMETRY, BASELINE, WRITER), CONFIG_DIR / "baseline.yaml"),
     # The same clustering, with the ground stages: ground split node + fuzzy c-means ground ids.
     "baseline_ground": GraphSpec("baseline_ground", (ODOMETRY, GROUND_SPLIT, GROUND_CLUSTER, BASELINE_ON_GROUND,
                                                      WRITER), CONFIG_DIR / "baseline_ground.yaml"),
+    # SALT: superframes -> pseudo-cameras -> prompts + segmenter + 3D/4D NMS, ground clusters.
+    "salt": GraphSpec("salt", (ODOMETRY, GROUND_SPLIT, GROUND_CLUSTER, SUPERFRAME, PSEUDO_CAMERA, SEGMENTATION,
+                               WRITER), CONFIG_DIR / "salt.yaml"),
 }

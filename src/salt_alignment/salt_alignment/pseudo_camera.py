@@ -1,0 +1,80 @@
+"""The pseudo-camera stage as one streaming core (Sec. 3.3; pure core, no rclpy).
+
+Superframes go in in frame order; each comes out as one rendered, pseudo-coloured view
+per camera. The rig (t, alpha) is re-estimated at every keyframe with the greedy batched
+search of Algorithm 1 (smoothly, so the camera does not jump), and the colour
+equalisation statistics are fitted on the keyframe's renders and kept for every frame
+until the next keyframe, so the same material keeps its colour from frame to frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from salt_alignment.optimise import Keyframe, OptimiserConfig, StreamingCameraEstimator, default_texture_distance
+from salt_alignment.pseudo_colour import ColourStatistics, PseudoColourConfig, pseudo_colour
+from salt_alignment.render import PinholeCamera, RenderResult, render_voxels
+from salt_alignment.rig import RIG_MODES, PseudoCameraRig, cameras_for_mode, ground_frame
+
+
+@dataclass
+class PseudoCameraConfig:
+    mode: str = "pseudo"  # "pseudo" (optimised co-visible rig), "bev" or "origin" (ablation views)
+    optimise: bool = True  # re-estimate t and alpha at every keyframe (Eq. t, Eq. r)
+    t_m: float = 6.0  # initial height of the primary camera along the ground normal
+    alpha_deg: float = 20.0  # initial pitch
+    ground_height_m: float = 0.0  # z of the ground in the base frame (0: base frame on the ground)
+    metric_model: str = ""  # texture metric network; "" = the frequency-statistics distance
+    optimiser_iterations: int = 2
+
+
+@dataclass
+class View:
+    camera_index: int
+    camera: PinholeCamera
+    render: RenderResult
+    rgb: np.ndarray
+
+
+@dataclass
+class PseudoCameraStage:
+    config: PseudoCameraConfig = field(default_factory=PseudoCameraConfig)
+    rig: PseudoCameraRig = field(default_factory=PseudoCameraRig.build)
+
+    def __post_init__(self) -> None:
+        if self.config.mode not in RIG_MODES:
+            raise ValueError(f"mode {self.config.mode!r}: expected one of {RIG_MODES}")
+        self.t = self.config.t_m
+        self.alpha = float(np.deg2rad(self.config.alpha_deg))
+        self.estimator = None
+        if self.config.mode == "pseudo" and self.config.optimise:
+            self.estimator = StreamingCameraEstimator(
+                self.rig, default_texture_distance(self.config.metric_model or None), self.t, self.alpha,
+                OptimiserConfig(max_iterations=self.config.optimiser_iterations))
+        self.stats: ColourStatistics | None = None
+        self.colour = PseudoColourConfig()
+        self._previous_pose: np.ndarray | None = None
+        self._direction = np.array([1.0, 0.0, 0.0])
+
+    def motion_direction(self, pose: np.ndarray) -> np.ndarray:
+        """Direction of travel in the current base frame (kept while the platform stands still)."""
+        if self._previous_pose is not None:
+            step = pose[:3, :3].T @ (pose[:3, 3] - self._previous_pose[:3, 3])
+            if np.linalg.norm(step[:2]) > 0.05:
+                self._direction = step / np.linalg.norm(step)
+        self._previous_pose = pose
+        return self._direction
+
+    def process(self, centres: np.ndarray, intensity: np.ndarray, voxel_size_m: float, pose: np.ndarray,
+                is_keyframe: bool) -> list[View]:
+        ground = ground_frame(self.motion_direction(pose), np.array([0.0, 0.0, 1.0]), -self.config.ground_height_m)
+        if is_keyframe and self.estimator is not None and len(centres):
+            self.t, self.alpha = self.estimator.update([Keyframe(centres, intensity, voxel_size_m, ground)])
+        cameras = cameras_for_mode(self.config.mode, self.rig, ground, self.t, self.alpha)
+        renders = [render_voxels(centres, voxel_size_m, camera) for camera in cameras]
+        if is_keyframe or self.stats is None:
+            self.stats = ColourStatistics.fit([intensity], renders, self.colour)
+        return [View(i, camera, render, pseudo_colour(render, intensity, self.stats, self.colour))
+                for i, (camera, render) in enumerate(zip(cameras, renders, strict=True))]

@@ -1,0 +1,118 @@
+"""Pseudo-camera node: /salt/superframe -> one salt_msgs/PseudoImage per camera on
+/salt/pseudo_image, and sensor_msgs/Image views for RViz/Foxglove."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import Image
+
+from salt_alignment.pseudo_camera import PseudoCameraConfig, PseudoCameraStage
+from salt_alignment.rig import RIG_MODES
+from salt_common.params import ParamSpec, declare_parameters
+from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
+from salt_common.ros_msgs import f32_array, matrix_to_pose, pose_msg_to_matrix, u8_array, u32_array
+from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
+from salt_common.stream import EndOfStream
+from salt_msgs.msg import PseudoImage, StreamEnd, Superframe
+
+PARAMS = [
+    ParamSpec("input_topic", "/salt/superframe", "superframes to render"),
+    ParamSpec("output_topic", "/salt/pseudo_image", "one salt_msgs/PseudoImage per camera and superframe"),
+    ParamSpec("view", "pseudo", "'pseudo' = optimised co-visible rig; 'bev' / 'origin' = ablation views",
+              choices=RIG_MODES),
+    ParamSpec("optimise", True, "re-estimate the rig's t and alpha at every keyframe (Eq. t, Eq. r)"),
+    ParamSpec("t_m", 6.0, "initial height of the primary camera along the ground normal, m",
+              min_value=0.5, max_value=100.0),
+    ParamSpec("alpha_deg", 20.0, "initial pitch of the primary camera, deg", min_value=0.0, max_value=89.0),
+    ParamSpec("ground_height_m", 0.0, "z of the ground in the base frame, m (0: base frame on the ground)",
+              min_value=-10.0, max_value=10.0),
+    ParamSpec("metric_model", "", "texture metric network (.pt from `salt train-metric`); empty = the "
+              "frequency-statistics distance"),
+    ParamSpec("image_cameras", [0], "cameras also published as sensor_msgs/Image on <output>/cam<i>/rgb"),
+    ParamSpec("end_timeout_s", 60.0, "after the end of stream, how long to wait for superframes in flight, s",
+              min_value=0.0, max_value=3600.0),
+]
+
+
+class PseudoCameraNode(Node):
+    def __init__(self) -> None:
+        super().__init__("pseudo_camera")
+        self.params = declare_parameters(self, PARAMS)
+        self.stage = PseudoCameraStage(PseudoCameraConfig(
+            mode=self.params["view"], optimise=self.params["optimise"], t_m=self.params["t_m"],
+            alpha_deg=self.params["alpha_deg"], ground_height_m=self.params["ground_height_m"],
+            metric_model=self.params["metric_model"]))
+        self.input_topic, self.output_topic = self.params["input_topic"], self.params["output_topic"]
+        self.end = EndOfStream()
+        self.frames_out = 0
+        self.images_out = 0
+        self.stage_ms: list[float] = []
+        self.pub = self.create_publisher(PseudoImage, self.output_topic, data_qos(64))
+        self.image_pubs = {i: self.create_publisher(Image, f"{self.output_topic}/cam{i}/rgb", data_qos(4))
+                           for i in self.params["image_cameras"]}
+        self.end_pub = self.create_publisher(StreamEnd, end_topic(self.output_topic), control_qos())
+        self.create_subscription(Superframe, self.input_topic, self.on_superframe, data_qos())
+        self.create_subscription(StreamEnd, end_topic(self.input_topic), self.on_end, control_qos())
+        self.create_timer(0.2, self.check_end)
+
+    def on_superframe(self, superframe: Superframe) -> None:
+        started = time.perf_counter()
+        self.end.count(self.input_topic)
+        try:
+            voxels = pointcloud2_to_array(superframe.voxels, self.input_topic)
+            centres = xyz_of(voxels, self.input_topic).astype(np.float64)
+            intensity = field_as(voxels, "intensity", np.float32, self.input_topic)
+        except PointCloudError as error:
+            self.get_logger().error(f"frame {superframe.frame_index}: {error}; rendered empty")
+            centres, intensity = np.zeros((0, 3)), np.zeros(0, np.float32)
+        views = self.stage.process(centres, intensity, float(superframe.voxel_size_m),
+                                   pose_msg_to_matrix(superframe.pose), bool(superframe.is_keyframe))
+        for view in views:
+            msg = PseudoImage()
+            msg.header.stamp = superframe.header.stamp
+            msg.header.frame_id = f"pseudo_camera_{view.camera_index}"
+            msg.frame_index = superframe.frame_index
+            msg.camera_index = view.camera_index
+            msg.rgb = self._image(view.rgb, msg.header)
+            msg.voxel_index = u32_array(view.render.voxel_index.reshape(-1))
+            msg.depth_m = f32_array(view.render.depth.reshape(-1))
+            msg.k = [float(v) for v in view.camera.k.reshape(-1)]
+            msg.camera_pose = matrix_to_pose(view.camera.pose)
+            self.pub.publish(msg)
+            self.images_out += 1
+            if view.camera_index in self.image_pubs:
+                self.image_pubs[view.camera_index].publish(msg.rgb)
+        self.frames_out += 1
+        self.stage_ms.append((time.perf_counter() - started) * 1e3)
+
+    @staticmethod
+    def _image(rgb: np.ndarray, header) -> Image:
+        image = Image()
+        image.header = header
+        image.height, image.width = int(rgb.shape[0]), int(rgb.shape[1])
+        image.encoding = "rgb8"
+        image.step = image.width * 3
+        image.data = u8_array(rgb)
+        return image
+
+    def on_end(self, msg: StreamEnd) -> None:
+        self.end.announce({self.input_topic: stream_end_counts(msg).get(self.input_topic, msg.frames_sent)})
+
+    def check_end(self) -> None:
+        if self.end.ready(self.params["end_timeout_s"]):
+            self.end_pub.publish(make_stream_end(self, {self.output_topic: self.images_out}, self.frames_out,
+                                                 "end_of_stream", self.stage_ms))
+            median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
+            self.get_logger().info(f"end of stream after {self.frames_out} superframes; median {median:.1f} ms")
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(PseudoCameraNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

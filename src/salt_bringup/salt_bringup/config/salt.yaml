@@ -1,0 +1,71 @@
+# SALT-ROS graph: player -> odometry -> ground_split -> {ground_cluster, superframe -> pseudo_camera}
+#                 -> segmentation -> writer.  Units are in the parameter names.
+player:
+  ros__parameters:
+    rate: 0.0                 # 0 = as fast as the graph goes (lockstep keeps it lossless)
+    lockstep: true
+    window_frames: 24         # > superframe half-window (3) + segmentation window (10) + in flight
+    ready_timeout_s: 120.0
+    ack_timeout_s: 600.0
+    start_delay_s: 0.5
+odometry:
+  ros__parameters:
+    odometry_backend: kiss_icp
+    sync_tolerance_ms: 50.0
+    max_wait_s: 1.0
+    max_pending_frames: 64
+    max_range_m: 100.0
+    min_range_m: 0.5
+    voxel_size_m: 0.0
+    base_frame: base_link
+    odom_frame: odom
+    end_timeout_s: 60.0
+ground_split:
+  ros__parameters:
+    beams: 64
+    sensor_height_m: 0.0
+    indoor: false
+    end_timeout_s: 60.0
+ground_cluster:
+  ros__parameters:
+    cell_size_m: 0.2
+    clusters: 20
+    window_cells: 5
+    bins: 10
+    end_timeout_s: 60.0
+superframe:
+  ros__parameters:
+    window_frames: 7          # sn
+    voxel_size_m: 0.2
+    keyframe_translation_m: 10.0
+    keyframe_rotation_deg: 45.0
+    end_timeout_s: 60.0
+pseudo_camera:
+  ros__parameters:
+    view: pseudo              # pseudo | bev | origin (ablations)
+    optimise: true
+    t_m: 6.0
+    alpha_deg: 20.0
+    ground_height_m: 0.0
+    image_cameras: [0]
+    end_timeout_s: 120.0
+segmentation:
+  ros__parameters:
+    cameras: 8                # 1 for the bev / origin views
+    backend: watershed        # watershed (weights-free) | sam2 (give sam2_checkpoint)
+    fine_eps_m: 0.6
+    fine_min_samples: 30
+    coarse_eps_m: 1.2
+    coarse_min_samples: 50
+    use_3d_nms: true
+    use_4d_nms: true
+    psi_threshold: 0.7
+    use_smoothing: true
+    window_frames: 10
+    end_timeout_s: 300.0
+writer:
+  ros__parameters:
+    labels_topic: /salt/labels
+    write_mcap: true
+    write_kitti: true
+    end_timeout_s: 300.0

@@ -1,0 +1,220 @@
+"""SALT segmentation node: superframes + their pseudo-images + ground clusters ->
+4D-consistent prompts -> promptable segmenter (weights-free watershed by default, or
+SAM2) -> Algorithm 2, 4D NMS, smoothing -> /salt/labels on every point of every frame."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from rclpy.node import Node
+
+from salt_common.params import ParamSpec, declare_parameters
+from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
+from salt_common.ros_msgs import as_u32, pose_msg_to_matrix, u32_array
+from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
+from salt_common.stream import EndOfStream
+from salt_msgs.msg import PointLabels, PseudoImage, StreamEnd, Superframe
+from salt_segmentation.fusion import FusionConfig
+from salt_segmentation.label_space import frame_point_labels
+from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
+from salt_segmentation.prompts import PromptConfig
+from salt_segmentation.segmenters import Sam2Config, WatershedConfig
+
+PARAMS = [
+    ParamSpec("superframe_topic", "/salt/superframe", "superframes (voxels + point -> voxel map)"),
+    ParamSpec("image_topic", "/salt/pseudo_image", "pseudo-images of the superframes"),
+    ParamSpec("ground_topic", "/salt/ground_labels", "ground cluster ids per merged-cloud point"),
+    ParamSpec("output_topic", "/salt/labels", "segment ids aligned with the merged /salt/scan cloud"),
+    ParamSpec("cameras", 8, "pseudo-images per superframe (8 for the rig, 1 for the bev/origin views)",
+              min_value=1, max_value=64),
+    ParamSpec("backend", "watershed", "promptable segmenter: 'watershed' (weights-free) or 'sam2'",
+              choices=("watershed", "sam2")),
+    ParamSpec("sam2_checkpoint", "", "SAM2 checkpoint (.pt) for backend 'sam2'"),
+    ParamSpec("sam2_model_config", "configs/sam2.1/sam2.1_hiera_t.yaml", "SAM2 model config"),
+    ParamSpec("sam2_device", "cuda", "torch device for SAM2: cuda, cuda:N or cpu"),
+    ParamSpec("workers", 1, "segmenter worker processes (cameras in parallel)", min_value=1, max_value=64),
+    ParamSpec("fine_eps_m", 0.6, "fine DBSCAN eps, m", min_value=0.05, max_value=10.0),
+    ParamSpec("fine_min_samples", 30, "fine DBSCAN min_samples (points)", min_value=1, max_value=100000),
+    ParamSpec("coarse_eps_m", 1.2, "coarse DBSCAN eps, m", min_value=0.05, max_value=20.0),
+    ParamSpec("coarse_min_samples", 50, "coarse DBSCAN min_samples (points)", min_value=1, max_value=100000),
+    ParamSpec("use_3d_nms", True, "3D NMS on boxes (Algorithm 2)"),
+    ParamSpec("nms_iou", 0.5, "3D NMS IoU threshold", min_value=0.0, max_value=1.0),
+    ParamSpec("use_4d_nms", True, "4D NMS (Eq. ter)"),
+    ParamSpec("psi_threshold", 0.7, "4D NMS temporal equivalence ratio threshold", min_value=0.0, max_value=1.0),
+    ParamSpec("use_smoothing", True, "inter-frame smoothing"),
+    ParamSpec("smoothing_distance_m", 2.0, "smoothing: largest box-centre distance, m", min_value=0.0,
+              max_value=100.0),
+    ParamSpec("smoothing_size_ratio", 0.8, "smoothing: smallest per-axis box size ratio", min_value=0.0,
+              max_value=1.0),
+    ParamSpec("window_frames", 10, "frames after which a frame's labels are final (latency; state older "
+              "than this is dropped)", min_value=1, max_value=1000),
+    ParamSpec("end_timeout_s", 120.0, "after the end of stream, how long to wait for inputs in flight, s",
+              min_value=0.0, max_value=86400.0),
+]
+
+
+@dataclass
+class FrameMeta:
+    """What the labels of a frame need once the pipeline has finished it."""
+
+    header: object  # std_msgs/Header of the centre frame
+    frame_index: int
+    point_voxel: np.ndarray
+    ground: np.ndarray
+
+
+class SegmentationNode(Node):
+    def __init__(self) -> None:
+        super().__init__("segmentation")
+        p = self.params = declare_parameters(self, PARAMS)
+        if p["backend"] == "sam2" and not p["sam2_checkpoint"]:
+            raise ValueError("parameter 'segmentation.sam2_checkpoint' is empty: backend 'sam2' needs a "
+                             "checkpoint (no weights ship or download here); use backend 'watershed' without one")
+        segmenter = (Sam2Config(checkpoint=p["sam2_checkpoint"], model_config=p["sam2_model_config"],
+                                device=p["sam2_device"]) if p["backend"] == "sam2" else WatershedConfig())
+        self.pipeline = ZeroShotSegmentation(PipelineConfig(
+            prompts=PromptConfig(fine_eps_m=p["fine_eps_m"], fine_min_samples=p["fine_min_samples"],
+                                 coarse_eps_m=p["coarse_eps_m"], coarse_min_samples=p["coarse_min_samples"]),
+            fusion=FusionConfig(use_3d_nms=p["use_3d_nms"], nms_iou=p["nms_iou"], use_4d_nms=p["use_4d_nms"],
+                                psi_threshold=p["psi_threshold"], use_smoothing=p["use_smoothing"],
+                                smoothing_distance_m=p["smoothing_distance_m"],
+                                smoothing_size_ratio=p["smoothing_size_ratio"], window_frames=p["window_frames"]),
+            segmenter=segmenter, workers=p["workers"]))
+        self.superframes: dict[int, Superframe] = {}
+        self.views: dict[int, dict[int, PseudoImage]] = {}
+        self.ground: dict[int, PointLabels] = {}
+        self.next_frame = 0  # superframes enter the pipeline in frame order
+        self.end = EndOfStream(required=(p["superframe_topic"], p["image_topic"], p["ground_topic"]))
+        self.frames_out = 0
+        self.stage_ms: list[float] = []
+        self.pub = self.create_publisher(PointLabels, p["output_topic"], data_qos())
+        self.end_pub = self.create_publisher(StreamEnd, end_topic(p["output_topic"]), control_qos())
+        for topic, msg_type, callback in ((p["superframe_topic"], Superframe, self.on_superframe),
+                                          (p["image_topic"], PseudoImage, self.on_image),
+                                          (p["ground_topic"], PointLabels, self.on_ground)):
+            self.create_subscription(msg_type, topic, callback, data_qos(256 if msg_type is PseudoImage else 64))
+            self.create_subscription(StreamEnd, end_topic(topic), lambda m, t=topic: self.on_end(t, m),
+                                     control_qos())
+        self.create_timer(0.2, self.check_end)
+
+    # --- joining the three inputs by frame index -----------------------------------------
+    def on_superframe(self, msg: Superframe) -> None:
+        self.end.count(self.params["superframe_topic"])
+        self.superframes[msg.frame_index] = msg
+        self._advance()
+
+    def on_image(self, msg: PseudoImage) -> None:
+        self.end.count(self.params["image_topic"])
+        self.views.setdefault(msg.frame_index, {})[msg.camera_index] = msg
+        self._advance()
+
+    def on_ground(self, msg: PointLabels) -> None:
+        self.end.count(self.params["ground_topic"])
+        self.ground[msg.frame_index] = msg
+        self._advance()
+
+    def _ready(self, index: int) -> bool:
+        return (index in self.superframes and index in self.ground
+                and len(self.views.get(index, {})) >= self.params["cameras"])
+
+    def _advance(self, final: bool = False) -> None:
+        while self._ready(self.next_frame) or (final and self._any_left()):
+            index = self.next_frame
+            self.next_frame += 1
+            if not self._ready(index):
+                if index in self.superframes or index in self.ground:
+                    self.get_logger().error(f"frame {index}: inputs incomplete at the end of stream "
+                                            f"(superframe {index in self.superframes}, ground {index in self.ground}, "
+                                            f"{len(self.views.get(index, {}))} of {self.params['cameras']} images)")
+                    self._publish_fallback(index)
+                continue
+            started = time.perf_counter()
+            self._publish(self.pipeline.push(self._input(index)))
+            self.stage_ms.append((time.perf_counter() - started) * 1e3)
+
+    def _any_left(self) -> bool:
+        return bool(self.superframes or self.ground) and self.next_frame <= max(
+            list(self.superframes) + list(self.ground), default=-1)
+
+    def _input(self, index: int) -> SuperframeInput:
+        superframe = self.superframes.pop(index)
+        images = self.views.pop(index)
+        ground = self.ground.pop(index)
+        topic = self.params["superframe_topic"]
+        try:
+            voxels = pointcloud2_to_array(superframe.voxels, topic)
+            centres = xyz_of(voxels, topic).astype(np.float64)
+            counts = field_as(voxels, "count", np.float64, topic) if "count" in voxels.dtype.names else None
+        except PointCloudError as error:
+            self.get_logger().error(f"frame {index}: {error}; no object voxels")
+            centres, counts = np.zeros((0, 3)), None
+        views = []
+        for camera in sorted(images)[: self.params["cameras"]]:
+            image = images[camera]
+            h, w = int(image.rgb.height), int(image.rgb.width)
+            views.append(RenderedView(
+                rgb=np.frombuffer(image.rgb.data, np.uint8).reshape(h, w, 3),
+                depth=np.frombuffer(image.depth_m, np.float32).reshape(h, w),
+                voxel_index=as_u32(image.voxel_index).reshape(h, w),
+                k=np.asarray(image.k, dtype=np.float64).reshape(3, 3),
+                pose=pose_msg_to_matrix(image.camera_pose)))
+        meta = FrameMeta(superframe.header, index, as_u32(superframe.point_voxel).copy(), as_u32(ground.labels).copy())
+        return SuperframeInput(frame_index=index, is_keyframe=bool(superframe.is_keyframe), centres=centres,
+                               voxel_size=float(superframe.voxel_size_m), pose=pose_msg_to_matrix(superframe.pose),
+                               views=views, counts=counts, meta=meta)
+
+    # --- output -----------------------------------------------------------------------
+    def _publish(self, finals) -> None:
+        for final in finals:
+            meta: FrameMeta = final.meta
+            labels = frame_point_labels(meta.point_voxel, final.voxel_labels, meta.ground)
+            self._send(labels, meta.header, meta.frame_index)
+
+    def _publish_fallback(self, index: int) -> None:
+        """A frame whose inputs never all arrived still gets labels: its ground ids, objects 0."""
+        superframe, ground = self.superframes.pop(index, None), self.ground.pop(index, None)
+        self.views.pop(index, None)
+        if superframe is None and ground is None:
+            return
+        n = len(ground.labels) if ground is not None else len(superframe.point_voxel)
+        labels = as_u32(ground.labels).copy() if ground is not None else np.zeros(n, np.uint32)
+        if superframe is not None and len(superframe.point_voxel) == n:
+            labels[as_u32(superframe.point_voxel) != 0xFFFFFFFF] = 0
+        self._send(labels, ground.header if ground is not None else superframe.header, index)
+
+    def _send(self, labels: np.ndarray, header: object, index: int) -> None:
+        out = PointLabels()
+        out.header = header
+        out.frame_index = int(index)
+        out.source_topic = "/salt/scan"
+        out.source_stamp = out.header.stamp
+        out.encoding = "segment_id"
+        out.labels = u32_array(labels)
+        self.pub.publish(out)
+        self.frames_out += 1
+
+    # --- end of stream ----------------------------------------------------------------
+    def on_end(self, topic: str, msg: StreamEnd) -> None:
+        self.end.announce({topic: stream_end_counts(msg).get(topic, int(msg.frames_sent))})
+
+    def check_end(self) -> None:
+        if not self.end.ready(self.params["end_timeout_s"]):
+            return
+        self._advance(final=True)
+        self._publish(self.pipeline.flush())
+        self.end_pub.publish(make_stream_end(self, {self.params["output_topic"]: self.frames_out}, self.frames_out,
+                                             "end_of_stream", self.stage_ms))
+        median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
+        self.get_logger().info(f"end of stream after {self.frames_out} frames; median {median:.1f} ms/frame "
+                               f"(pipeline: {self.pipeline.stats})")
+
+
+def main(argv: list[str] | None = None) -> int:
+    return run_node(SegmentationNode, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
