@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 from salt_segmentation.label_space import (
+    FIRST_OBJECT_ID,
     NO_VOXEL,
-    OBJECT_ID_BASE,
+    UNCLUSTERED_GROUND_ID,
+    UNSEGMENTED_OBJECT_ID,
     IdAllocator,
     LabelSpace,
     fill_from_nearest,
@@ -17,9 +19,10 @@ def test_allocator_never_repeats_and_starts_above_ground_ids():
     alloc = IdAllocator()
     a = alloc.allocate(5)
     b = alloc.allocate(3)
-    assert a.tolist() == list(range(OBJECT_ID_BASE, OBJECT_ID_BASE + 5))
+    assert a.tolist() == list(range(FIRST_OBJECT_ID, FIRST_OBJECT_ID + 5))
     assert set(a.tolist()).isdisjoint(b.tolist())
-    assert alloc.allocate_one() == OBJECT_ID_BASE + 8
+    assert alloc.allocate_one() == FIRST_OBJECT_ID + 8
+    assert LabelSpace().allocator().next_id == FIRST_OBJECT_ID > UNSEGMENTED_OBJECT_ID  # fallbacks are reserved
     assert alloc.allocate(0).size == 0
     with pytest.raises(OverflowError):
         IdAllocator(0xFFFFFFFE).allocate(2)
@@ -57,7 +60,7 @@ def test_every_point_gets_a_label():
 def test_every_point_gets_a_label_without_coordinates_or_anything_labelled():
     point_voxel = np.array([0, 1, NO_VOXEL, NO_VOXEL], np.uint32)
     labels = frame_point_labels(point_voxel, np.zeros(2, np.uint32), np.zeros(4, np.uint32))
-    assert labels.tolist() == [OBJECT_ID_BASE, OBJECT_ID_BASE, 1, 1]
+    assert labels.tolist() == [UNSEGMENTED_OBJECT_ID] * 2 + [UNCLUSTERED_GROUND_ID] * 2
     assert frame_point_labels(np.zeros(0, np.uint32), np.zeros(0, np.uint32), np.zeros(0, np.uint32)).size == 0
 
 

@@ -5,8 +5,13 @@ SALT labels ground and objects separately (Sec. 3.4: ``Y_ground`` from fuzzy c-m
 id sets share one space so they never collide:
 
 * ``0``                      unlabelled (only before ``frame_point_labels`` has filled every point),
-* ``1 .. object_id_base - 1`` ground clusters (the ground clusterer's ids 1..clusters),
-* ``object_id_base ..``      object ids, allocated sequence-wide by ``IdAllocator`` (one per prompt).
+* ``1 .. object_id_base - 3`` ground clusters (the ground clusterer's ids 1..clusters),
+* ``object_id_base - 2``     the ceiling (indoor), one stuff segment,
+* ``object_id_base - 1``     ground points no cluster covers (fallback),
+* ``object_id_base``         object points no segment covers (fallback),
+* ``object_id_base + 1 ..``  object ids, allocated sequence-wide by ``IdAllocator`` (one per prompt).
+
+The fallbacks are reserved ids, so a fallback never merges points into a real segment.
 """
 
 from __future__ import annotations
@@ -19,13 +24,17 @@ from scipy.spatial import cKDTree
 NO_VOXEL = np.uint32(0xFFFFFFFF)  # point_voxel value of a ground point (as in salt_aggregation.superframe)
 UNLABELLED = np.uint32(0)
 OBJECT_ID_BASE = 1000
+CEILING_ID = OBJECT_ID_BASE - 2
+UNCLUSTERED_GROUND_ID = OBJECT_ID_BASE - 1
+UNSEGMENTED_OBJECT_ID = OBJECT_ID_BASE
+FIRST_OBJECT_ID = OBJECT_ID_BASE + 1
 MAX_ID = 0xFFFFFFFE  # 0xFFFFFFFF stays free as a sentinel
 
 
 class IdAllocator:
     """Sequence-wide object ids: every call returns ids never returned before (monotone counter)."""
 
-    def __init__(self, first_id: int = OBJECT_ID_BASE):
+    def __init__(self, first_id: int = FIRST_OBJECT_ID):
         if not 1 <= first_id <= MAX_ID:
             raise ValueError(f"first_id={first_id!r}: must be in [1, {MAX_ID}]")
         self.first_id = int(first_id)
@@ -61,7 +70,8 @@ class LabelSpace:
     object_id_base: int = OBJECT_ID_BASE
 
     def validate_ground(self, ground_ids: np.ndarray) -> np.ndarray:
-        """Ground cluster ids (0 = none) as uint32; raises when one would collide with object ids."""
+        """Ground ids (0 = none; clusters, or the reserved ceiling / unclustered ids) as uint32; raises when
+        one would collide with object ids."""
         ids = np.asarray(ground_ids)
         if ids.size and (int(ids.max()) >= self.object_id_base or int(ids.min()) < 0):
             raise ValueError(f"ground ids must be in [0, {self.object_id_base - 1}] "
@@ -75,8 +85,20 @@ class LabelSpace:
         labels = np.asarray(labels)
         return (labels > 0) & (labels < self.object_id_base)
 
+    @property
+    def ceiling_id(self) -> int:
+        return self.object_id_base - 2
+
+    @property
+    def unclustered_ground_id(self) -> int:
+        return self.object_id_base - 1
+
+    @property
+    def unsegmented_object_id(self) -> int:
+        return self.object_id_base
+
     def allocator(self) -> IdAllocator:
-        return IdAllocator(self.object_id_base)
+        return IdAllocator(self.object_id_base + 1)
 
 
 def fill_from_nearest(xyz: np.ndarray, labels: np.ndarray, subset: np.ndarray | None = None) -> np.ndarray:
@@ -103,7 +125,7 @@ def fill_from_nearest(xyz: np.ndarray, labels: np.ndarray, subset: np.ndarray | 
 
 def frame_point_labels(point_voxel: np.ndarray, voxel_labels: np.ndarray, ground_labels: np.ndarray,
                        xyz: np.ndarray | None = None, *, space: LabelSpace | None = None,
-                       fallback_ground_id: int = 1, fallback_object_id: int | None = None) -> np.ndarray:
+                       fallback_ground_id: int | None = None, fallback_object_id: int | None = None) -> np.ndarray:
     """Final segment id of every point of one frame's merged cloud.
 
     ``point_voxel`` (N,) uint32: the superframe's voxel of each of the centre frame's points, ``NO_VOXEL``
@@ -111,8 +133,9 @@ def frame_point_labels(point_voxel: np.ndarray, voxel_labels: np.ndarray, ground
     ``ground_labels`` (N,) ground cluster ids (only read where ``point_voxel`` is ``NO_VOXEL``; 0 = none).
 
     Every point gets a non-zero label: unlabelled points take the label of the nearest labelled point of
-    their own kind (object / ground) when ``xyz`` is given, then of any kind; whatever is left (no xyz,
-    or nothing labelled in the frame) gets ``fallback_object_id`` / ``fallback_ground_id``.
+    their own kind (object / ground) when ``xyz`` is given (pass it: without it every such point falls
+    back), then of any kind; whatever is left (no xyz, or nothing labelled in the frame) gets
+    ``fallback_object_id`` / ``fallback_ground_id`` (default: the space's reserved fallback ids).
     """
     space = space or LabelSpace()
     point_voxel = np.asarray(point_voxel, dtype=np.uint32)
@@ -131,7 +154,8 @@ def frame_point_labels(point_voxel: np.ndarray, voxel_labels: np.ndarray, ground
         labels = fill_from_nearest(xyz, labels)
     left = labels == 0
     if left.any():
-        object_fallback = space.object_id_base if fallback_object_id is None else fallback_object_id
+        object_fallback = space.unsegmented_object_id if fallback_object_id is None else fallback_object_id
+        ground_fallback = space.unclustered_ground_id if fallback_ground_id is None else fallback_ground_id
         labels[left & is_object] = object_fallback
-        labels[left & ~is_object] = fallback_ground_id
+        labels[left & ~is_object] = ground_fallback
     return labels

@@ -22,7 +22,7 @@ from salt_alignment.render import PinholeCamera, RenderResult, render_voxels
 from salt_alignment.rig import PseudoCameraRig, RigGeometry, bev_rig, ground_frame, origin_view_rig
 from salt_ground.ground_cluster import GroundClusterConfig, GroundClusterer, transform_points
 from salt_ground.ground_split import CEILING, GROUND, GroundSplitConfig, classify_ground
-from salt_segmentation.label_space import LabelSpace, frame_point_labels
+from salt_segmentation.label_space import CEILING_ID, LabelSpace, frame_point_labels
 from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
 
 
@@ -40,7 +40,7 @@ class OfflineConfig:
     rig_height_m: float = 6.0  # t
     rig_pitch_deg: float = 20.0  # alpha
     colour: PseudoColourConfig = field(default_factory=PseudoColourConfig)
-    ceiling_id: int = 999  # indoor (ground.indoor): the ceiling is one stuff segment in the ground id range
+    ceiling_id: int = CEILING_ID  # indoor (ground.indoor): the ceiling is one stuff segment (a ground-range id)
 
 
 @dataclass
