@@ -112,3 +112,22 @@ def test_ctrl_c_during_label_stops_every_node(tmp_path):
     assert salt.returncode == 130, stderr
     assert "interrupted" in stderr
     wait_for(lambda: not node_processes(str(run)), 10, "no orphan node processes")
+
+
+def test_killed_salt_leaves_no_orphan_nodes(tmp_path):
+    scans = sorted(KITTI_DIR.glob("*.bin"))
+    if not scans:
+        pytest.skip(f"real KITTI scans not found in {KITTI_DIR}")
+    bag = tmp_path / "slow.mcap"
+    kitti_to_bag(scans * 10, bag, rate_hz=1.0)
+    run = tmp_path / "run"
+    salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "label", str(bag), "--out", str(run),
+                             "--rate", "1.0"], stderr=subprocess.DEVNULL)
+    try:
+        wait_for(lambda: len(node_processes(str(run))) == 4, 60, "four node processes")
+        salt.kill()  # SIGKILL: no chance to clean up; the nodes must still go
+        salt.wait(timeout=10)
+        wait_for(lambda: not node_processes(str(run)), 15, "no orphan node processes")
+    finally:
+        if salt.poll() is None:
+            salt.kill()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -78,6 +79,8 @@ class OdometryNode(Node):
         self.create_subscription(StreamEnd, self.params["input_end_topic"], self.on_end, control_qos())
         self.create_timer(0.2, self.check_end)
         self.create_timer(0.1, self.poll_sync)
+        self.ready_frames: deque[PendingFrame] = deque()
+        self.create_timer(0.002, self.process_next)
         self.get_logger().info(f"merging {topics} into /salt/scan ({self.params['odometry_backend']})")
 
     def _parse_extrinsics(self, topics: list[str], flat: list[float]) -> dict[str, np.ndarray]:
@@ -89,14 +92,18 @@ class OdometryNode(Node):
         return {t: xyzquat_to_matrix(flat[7 * i: 7 * i + 7]) for i, t in enumerate(topics)}
 
     def on_cloud(self, topic: str, msg: PointCloud2) -> None:
+        # Only bookkeeping here: the merge and KISS-ICP run from a timer, so every topic's
+        # queue is drained promptly and the sync's wall-time waits measure real arrival.
         self.end.count(topic)
-        for frame in self.sync.add(topic, stamp_to_ns(msg.header.stamp), msg):
-            self.publish_frame(frame)
+        self.ready_frames.extend(self.sync.add(topic, stamp_to_ns(msg.header.stamp), msg))
         self._report_unmatched()
 
+    def process_next(self) -> None:
+        if self.ready_frames:
+            self.publish_frame(self.ready_frames.popleft())
+
     def poll_sync(self) -> None:
-        for frame in self.sync.poll():
-            self.publish_frame(frame)
+        self.ready_frames.extend(self.sync.poll())
         self._report_unmatched()
 
     def on_end(self, msg: StreamEnd) -> None:
@@ -104,6 +111,8 @@ class OdometryNode(Node):
         self.end.announce({t: counts.get(t, 0) for t in self.topics})
 
     def check_end(self) -> None:
+        if self.ready_frames:
+            return  # frames still to process before the end can be announced
         if self.end.ready(self.params["end_timeout_s"]):
             for topic, n in self.end.missing().items():
                 self.get_logger().error(f"end of stream: {n} clouds of '{topic}' never arrived")

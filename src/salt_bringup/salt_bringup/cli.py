@@ -6,6 +6,7 @@ import argparse
 import importlib
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -59,11 +60,18 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from salt_bringup.label import run_label, run_live
 
+    # SIGTERM / SIGHUP (a CI timeout, a closed terminal) stop the graph like Ctrl-C does.
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _interrupt)
     try:
         return run_label(args) if args.command == "label" else run_live(args)
     except (FileNotFoundError, ValueError, RuntimeError) as error:
         print(f"salt {args.command}: error: {error}", file=sys.stderr)
         return 2
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
 
 
 def print_summary(run_dir: Path) -> None:

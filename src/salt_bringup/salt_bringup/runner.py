@@ -45,7 +45,8 @@ class ProcessGraph:
         log = open(log_path, "w")  # noqa: SIM115 - the child owns it
         command = [sys.executable, "-m", spec.module, "--ros-args", "--params-file", str(self.params_file)]
         process = subprocess.Popen(command, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                   stdin=subprocess.DEVNULL, start_new_session=True)
+                                   stdin=subprocess.DEVNULL, start_new_session=True,
+                                   preexec_fn=_die_with_parent)
         log.close()
         node = NodeProcess(spec, process, log_path)
         self.processes[spec.name] = node
@@ -66,6 +67,15 @@ class ProcessGraph:
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline and any(p.process.poll() is None for p in alive):
                 time.sleep(0.05)
+
+
+def _die_with_parent() -> None:
+    """In the child: SIGTERM when `salt` dies, however it dies (even SIGKILL), so a node
+    never outlives its run and never talks into the next run that takes its domain."""
+    import ctypes
+
+    pr_set_pdeathsig = 1
+    ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
 
 
 def describe_exit(node: NodeProcess) -> str:
