@@ -33,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
                        "graph (frames may queue up; none are dropped while queues last)")
     label.add_argument("--lidar-topics", nargs="+", help="LiDAR topics, primary first (default: all "
                        "PointCloud2 topics of the bag, sorted)")
+    label.add_argument("--indoor", action="store_true", help="indoor scene: the ground split also takes "
+                       "out the ceiling")
     label.add_argument("--force", action="store_true", help="replace the outputs of an earlier run in --out")
     live = sub.add_parser("live", help="run the graph on live topics until Ctrl-C")
     live.add_argument("--out", type=Path, required=True, help="run folder for the outputs")
@@ -44,7 +46,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _graph_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", type=Path, help="YAML with ros__parameters per node (overrides defaults)")
-    parser.add_argument("--graph", default="baseline", help="which graph to run (default: baseline)")
+    parser.add_argument("--graph", default="salt", help="which graph to run: salt (default), baseline_ground, "
+                        "baseline")
     parser.add_argument("--single-process", action="store_true", help="all nodes in one process "
                         "(multi-threaded executor) instead of one process per node")
     parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID to use (default: a free one)")

@@ -52,6 +52,8 @@ def run_label(args: argparse.Namespace) -> int:
         params["player"]["rate"] = args.rate
     if args.no_lockstep:
         params["player"]["lockstep"] = False
+    if args.indoor and "ground_split" in params:
+        params["ground_split"]["indoor"] = True
     params_file = out / "params.yaml"
     dump_params(params, params_file)
     total = summary.counts.get(params["player"]["lidar_topics"][0], 0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from salt_bringup.bag_index import BagSummary
@@ -59,6 +60,30 @@ def extrinsics_param(summary: BagSummary, topics: list[str]) -> list[float]:
     return flat
 
 
+def estimate_base_height(bag: Path, summary: BagSummary, topic: str) -> tuple[float, int]:
+    """(height of the base frame above the ground, number of rings) from the first cloud of
+    ``topic`` moved into the base frame (KITTI's Velodyne frame: ~1.73 m; a simulated
+    base_link: ~0 m). Rings come from the ``ring`` field (0 when the cloud has none)."""
+    from salt_common.bag import read_messages
+    from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, xyz_of
+    from salt_common.transforms import transform_points
+    from salt_ground.ground_split import estimate_sensor_height
+
+    for _, _, _, msg in read_messages(bag, [topic]):
+        try:
+            xyz = xyz_of(pointcloud2_to_array(msg, topic), topic)
+        except PointCloudError:
+            continue
+        xyz = xyz[np.isfinite(xyz).all(axis=1)]
+        points = pointcloud2_to_array(msg, topic)
+        rings = int(points["ring"].max()) + 1 if "ring" in (points.dtype.names or ()) and len(points) else 0
+        if topic in summary.extrinsics:
+            xyz = transform_points(summary.extrinsics[topic], xyz)
+        if len(xyz) >= 100:
+            return round(estimate_sensor_height(xyz), 3), rings
+    return 0.0, 0
+
+
 def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | None, bag: Path | None,
                          out_dir: Path, lidar_topics: list[str] | None) -> dict:
     """Defaults of the graph < facts of the bag < the user's file."""
@@ -69,7 +94,16 @@ def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | Non
         topics = lidar_topics or summary.lidar_topics
         facts["writer"]["source_bag"] = str(bag)
         facts["player"] = {"bag_path": str(bag), "lidar_topics": topics, "ready_nodes": [n.name for n in graph.nodes]}
-        facts["odometry"] = {"lidar_topics": topics, "lidar_extrinsics": extrinsics_param(summary, topics),
-                             "base_frame": summary.base_frame}
+        facts["odometry"].update({"lidar_topics": topics, "lidar_extrinsics": extrinsics_param(summary, topics),
+                                  "base_frame": summary.base_frame})
+        names = {n.name for n in graph.nodes}
+        if names & {"ground_split", "pseudo_camera"}:
+            height, rings = estimate_base_height(bag, summary, topics[0])
+            if "ground_split" in names:
+                facts["ground_split"]["sensor_height_m"] = height
+                if rings:
+                    facts["ground_split"]["beams"] = rings
+            if "pseudo_camera" in names:
+                facts["pseudo_camera"]["ground_height_m"] = -height
     params = merge_params(params, facts)
     return merge_params(params, user)
