@@ -20,17 +20,19 @@ def salt_label(bag: Path, out: Path, *options: str) -> dict:
     return json.loads((out / "run.json").read_text())
 
 
-def test_ground_stages_beat_the_single_ground_segment(tmp_path):
+def test_ground_stages_and_salt_beat_the_baseline(tmp_path):
     bag = BAGS / "urban64.mcap"
-    salt_label(bag, tmp_path / "baseline")
+    salt_label(bag, tmp_path / "baseline", "--graph", "baseline")
     summary = salt_label(bag, tmp_path / "ground", "--graph", "baseline_ground")
     assert summary["frames_out"] == summary["frames_in"] == 20
     assert {"ground_split", "ground_cluster", "baseline_labeler"} <= set(summary["stage_ms_median"])
+    salt_label(bag, tmp_path / "salt")  # the default graph: SALT with the weights-free segmenter
     pq = {}
-    for name in ("baseline", "ground"):
+    for name in ("baseline", "ground", "salt"):
         data = load(tmp_path / name, bag)
         pq[name] = evaluate_sequence(data.frame, data.gt_label, data.pred_segment).summary["PQ"]
     assert pq["ground"] > pq["baseline"] + 5, pq
+    assert pq["salt"] > pq["ground"] + 10, pq
 
 
 def test_sensor_that_stops_mid_bag(tmp_path):
@@ -42,7 +44,7 @@ def test_sensor_that_stops_mid_bag(tmp_path):
                 continue
             kept[topic] = kept.get(topic, 0) + 1
             writer.write_raw(topic, msgtype, stamp, raw)
-    summary = salt_label(bag, tmp_path / "run")
+    summary = salt_label(bag, tmp_path / "run", "--graph", "baseline")
     assert summary["frames_out"] == summary["frames_in"] == 20
     late = [f for f in summary["frames"] if f["frame"] >= 10]
     assert all(any("/lidar/hap/points" in w for w in f["warnings"]) for f in late)

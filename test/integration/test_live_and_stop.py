@@ -73,7 +73,7 @@ def test_live_until_ctrl_c_writes_the_outputs(tmp_path):
     domain = lease.domain_id
     lease.release()
     run = tmp_path / "run"
-    salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "live", "--out", str(run), "--params",
+    salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "live", "--graph", "baseline", "--out", str(run), "--params",
                              str(params), "--domain-id", str(domain)], stderr=subprocess.PIPE, text=True)
     try:
         publish_clouds(domain, "/lidar/velodyne/points", scans)
@@ -99,7 +99,7 @@ def test_ctrl_c_during_label_stops_every_node(tmp_path):
     kitti_to_bag(scans * 10, bag, rate_hz=1.0)  # 30 s of data at recorded speed
     run = tmp_path / "run"
     salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "label", str(bag), "--out", str(run),
-                             "--rate", "1.0"], stderr=subprocess.PIPE, text=True)
+                             "--rate", "1.0", "--graph", "baseline"], stderr=subprocess.PIPE, text=True)
     try:
         wait_for(lambda: len(node_processes(str(run))) == 4 or salt.poll() is not None, 60, "four node processes")
         assert salt.poll() is None, salt.communicate()[1]
@@ -122,7 +122,7 @@ def test_killed_salt_leaves_no_orphan_nodes(tmp_path):
     kitti_to_bag(scans * 10, bag, rate_hz=1.0)
     run = tmp_path / "run"
     salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "label", str(bag), "--out", str(run),
-                             "--rate", "1.0"], stderr=subprocess.DEVNULL)
+                             "--rate", "1.0", "--graph", "baseline"], stderr=subprocess.DEVNULL)
     try:
         wait_for(lambda: len(node_processes(str(run))) == 4, 60, "four node processes")
         salt.kill()  # SIGKILL: no chance to clean up; the nodes must still go

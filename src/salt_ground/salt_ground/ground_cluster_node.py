@@ -42,7 +42,7 @@ PARAMS = [
     ParamSpec("output_topic", "/salt/ground_labels", "salt_msgs/PointLabels (segment_id) per Scan"),
     ParamSpec("cell_size_m", 0.2, "BEV grid cell edge, m (the superframe voxel size)",
               min_value=0.01, max_value=10.0),
-    ParamSpec("clusters", 20, "fuzzy c-means clusters; ground ids are 1..clusters", min_value=2, max_value=1000),
+    ParamSpec("clusters", 20, "fuzzy c-means clusters; ground ids are 1..clusters (ids from 998 are reserved)", min_value=2, max_value=997),
     ParamSpec("window_cells", 5, "side of the intensity-histogram window, cells (odd)", min_value=1, max_value=129),
     ParamSpec("bins", 10, "equal-frequency intensity bins of the histogram", min_value=2, max_value=256),
     ParamSpec("fuzziness", 1.5, "c-means exponent m (2 lets many centres collapse onto one)",

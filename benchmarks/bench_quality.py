@@ -1,0 +1,116 @@
+"""Label quality, speed and memory of the graphs on simulated scenarios (issue 6 items 6-7).
+
+For each scenario: `salt sim` makes a bag (seeds other than the demo bags'), then for each
+variant `salt label` + `salt eval`; prints a table like the paper's ablation table, the
+end-to-end frames/s, the per-stage median ms/frame and the peak RSS of the whole graph.
+
+    .venv/bin/python benchmarks/bench_quality.py --frames 100 --scenarios urban indoor campus
+    .venv/bin/python benchmarks/bench_quality.py --frames 40 --scenarios urban --variants baseline salt
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import psutil
+import yaml
+
+SCENARIOS = {  # scenario -> (salt sim arguments, salt label arguments)
+    "urban": (["--scenario", "urban", "--lidar", "hdl64"], []),
+    "indoor": (["--scenario", "indoor", "--lidar", "vlp16"], ["--indoor"]),
+    "campus": (["--scenario", "campus", "--lidar", "campus_rig"], []),
+}
+VARIANTS = {  # name -> (graph, parameter overrides)
+    "baseline": ("baseline", {}),
+    "baseline_ground": ("baseline_ground", {}),
+    "salt": ("salt", {}),
+    "bev_view": ("salt", {"pseudo_camera": {"view": "bev"}, "segmentation": {"cameras": 1}}),
+    "origin_view": ("salt", {"pseudo_camera": {"view": "origin"}, "segmentation": {"cameras": 1}}),
+    "3d_nms_only": ("salt", {"segmentation": {"use_4d_nms": False, "use_smoothing": False}}),
+    "4d_nms_no_smoothing": ("salt", {"segmentation": {"use_smoothing": False}}),
+    "no_4d_nms": ("salt", {"segmentation": {"use_4d_nms": False}}),
+}
+SALT = [sys.executable, "-m", "salt_bringup.cli"]
+
+
+def peak_rss_of_tree(process: subprocess.Popen, stop: threading.Event, out: dict) -> None:
+    """Sum of RSS over `salt` and every node process it started, sampled every 0.5 s."""
+    root = psutil.Process(process.pid)
+    peak = 0
+    while not stop.is_set():
+        try:
+            total = root.memory_info().rss + sum(c.memory_info().rss for c in root.children(recursive=True))
+            peak = max(peak, total)
+        except psutil.Error:
+            pass
+        time.sleep(0.5)
+    out["peak_rss_mb"] = peak / 2**20
+
+
+def run_variant(bag: Path, out: Path, graph: str, overrides: dict, extra: list[str]) -> dict:
+    command = [*SALT, "label", str(bag), "--out", str(out), "--force", "--graph", graph, *extra]
+    if overrides:
+        params = out.with_suffix(".params.yaml")
+        params.write_text(yaml.safe_dump({n: {"ros__parameters": v} for n, v in overrides.items()}))
+        command += ["--params", str(params)]
+    started = time.monotonic()
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    stop, memory = threading.Event(), {}
+    sampler = threading.Thread(target=peak_rss_of_tree, args=(process, stop, memory), daemon=True)
+    sampler.start()
+    _, stderr = process.communicate()
+    wall = time.monotonic() - started
+    stop.set()
+    sampler.join()
+    if process.returncode != 0:
+        raise RuntimeError(f"salt label failed ({process.returncode}): {stderr[-2000:]}")
+    subprocess.run([*SALT, "eval", "--run", str(out), "--gt", str(bag)], check=True, capture_output=True)
+    scores = json.loads((out / "eval.json").read_text())["summary"]
+    run = json.loads((out / "run.json").read_text())
+    return {"scores": scores, "frames": run["frames_out"], "wall_s": wall, "graph_s": run["wall_s"],
+            "stage_ms": run["stage_ms_median"], **memory}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--frames", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=11, help="simulation seed (demo bags use others)")
+    parser.add_argument("--density", type=float, default=1.0, help="salt sim --density (1 = full resolution)")
+    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=list(SCENARIOS))
+    parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    parser.add_argument("--work", type=Path, default=None, help="folder for bags and runs (default: a temp dir)")
+    parser.add_argument("--json", type=Path, default=None, help="also write all results here")
+    args = parser.parse_args()
+    work = args.work or Path(tempfile.mkdtemp(prefix="salt-bench-"))
+    results: dict[str, dict[str, dict]] = {}
+    for scenario in args.scenarios:
+        sim_args, label_args = SCENARIOS[scenario]
+        bag = work / f"{scenario}_{args.frames}_s{args.seed}.mcap"
+        if not bag.exists():
+            subprocess.run([*SALT, "sim", *sim_args, "--frames", str(args.frames), "--seed", str(args.seed),
+                            "--density", str(args.density), "--out", str(bag)], check=True, capture_output=True)
+        for variant in args.variants:
+            graph, overrides = VARIANTS[variant]
+            result = run_variant(bag, work / f"{scenario}_{variant}", graph, overrides, label_args)
+            results.setdefault(scenario, {})[variant] = result
+            s = result["scores"]
+            print(f"{scenario:7s} {variant:20s} PQ {s['PQ']:5.1f} RQ {s['RQ']:5.1f} SQ {s['SQ']:5.1f} "
+                  f"PQ_th {s['PQ_th']:5.1f} PQ_st {s['PQ_st']:5.1f} mIoU {s['mIoU']:5.1f} LSTQ {s['LSTQ']:5.1f} | "
+                  f"{result['frames'] / result['graph_s']:4.2f} fr/s, peak RSS {result.get('peak_rss_mb', 0):6.0f} MB",
+                  flush=True)
+            print("        stage ms/frame (median): " + ", ".join(
+                f"{k} {v:.0f}" for k, v in sorted(result["stage_ms"].items())), flush=True)
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=2))
+    print(f"bags and runs in {work}")
+
+
+if __name__ == "__main__":
+    main()
