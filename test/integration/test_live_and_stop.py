@@ -73,8 +73,9 @@ def test_live_until_ctrl_c_writes_the_outputs(tmp_path):
     domain = lease.domain_id
     lease.release()
     run = tmp_path / "run"
-    salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "live", "--graph", "baseline", "--out", str(run), "--params",
-                             str(params), "--domain-id", str(domain)], stderr=subprocess.PIPE, text=True)
+    salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "live", "--graph", "baseline", "--out",
+                             str(run), "--params", str(params), "--domain-id", str(domain)],
+                            stderr=subprocess.PIPE, text=True)
     try:
         publish_clouds(domain, "/lidar/velodyne/points", scans)
         wait_for(lambda: len(list((run / "semantic_kitti/sequences/00/velodyne").glob("*.bin"))) >= 2, 60,
