@@ -94,6 +94,9 @@ def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | Non
         topics = lidar_topics or summary.lidar_topics
         facts["writer"]["source_bag"] = str(bag)
         facts["player"] = {"bag_path": str(bag), "lidar_topics": topics, "ready_nodes": [n.name for n in graph.nodes]}
+        # Replay: all clouds of a frame are sent back to back, so a LiDAR is declared stalled only
+        # after a long wait (a loaded machine may take seconds between them); live keeps 1 s.
+        facts["odometry"]["max_wait_s"] = 10.0
         facts["odometry"].update({"lidar_topics": topics, "lidar_extrinsics": extrinsics_param(summary, topics),
                                   "base_frame": summary.base_frame})
         names = {n.name for n in graph.nodes}
