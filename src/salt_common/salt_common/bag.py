@@ -160,8 +160,10 @@ def salvage_mcap(path: str | Path, topics: list[str] | None, raw: bool,
 
     with open(path, "rb") as handle_file:
         stream = StreamReader(handle_file, emit_chunks=True, validate_crcs=False)
+        good_offset = 8  # after the magic: where the last complete record ended
         try:
             for record in stream.records:
+                good_offset = stream._stream.count
                 if isinstance(record, Chunk):
                     chunk_index += 1
                     try:
@@ -175,5 +177,45 @@ def salvage_mcap(path: str | Path, topics: list[str] | None, raw: bool,
                 else:
                     yield from handle(record)
         except (McapError, ValueError, OSError, EOFError) as error:
+            handle_file.seek(good_offset)
+            salvaged = 0
+            for item in _records_of_cut_chunk(handle_file.read()):
+                for out in handle(item):
+                    salvaged += 1
+                    yield out
             damage.append(f"{path}: unreadable after chunk {chunk_index} ({type(error).__name__}: {error}); "
-                          "the bag is truncated or damaged there")
+                          f"the bag is truncated or damaged there ({salvaged} messages saved from the cut chunk)")
+
+
+def _records_of_cut_chunk(data: bytes) -> Iterator[Any]:
+    """The complete records at the start of a chunk that was cut off (uncompressed chunks
+    only: a cut compressed chunk cannot be decoded)."""
+    import struct
+
+    from mcap.data_stream import ReadDataStream
+    from mcap.opcode import Opcode
+    from mcap.records import Channel, Message, Schema
+
+    kinds = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel, Opcode.MESSAGE: Message}
+    if len(data) < 9 or data[0] != Opcode.CHUNK:
+        return
+    pos = 9 + 8 + 8 + 8 + 4  # opcode, length, start/end time, uncompressed size, crc
+    if len(data) < pos + 4:
+        return
+    (name_length,) = struct.unpack_from("<I", data, pos)
+    compression = data[pos + 4: pos + 4 + name_length]
+    pos += 4 + name_length + 8  # compression string, records length
+    if compression:
+        return
+    while pos + 9 <= len(data):
+        opcode, length = data[pos], struct.unpack_from("<Q", data, pos + 1)[0]
+        body = data[pos + 9: pos + 9 + length]
+        if len(body) < length:
+            return
+        if opcode in kinds:
+            import io
+
+            kind = kinds[opcode]
+            stream = ReadDataStream(io.BytesIO(body))
+            yield kind.read(stream, length) if kind is Message else kind.read(stream)
+        pos += 9 + length

@@ -21,7 +21,10 @@ def atomic_write_bytes(path: str | Path, data: bytes | memoryview | np.ndarray) 
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as handle:
-            handle.write(memoryview(np.ascontiguousarray(data)).cast("B") if isinstance(data, np.ndarray) else data)
+            if isinstance(data, np.ndarray):
+                np.ascontiguousarray(data).tofile(handle)  # no copy; fine for empty arrays too
+            else:
+                handle.write(data)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
