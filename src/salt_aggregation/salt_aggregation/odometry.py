@@ -14,6 +14,7 @@ class OdometryConfig:
     min_range_m: float = 0.5
     voxel_size_m: float = 0.0  # 0 = KISS-ICP's own choice from max range
     min_points: int = 100
+    deskew: bool = True  # motion compensation from per-point times (used when the cloud has them)
 
 
 class Odometry:
@@ -30,19 +31,28 @@ class Odometry:
             kiss_config = load_config(None)
             kiss_config.data.max_range = config.max_range_m
             kiss_config.data.min_range = config.min_range_m
-            kiss_config.data.deskew = False
+            kiss_config.data.deskew = config.deskew
             kiss_config.mapping.voxel_size = (config.voxel_size_m if config.voxel_size_m > 0
                                               else config.max_range_m / 100.0)
             self._pipeline = KissICP(config=kiss_config)
         elif config.backend != "none":
             raise ValueError(f"unknown odometry backend {config.backend!r}")
 
-    def register(self, xyz: np.ndarray) -> tuple[np.ndarray, bool]:
-        """(pose 4x4, valid). Too few points keep the last pose and report it invalid."""
+    def register(self, xyz: np.ndarray, times_s: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+        """(pose 4x4, valid). Too few points keep the last pose and report it invalid.
+
+        ``times_s``: per-point time within the sweep; normalised to [0, 1] for KISS-ICP's
+        deskewing (a sweep of a moving sensor is bent by the motion: 0.6 m at 6 m/s, 10 Hz)."""
         if self._pipeline is None:
             return self._last_pose.copy(), True
         if len(xyz) < self.config.min_points:
             return self._last_pose.copy(), False
-        self._pipeline.register_frame(np.asarray(xyz, dtype=np.float64), np.zeros(len(xyz)))
+        stamps = np.zeros(len(xyz))
+        if times_s is not None and len(times_s) == len(xyz):
+            t = np.asarray(times_s, dtype=np.float64)
+            span = float(t.max() - t.min())
+            if span > 0:
+                stamps = (t - t.min()) / span
+        self._pipeline.register_frame(np.asarray(xyz, dtype=np.float64), stamps)
         self._last_pose = np.asarray(self._pipeline.last_pose, dtype=np.float64).copy()
         return self._last_pose.copy(), True

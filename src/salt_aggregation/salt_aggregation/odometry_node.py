@@ -153,7 +153,7 @@ class OdometryNode(Node):
         merged = merge_clouds(sources, self.extrinsics, self.normaliser, index)
         warnings.extend(merged.warnings)
         xyz = np.stack([merged.points["x"], merged.points["y"], merged.points["z"]], axis=1)
-        pose, valid = self.odometry.register(xyz)
+        pose, valid = self.odometry.register(xyz, merged.points["time"])
         if not valid:
             warnings.append(f"frame {index}: only {len(xyz)} points; pose kept from the previous frame")
         scan.header.stamp = ns_to_time(frame.stamp_ns)

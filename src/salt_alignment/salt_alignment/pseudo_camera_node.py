@@ -32,6 +32,9 @@ PARAMS = [
               min_value=-10.0, max_value=10.0),
     ParamSpec("metric_model", "", "texture metric network (.pt from `salt train-metric`); empty = the "
               "frequency-statistics distance"),
+    ParamSpec("pictures_dir", "", "folder for PNG pictures of the first keyframes' pseudo-images (the "
+              "report shows them); empty = none"),
+    ParamSpec("pictures_keyframes", 3, "keyframes saved as pictures", min_value=0, max_value=1000),
     ParamSpec("image_cameras", [0], "cameras also published as sensor_msgs/Image on <output>/cam<i>/rgb"),
     ParamSpec("end_timeout_s", 60.0, "after the end of stream, how long to wait for superframes in flight, s",
               min_value=0.0, max_value=3600.0),
@@ -50,6 +53,7 @@ class PseudoCameraNode(Node):
         self.end = EndOfStream()
         self.frames_out = 0
         self.images_out = 0
+        self.pictures = 0
         self.stage_ms: list[float] = []
         self.pub = self.create_publisher(PseudoImage, self.output_topic, data_qos(64))
         self.image_pubs = {i: self.create_publisher(Image, f"{self.output_topic}/cam{i}/rgb", data_qos(4))
@@ -88,6 +92,27 @@ class PseudoCameraNode(Node):
                 self.image_pubs[view.camera_index].publish(msg.rgb)
         self.frames_out += 1
         self.stage_ms.append((time.perf_counter() - started) * 1e3)
+        if superframe.is_keyframe and self.params["pictures_dir"] and self.pictures < self.params["pictures_keyframes"]:
+            self.pictures += 1
+            self._save_picture(superframe.frame_index, [v.rgb for v in views])
+
+    def _save_picture(self, frame_index: int, images: list[np.ndarray]) -> None:
+        """All cameras of one keyframe in a 2-row mosaic, written atomically."""
+        import cv2
+
+        from salt_common.semantic_kitti import atomic_write_bytes
+
+        columns = (len(images) + 1) // 2 if len(images) > 1 else 1
+        blank = np.zeros_like(images[0])
+        rows = [np.concatenate((images[r * columns:(r + 1) * columns] + [blank] * columns)[:columns], axis=1)
+                for r in range((len(images) + columns - 1) // columns)]
+        mosaic = np.concatenate(rows, axis=0)
+        scale = min(1.0, 1600 / mosaic.shape[1])
+        mosaic = cv2.resize(mosaic, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        ok, png = cv2.imencode(".png", cv2.cvtColor(mosaic, cv2.COLOR_RGB2BGR))
+        if ok:
+            path = f"{self.params['pictures_dir']}/pseudo_images_keyframe_{frame_index:06d}.png"
+            atomic_write_bytes(path, png.tobytes())
 
     @staticmethod
     def _image(rgb: np.ndarray, header) -> Image:

@@ -108,5 +108,6 @@ def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | Non
                     facts["ground_split"]["beams"] = rings
             if "pseudo_camera" in names:
                 facts["pseudo_camera"]["ground_height_m"] = -height
+                facts["pseudo_camera"]["pictures_dir"] = str(out_dir / "pictures")
     params = merge_params(params, facts)
     return merge_params(params, user)

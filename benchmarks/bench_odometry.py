@@ -1,0 +1,74 @@
+"""Odometry quality against the simulator's ground-truth poses: ATE (RMSE of translation after
+aligning the first pose) and KITTI-style relative translation error (% of distance travelled,
+averaged over all segments of the given lengths), per bag.
+
+    .venv/bin/python benchmarks/bench_odometry.py bags/urban64.mcap bags/indoor16.mcap bags/campus3.mcap
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from salt_common import semantic_kitti as kitti
+from salt_common.bag import read_messages
+from salt_common.transforms import pose_msg_to_matrix
+
+
+def ground_truth_poses(bag: Path) -> np.ndarray:
+    return np.stack([pose_msg_to_matrix(m.pose) for t, _, _, m in read_messages(bag, ["/gt/pose"])])
+
+
+def ate_m(estimate: np.ndarray, truth: np.ndarray) -> float:
+    truth = np.linalg.inv(truth[0]) @ truth
+    estimate = np.linalg.inv(estimate[0]) @ estimate
+    return float(np.sqrt(np.mean(np.sum((estimate[:, :3, 3] - truth[:, :3, 3]) ** 2, axis=1))))
+
+
+def rte_percent(estimate: np.ndarray, truth: np.ndarray, lengths_m: list[float]) -> dict[float, float]:
+    """Mean over start frames of |relative translation error| / segment length, per length."""
+    steps = np.linalg.norm(np.diff(truth[:, :3, 3], axis=0), axis=1)
+    travelled = np.concatenate([[0.0], np.cumsum(steps)])
+    out = {}
+    for length in lengths_m:
+        errors = []
+        for start in range(len(truth)):
+            ends = np.flatnonzero(travelled >= travelled[start] + length)
+            if not len(ends):
+                break
+            end = ends[0]
+            true_rel = np.linalg.inv(truth[start]) @ truth[end]
+            est_rel = np.linalg.inv(estimate[start]) @ estimate[end]
+            error = np.linalg.inv(true_rel) @ est_rel
+            errors.append(np.linalg.norm(error[:3, 3]) / length)
+        if errors:
+            out[length] = 100.0 * float(np.mean(errors))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("bags", nargs="+", type=Path)
+    parser.add_argument("--lengths", nargs="+", type=float, default=[5.0, 10.0, 20.0])
+    args = parser.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="salt-odom-"))
+    for bag in args.bags:
+        run = work / bag.stem
+        subprocess.run([sys.executable, "-m", "salt_bringup.cli", "label", str(bag), "--out", str(run), "--graph",
+                        "baseline"], check=True, capture_output=True)
+        estimate = kitti.read_poses(run / "semantic_kitti" / "sequences" / "00")
+        truth = ground_truth_poses(bag)
+        n = min(len(estimate), len(truth))
+        travelled = float(np.sum(np.linalg.norm(np.diff(truth[:n, :3, 3], axis=0), axis=1)))
+        rte = rte_percent(estimate[:n], truth[:n], args.lengths)
+        print(f"{bag.name:16s} frames {n:4d}  path {travelled:6.1f} m  ATE {ate_m(estimate[:n], truth[:n]):.3f} m  "
+              + "  ".join(f"RTE@{k:g}m {v:.2f} %" for k, v in rte.items()))
+
+
+if __name__ == "__main__":
+    main()
