@@ -24,35 +24,47 @@ class Odometry:
         self.config = config
         self._pipeline = None
         self._last_pose = np.eye(4)
-        if config.backend == "kiss_icp":
-            from kiss_icp.config import load_config
-            from kiss_icp.kiss_icp import KissICP
-
-            kiss_config = load_config(None)
-            kiss_config.data.max_range = config.max_range_m
-            kiss_config.data.min_range = config.min_range_m
-            kiss_config.data.deskew = config.deskew
-            kiss_config.mapping.voxel_size = (config.voxel_size_m if config.voxel_size_m > 0
-                                              else config.max_range_m / 100.0)
-            self._pipeline = KissICP(config=kiss_config)
-        elif config.backend != "none":
+        self._deskew = False
+        if config.backend not in ("kiss_icp", "none"):
             raise ValueError(f"unknown odometry backend {config.backend!r}")
+
+    def _make_pipeline(self, deskew: bool) -> object:
+        """KISS-ICP, deskewing only when the clouds carry per-point times (it normalises the
+        times by their span, which is 0/0 for a cloud without them)."""
+        from kiss_icp.config import load_config
+        from kiss_icp.kiss_icp import KissICP
+
+        kiss_config = load_config(None)
+        kiss_config.data.max_range = self.config.max_range_m
+        kiss_config.data.min_range = self.config.min_range_m
+        kiss_config.data.deskew = deskew
+        kiss_config.mapping.voxel_size = (self.config.voxel_size_m if self.config.voxel_size_m > 0
+                                          else self.config.max_range_m / 100.0)
+        self._deskew = deskew
+        return KissICP(config=kiss_config)
 
     def register(self, xyz: np.ndarray, times_s: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """(pose 4x4, valid). Too few points keep the last pose and report it invalid.
 
         ``times_s``: per-point time within the sweep; normalised to [0, 1] for KISS-ICP's
         deskewing (a sweep of a moving sensor is bent by the motion: 0.6 m at 6 m/s, 10 Hz)."""
-        if self._pipeline is None:
+        if self.config.backend == "none":
             return self._last_pose.copy(), True
         if len(xyz) < self.config.min_points:
             return self._last_pose.copy(), False
-        stamps = np.zeros(len(xyz))
+        stamps = None
         if times_s is not None and len(times_s) == len(xyz):
             t = np.asarray(times_s, dtype=np.float64)
             span = float(t.max() - t.min())
             if span > 0:
                 stamps = (t - t.min()) / span
+        if self._pipeline is None:  # the first cloud decides whether the stream has times
+            self._pipeline = self._make_pipeline(self.config.deskew and stamps is not None)
+        if stamps is None:
+            # Without times the frame cannot be deskewed; a constant mid-sweep time makes
+            # KISS-ICP's correction zero instead of dividing by a zero span.
+            stamps = np.full(len(xyz), 0.5)
+            stamps[0], stamps[-1] = 0.0, 1.0
         self._pipeline.register_frame(np.asarray(xyz, dtype=np.float64), stamps)
         self._last_pose = np.asarray(self._pipeline.last_pose, dtype=np.float64).copy()
         return self._last_pose.copy(), True
