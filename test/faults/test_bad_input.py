@@ -177,3 +177,16 @@ def test_bad_parameters_are_refused_at_start_with_their_name(tmp_path, node, par
     result = salt_label(bag, tmp_path / "run", "--graph", "baseline", "--params", str(params))
     assert result.returncode != 0
     assert words in result.stderr, result.stderr[-3000:]
+
+
+def test_same_bag_same_parameters_give_byte_identical_labels(tmp_path):
+    bag = Path(__file__).resolve().parents[2] / "bags" / "urban64.mcap"
+    runs = [tmp_path / "first", tmp_path / "second"]
+    for run in runs:
+        result = salt_label(bag, run, "--graph", "baseline_ground")
+        assert result.returncode == 0, result.stderr[-3000:]
+    for folder in ("presegments", "labels"):
+        first = sorted((runs[0] / "semantic_kitti/sequences/00" / folder).glob("*.label"))
+        second = sorted((runs[1] / "semantic_kitti/sequences/00" / folder).glob("*.label"))
+        assert len(first) == len(second) == 20
+        assert all(a.read_bytes() == b.read_bytes() for a, b in zip(first, second, strict=True))
