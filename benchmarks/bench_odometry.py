@@ -3,6 +3,7 @@ aligning the first pose) and KITTI-style relative translation error (% of distan
 averaged over all segments of the given lengths), per bag.
 
     .venv/bin/python benchmarks/bench_odometry.py bags/urban64.mcap bags/indoor16.mcap bags/campus3.mcap
+    .venv/bin/python benchmarks/bench_odometry.py --speed BAG   # ms/frame of the odometry core
 """
 
 from __future__ import annotations
@@ -51,11 +52,44 @@ def rte_percent(estimate: np.ndarray, truth: np.ndarray, lengths_m: list[float])
     return out
 
 
+def speed(bag: Path, frames: int) -> None:
+    """Median ms/frame of what the odometry node does per frame: decode, merge, KISS-ICP."""
+    import time
+
+    from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_clouds
+    from salt_aggregation.odometry import Odometry, OdometryConfig
+    from salt_bringup.bag_index import summarise_bag
+    from salt_common.pointcloud import pointcloud2_to_array
+
+    summary = summarise_bag(bag)
+    odometry, normaliser = Odometry(OdometryConfig()), IntensityNormaliser()
+    topic = summary.lidar_topics[0]
+    times, sizes = [], []
+    for index, (_, _, stamp, msg) in enumerate(read_messages(bag, [topic])):
+        if index >= frames:
+            break
+        started = time.perf_counter()
+        merged = merge_clouds([SourceCloud(topic, pointcloud2_to_array(msg, topic), stamp)], summary.extrinsics,
+                              normaliser, index).points
+        xyz = np.stack([merged["x"], merged["y"], merged["z"]], axis=1)
+        odometry.register(xyz, merged["time"])
+        times.append((time.perf_counter() - started) * 1e3)
+        sizes.append(len(merged))
+    print(f"{bag.name}: {len(times)} frames of ~{int(np.median(sizes))} points: odometry core "
+          f"{np.median(times):.1f} ms/frame median (min {np.min(times):.1f})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("bags", nargs="+", type=Path)
     parser.add_argument("--lengths", nargs="+", type=float, default=[5.0, 10.0, 20.0])
+    parser.add_argument("--speed", action="store_true", help="time the odometry core instead")
+    parser.add_argument("--frames", type=int, default=50)
     args = parser.parse_args()
+    if args.speed:
+        for bag in args.bags:
+            speed(bag, args.frames)
+        return
     work = Path(tempfile.mkdtemp(prefix="salt-odom-"))
     for bag in args.bags:
         run = work / bag.stem
