@@ -81,23 +81,26 @@ def merge_clouds(sources: list[SourceCloud], extrinsics: dict[str, np.ndarray],
         if dropped:
             warnings.append(f"frame {frame_index}: topic '{source.topic}': {dropped} of {len(finite)} points "
                             "have non-finite coordinates and are left out")
-        index = np.flatnonzero(finite).astype(np.uint32)
+        index = np.arange(len(finite), dtype=np.uint32) if not dropped else np.flatnonzero(finite).astype(np.uint32)
+        kept = slice(None) if not dropped else index  # dense clouds (the usual case) skip the gathers
         part = np.empty(len(index), dtype=MERGED_DTYPE)
         transform = extrinsics.get(source.topic)
-        xyz_base = xyz[index] if transform is None else transform_points(transform, xyz[index])
+        xyz_base = xyz[kept] if transform is None else transform_points(transform, xyz[kept])
         part["x"], part["y"], part["z"] = xyz_base[:, 0], xyz_base[:, 1], xyz_base[:, 2]
-        part["intensity"] = normaliser.normalise(source.topic, intensity[index])
+        part["intensity"] = normaliser.normalise(source.topic, intensity[kept])
         part["lidar_id"] = lidar_id
         part["point_index"] = index
-        part["ring"] = _optional(source.points, "ring", np.uint16, index)
-        part["time"] = _optional(source.points, "time", np.float32, index)
+        part["ring"] = _optional(source.points, "ring", np.uint16, kept)
+        part["time"] = _optional(source.points, "time", np.float32, kept)
         parts.append(part)
     points = np.concatenate(parts) if parts else np.zeros(0, dtype=MERGED_DTYPE)
     return MergeResult(points, warnings)
 
 
-def _optional(points: np.ndarray, name: str, dtype: type, index: np.ndarray) -> np.ndarray | int:
+def _optional(points: np.ndarray, name: str, dtype: type, index: np.ndarray | slice) -> np.ndarray | int:
     if name not in (points.dtype.names or ()) or points.dtype[name].kind not in "fiu":
         return 0
-    values = np.asarray(points[name][index], dtype=np.float64)
-    return np.nan_to_num(values).astype(dtype)
+    values = points[name][index]
+    if values.dtype.kind == "f":
+        values = np.nan_to_num(values)
+    return values.astype(dtype, copy=False)
