@@ -190,3 +190,41 @@ def test_same_bag_same_parameters_give_byte_identical_labels(tmp_path):
         second = sorted((runs[1] / "semantic_kitti/sequences/00" / folder).glob("*.label"))
         assert len(first) == len(second) == 20
         assert all(a.read_bytes() == b.read_bytes() for a, b in zip(first, second, strict=True))
+
+
+def test_a_killed_stage_is_named_and_what_was_written_stays_valid(tmp_path):
+    import os
+    import signal
+    import time
+
+    bag = tmp_path / "slow.mcap"
+    with BagWriter(bag) as writer:
+        for i in range(40):
+            stamp = START + i * 200_000_000
+            writer.write(TOPIC, "sensor_msgs/msg/PointCloud2", stamp, cloud(good_points(seed=i), stamp))
+    run = tmp_path / "run"
+    salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "label", str(bag), "--out", str(run),
+                             "--graph", "baseline", "--rate", "1.0"], stderr=subprocess.PIPE, text=True)
+    try:
+        velodyne = run / "semantic_kitti" / "sequences" / "00" / "velodyne"
+        deadline = time.monotonic() + 120
+        while len(list(velodyne.glob("*.bin"))) < 3 and time.monotonic() < deadline:
+            time.sleep(0.2)
+        ps = subprocess.run(["ps", "-ww", "-eo", "pid,args"], capture_output=True, text=True, check=True).stdout
+        (pid,) = [int(line.split()[0]) for line in ps.splitlines()
+                  if "baseline_node" in line and str(run) in line]
+        os.kill(pid, signal.SIGKILL)
+        _, stderr = salt.communicate(timeout=120)
+    finally:
+        if salt.poll() is None:
+            salt.kill()
+    assert salt.returncode == 3
+    assert "node 'baseline_labeler'" in stderr and "SIGKILL" in stderr
+    summary = json.loads((run / "run.json").read_text())
+    assert summary["complete"] is False and summary["frames_out"] >= 3
+    labelled = [m for t, _, _, m in read_messages(run / "labels.mcap") if t == "/salt/labels/velodyne"]
+    assert len(labelled) == summary["frames_out"]
+    sequence = run / "semantic_kitti" / "sequences" / "00"
+    for path in sorted((sequence / "presegments").glob("*.label")):
+        points = np.fromfile(sequence / "velodyne" / f"{path.stem}.bin", dtype=np.float32).reshape(-1, 4)
+        assert len(np.fromfile(path, dtype=np.uint32)) == len(points)

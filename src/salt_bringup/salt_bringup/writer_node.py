@@ -179,13 +179,14 @@ class WriterNode(Node):
             self.problems.append(f"{self.frames_done} frames written, {expected} frames in the stream")
         self.finish(expected)
 
-    def finish(self, frames_expected: int) -> None:
+    def finish(self, frames_expected: int, interrupted: bool = False) -> None:
         self.finished = True
         if self.kitti:
             self.kitti.finish()
         if self.bag:
             self.bag.close()
         summary = {
+            "complete": not interrupted and self.frames_done == frames_expected,
             "bag": self.params["source_bag"] or None,
             "frames_in": frames_expected,
             "frames_out": self.frames_done,
@@ -196,9 +197,18 @@ class WriterNode(Node):
             "frames": self.frame_report,
         }
         write_run_summary(self.run_dir / "run.json", summary)
-        self.end_pub.publish(make_stream_end(self, {"frames": self.frames_done}, self.frames_done,
-                                             "complete" if self.ok else "incomplete"))
+        if not interrupted:
+            self.end_pub.publish(make_stream_end(self, {"frames": self.frames_done}, self.frames_done,
+                                                 "complete" if self.ok else "incomplete"))
         self.get_logger().info(f"wrote {self.frames_done}/{frames_expected} frames to {self.run_dir}")
+
+    def destroy_node(self) -> None:
+        """Stopped before the end of stream (Ctrl-C, a dead stage): close what was written, so
+        every label already on disk stays valid, the MCAP is readable and run.json says so."""
+        if not self.finished:
+            self.problems.append(f"run stopped before the end of stream after {self.frames_done} frames")
+            self.finish((self.end.expected or {}).get("/salt/scan", self.frames_done), interrupted=True)
+        super().destroy_node()
 
     @property
     def ok(self) -> bool:
