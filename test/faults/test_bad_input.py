@@ -228,3 +228,70 @@ def test_a_killed_stage_is_named_and_what_was_written_stays_valid(tmp_path):
     for path in sorted((sequence / "presegments").glob("*.label")):
         points = np.fromfile(sequence / "velodyne" / f"{path.stem}.bin", dtype=np.float32).reshape(-1, 4)
         assert len(np.fromfile(path, dtype=np.uint32)) == len(points)
+
+
+def six_frame_bag(path: Path) -> Path:
+    with BagWriter(path) as writer:
+        for i in range(6):
+            stamp = START + i * 100_000_000
+            writer.write(TOPIC, "sensor_msgs/msg/PointCloud2", stamp, cloud(good_points(seed=i), stamp))
+    return path
+
+
+def test_corrupt_chunk_is_reported_and_the_rest_labelled(tmp_path):
+    import struct
+
+    data = bytearray(six_frame_bag(tmp_path / "six.mcap").read_bytes())
+    position, chunk = 8, None
+    while position + 9 < len(data):
+        opcode, length = data[position], struct.unpack_from("<Q", data, position + 1)[0]
+        if opcode == 0x06:  # the first chunk
+            chunk = (position, length)
+            break
+        position += 9 + length
+    start, length = chunk
+    for k in range(start + 200, start + length - 200, 997):
+        data[k] ^= 0xFF
+    bag = tmp_path / "corrupt.mcap"
+    bag.write_bytes(bytes(data))
+    result = salt_label(bag, tmp_path / "run", "--graph", "baseline")
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert summary["frames_in"] == summary["frames_out"] >= 1
+    if summary["frames_in"] < 6:  # lost messages are listed, never silent
+        assert any("6 messages" in p for p in summary["bag_problems"])
+
+
+def test_sqlite3_bag_with_a_missing_message(tmp_path):
+    import sqlite3
+
+    bag = tmp_path / "six"  # a rosbag2 folder with metadata.yaml
+    with BagWriter(bag, storage="sqlite3") as writer:
+        for i in range(6):
+            stamp = START + i * 100_000_000
+            writer.write(TOPIC, "sensor_msgs/msg/PointCloud2", stamp, cloud(good_points(seed=i), stamp))
+    (db,) = bag.glob("*.db3")
+    with sqlite3.connect(db) as connection:
+        connection.execute("DELETE FROM messages WHERE id = "
+                           "(SELECT id FROM messages ORDER BY timestamp LIMIT 1 OFFSET 2)")
+    result = salt_label(bag, tmp_path / "run", "--graph", "baseline")
+    assert result.returncode == 0, result.stderr[-3000:]
+    summary = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert summary["frames_in"] == summary["frames_out"] == 5
+    assert any("lists 6 messages" in p for p in summary["bag_problems"]), summary.get("bag_problems")
+
+
+def test_two_million_point_cloud(tmp_path):
+    rng = np.random.default_rng(0)
+    n = 2_000_000
+    xyz = np.column_stack([rng.uniform(-60, 60, (n, 2)), rng.uniform(-2, 4, n)]).astype(np.float32)
+    big = structured(x=xyz[:, 0], y=xyz[:, 1], z=xyz[:, 2], intensity=rng.random(n).astype(np.float32))
+    bag = tmp_path / "big.mcap"
+    with BagWriter(bag) as writer:
+        for i, points in enumerate([good_points(), big, good_points(seed=1)]):
+            stamp = START + i * 100_000_000
+            writer.write(TOPIC, "sensor_msgs/msg/PointCloud2", stamp, cloud(points, stamp))
+    result = salt_label(bag, tmp_path / "run", "--graph", "baseline")
+    assert result.returncode == 0, result.stderr[-3000:]
+    labels = [m for t, _, _, m in read_messages(tmp_path / "run" / "labels.mcap") if t == "/salt/labels/velodyne"]
+    assert sorted(len(m.labels) for m in labels)[-1] == n

@@ -57,7 +57,30 @@ def run_label(args: argparse.Namespace) -> int:
     params_file = out / "params.yaml"
     dump_params(params, params_file)
     total = summary.counts.get(params["player"]["lidar_topics"][0], 0)
-    return _run(graph, params_file, out, args, total, with_player=True)
+    status = _run(graph, params_file, out, args, total, with_player=True)
+    _record_bag_problems(out, summary)
+    return status
+
+
+def _record_bag_problems(out: Path, summary) -> None:
+    """Messages the bag lists but that could not be replayed go into run.json and to stderr."""
+    import json
+
+    from salt_common.semantic_kitti import atomic_write_text
+
+    run_json = out / "run.json"
+    if not run_json.exists():
+        return
+    run = json.loads(run_json.read_text())
+    sent = run.get("player_messages") or {}
+    problems = [note for note in summary.notes if "not replayed" not in note]
+    problems += [f"bag lists {n} messages on '{t}', {sent.get(t, 0)} were replayed"
+                 for t, n in sorted(summary.counts.items()) if t in sent and sent.get(t, 0) != n]
+    if problems:
+        run["bag_problems"] = problems
+        atomic_write_text(run_json, json.dumps(run, indent=2, sort_keys=True) + "\n")
+        for problem in problems:
+            print(f"salt label: {problem}", file=sys.stderr)
 
 
 def run_live(args: argparse.Namespace) -> int:

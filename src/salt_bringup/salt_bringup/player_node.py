@@ -138,6 +138,11 @@ class PlayerNode(Node):
                 self._wait_for_window(self.sent[primary] - window + 1)
             self.publishers_by_topic[topic].publish(bytes(raw))
             self.sent[topic] += 1
+        for topic, sent in self.sent.items():
+            listed = self.summary.counts.get(topic, sent)
+            if sent != listed:
+                damage.append(f"{self.params['bag_path']}: its index lists {listed} messages on '{topic}', "
+                              f"{sent} could be read")
         for problem in damage:
             self.get_logger().error(f"{problem} (replayed the {self.sent.get(primary, 0)} frames before it)")
         self.end_pub.publish(make_stream_end(self, self.sent, self.sent.get(primary, 0),
