@@ -10,6 +10,7 @@ import sys
 import time
 from typing import Any
 
+import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import PointField
 
@@ -100,11 +101,18 @@ class GroundSplitNode(Node):
         started = time.perf_counter()
         try:
             points = pointcloud2_to_array(msg.cloud, self.input_topic)
-            labels = self.splitter.classify(xyz_of(points, self.input_topic))
-            appended = with_uint8_field(points, "ground", labels)
-        except (PointCloudError, ValueError) as error:
-            self.get_logger().error(f"frame {msg.frame_index}: {error}; scan dropped")
+        except PointCloudError as error:
+            self.get_logger().error(f"frame {msg.frame_index}: {error}; scan forwarded unchanged")
+            self.pub.publish(msg)  # never lose a frame: the next stages label it as they can
+            self.published += 1
             return
+        try:
+            labels = self.splitter.classify(xyz_of(points, self.input_topic))
+        except (PointCloudError, ValueError, RuntimeError) as error:
+            self.get_logger().error(f"frame {msg.frame_index}: ground split failed ({error}); "
+                                    "every point counted as an object")
+            labels = np.zeros(len(points), np.uint8)
+        appended = with_uint8_field(points, "ground", labels)
         cloud = msg.cloud
         if appended.added:
             cloud.fields = list(cloud.fields) + [
