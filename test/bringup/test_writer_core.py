@@ -46,3 +46,15 @@ def test_semantic_kitti_folder_reads_back(tmp_path):
     np.testing.assert_allclose(kitti.read_poses(seq)[1][0, 3], 1.0)
     assert (seq / "calib.txt").read_text().count("Tr:") == 1
     assert not list(seq.rglob("*.tmp"))
+
+
+def test_remote_nodes_are_not_started_here():
+    from salt_bringup.graph import GRAPHS
+    from salt_bringup.runner import nodes_to_start
+
+    names = [n.name for n in nodes_to_start(GRAPHS["salt"], True, ("segmentation",))]
+    assert "segmentation" not in names and names[-1] == "player" and "writer" in names
+    with pytest.raises(ValueError, match="not nodes of graph"):
+        nodes_to_start(GRAPHS["salt"], True, ("tracker",))
+    with pytest.raises(ValueError, match="writer runs where"):
+        nodes_to_start(GRAPHS["salt"], True, ("writer",))

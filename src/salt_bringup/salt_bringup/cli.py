@@ -51,6 +51,9 @@ def _graph_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--single-process", action="store_true", help="all nodes in one process "
                         "(multi-threaded executor) instead of one process per node")
     parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID to use (default: a free one)")
+    parser.add_argument("--remote", action="append", metavar="NODE", help="a node of the graph that runs on "
+                        "another host (e.g. segmentation on a GPU machine); repeatable")
+    parser.add_argument("--static-peers", help="ROS_STATIC_PEERS for a graph split over hosts, e.g. 'gpu-host'")
     parser.add_argument("--stall-timeout", type=float, default=600.0, help="give up when no frame "
                         "finishes for this many seconds (default 600)")
 

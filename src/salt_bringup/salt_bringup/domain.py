@@ -38,10 +38,14 @@ class DomainLease:
         self._handle.close()
 
 
-def ros_environment(domain_id: int) -> dict[str, str]:
-    """Environment of every process `salt` starts: loopback-only discovery, own domain."""
+def ros_environment(domain_id: int, static_peers: str | None = None) -> dict[str, str]:
+    """Environment of every process `salt` starts: loopback-only automatic discovery, own
+    domain; ``static_peers`` ('hostB;10.0.0.7') adds unicast discovery of nodes on other
+    hosts (no multicast) for a graph split over machines."""
     env = dict(os.environ)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if static_peers:
+        env["ROS_STATIC_PEERS"] = static_peers
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"

@@ -99,8 +99,13 @@ def run_live(args: argparse.Namespace) -> int:
 def _run(graph: GraphSpec, params_file: Path, out: Path, args: argparse.Namespace, total: int,
          with_player: bool) -> int:
     lease = DomainLease(args.domain_id)
-    env = ros_environment(lease.domain_id)
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID")})
+    env = ros_environment(lease.domain_id, args.static_peers)
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_STATIC_PEERS")
+                       if k in env})
+    if args.remote:
+        print(f"salt: expecting {args.remote} from another host (ROS_STATIC_PEERS={env.get('ROS_STATIC_PEERS', '')}); "
+              f"start there: ROS_DOMAIN_ID={lease.domain_id} python -m <node module> --ros-args --params-file "
+              f"{params_file}", file=sys.stderr)
     print(f"salt: graph '{graph.name}', ROS_DOMAIN_ID {lease.domain_id}, "
           f"{'one process' if args.single_process else 'one process per node'}; logs in {out / 'logs'}",
           file=sys.stderr)
@@ -121,7 +126,7 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
     progress = ProgressBar(total)
     status = 1
     try:
-        for spec in nodes_to_start(graph, with_player):
+        for spec in nodes_to_start(graph, with_player, tuple(args.remote or ())):
             processes.start(spec)
         last_progress, last_done, interrupted, flush_deadline = time.monotonic(), 0, False, float("inf")
         player_failed = False
@@ -202,7 +207,7 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
         from salt_common.ros_stage import ReadinessReporter
 
         readiness = []
-        for spec in nodes_to_start(graph, with_player):
+        for spec in nodes_to_start(graph, with_player, tuple(args.remote or ())):
             nodes[spec.name] = spec.load_class()()
             if spec.name != PLAYER.name:
                 readiness.append(ReadinessReporter(nodes[spec.name]))

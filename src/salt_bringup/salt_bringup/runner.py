@@ -84,5 +84,13 @@ def describe_exit(node: NodeProcess) -> str:
     return f"node '{node.spec.name}' ({node.spec.module}) stopped: {how}; log {node.log_path}"
 
 
-def nodes_to_start(graph: GraphSpec, with_player: bool) -> list[NodeSpec]:
-    return list(graph.nodes) + ([PLAYER] if with_player else [])
+def nodes_to_start(graph: GraphSpec, with_player: bool, remote: tuple[str, ...] = ()) -> list[NodeSpec]:
+    """The graph's nodes this host runs: all but those started on another host (``remote``);
+    the player waits for the remote ones' readiness all the same."""
+    unknown = set(remote) - {n.name for n in graph.nodes}
+    if unknown:
+        raise ValueError(f"--remote {sorted(unknown)}: not nodes of graph '{graph.name}' "
+                         f"({[n.name for n in graph.nodes]})")
+    if "writer" in remote:
+        raise ValueError("--remote writer: the writer runs where `salt` writes the outputs")
+    return [n for n in graph.nodes if n.name not in remote] + ([PLAYER] if with_player else [])
