@@ -91,7 +91,7 @@ def read_poses(sequence_dir: str | Path) -> np.ndarray:
 
 
 def write_calib(sequence_dir: str | Path, velo_to_cam: np.ndarray | None = None) -> None:
-    """calib.txt with P0..P3 placeholders of a KITTI camera and Tr (LiDAR -> camera).
+    """calib.txt with the P0..P3 projections of a KITTI camera (unused without a camera) and Tr.
 
     With no camera, Tr is the identity so poses.txt applies to the scans directly,
     which is how point_labeler reads a LiDAR-only sequence.
