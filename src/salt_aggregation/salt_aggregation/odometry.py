@@ -67,4 +67,24 @@ class Odometry:
             stamps[0], stamps[-1] = 0.0, 1.0
         self._pipeline.register_frame(np.asarray(xyz, dtype=np.float64), stamps)
         self._last_pose = np.asarray(self._pipeline.last_pose, dtype=np.float64).copy()
+        self.last_sweep_fraction = stamps if self._deskew else None
         return self._last_pose.copy(), True
+
+    def deskewed(self, xyz: np.ndarray) -> np.ndarray:
+        """The last registered cloud moved to mid-sweep (unchanged when the stream has no times)."""
+        if self._pipeline is None or getattr(self, "last_sweep_fraction", None) is None:
+            return xyz
+        return deskew_points(xyz, self.last_sweep_fraction, np.asarray(self._pipeline.last_delta))
+
+
+def deskew_points(xyz: np.ndarray, sweep_fraction: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """Move each point of a sweep to where it was at mid-sweep, the instant KISS-ICP's pose
+    stands for, given the motion ``delta`` (4x4) over one frame: a point taken at fraction s
+    of the sweep is moved by (s - 0.5) of that motion (rotation by the scaled rotation vector).
+    So the published cloud and its pose agree and superframes accumulate without the smear."""
+    from scipy.spatial.transform import Rotation
+
+    offset = (np.asarray(sweep_fraction, dtype=np.float64) - 0.5)[:, None]
+    rotvec = Rotation.from_matrix(delta[:3, :3]).as_rotvec()
+    moved = Rotation.from_rotvec(offset * rotvec).apply(np.asarray(xyz, dtype=np.float64))
+    return (moved + offset * delta[:3, 3]).astype(np.float32)

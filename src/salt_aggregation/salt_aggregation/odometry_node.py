@@ -44,6 +44,8 @@ PARAMS = [
     ParamSpec("min_range_m", 0.5, "KISS-ICP minimum range, m", min_value=0.0, max_value=100.0),
     ParamSpec("voxel_size_m", 0.0, "KISS-ICP map voxel size, m; 0 = max_range_m / 100",
               min_value=0.0, max_value=10.0),
+    ParamSpec("deskew_cloud", True, "publish the merged cloud moved to mid-sweep with the estimated motion "
+              "(needs per-point 'time'); the pose then fits every point"),
     ParamSpec("input_end_topic", "/salt/player/end", "StreamEnd topic of the input"),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for clouds still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
@@ -154,6 +156,9 @@ class OdometryNode(Node):
         warnings.extend(merged.warnings)
         xyz = np.stack([merged.points["x"], merged.points["y"], merged.points["z"]], axis=1)
         pose, valid = self.odometry.register(xyz, merged.points["time"])
+        if valid and self.params["deskew_cloud"] and len(xyz):
+            moved = self.odometry.deskewed(xyz)
+            merged.points["x"], merged.points["y"], merged.points["z"] = moved[:, 0], moved[:, 1], moved[:, 2]
         if not valid:
             warnings.append(f"frame {index}: only {len(xyz)} points; pose kept from the previous frame")
         scan.header.stamp = ns_to_time(frame.stamp_ns)
