@@ -52,31 +52,66 @@ def rte_percent(estimate: np.ndarray, truth: np.ndarray, lengths_m: list[float])
     return out
 
 
-def speed(bag: Path, frames: int) -> None:
-    """Median ms/frame of what the odometry node does per frame: decode, merge, KISS-ICP."""
+def speed(bag: Path, frames: int, voxel_sizes: list[float]) -> None:
+    """Median ms/frame of what the odometry node does per frame — decode + merge, KISS-ICP, deskew of
+    the published cloud — for each KISS-ICP voxel size side by side on the same decoded frames, with
+    the accuracy each one reaches (ATE, RTE@10m) when the bag has ground truth; each voxel size
+    also with the gyroscope's rotation prior when the bag has /imu."""
     import time
 
+    from salt_aggregation.imu_prior import GyroIntegrator
     from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_clouds
     from salt_aggregation.odometry import Odometry, OdometryConfig
     from salt_bringup.bag_index import summarise_bag
     from salt_common.pointcloud import pointcloud2_to_array
 
     summary = summarise_bag(bag)
-    odometry, normaliser = Odometry(OdometryConfig()), IntensityNormaliser()
+    normaliser = IntensityNormaliser()
     topic = summary.lidar_topics[0]
-    times, sizes = [], []
+    merged_frames, merge_ms, stamps = [], [], []
     for index, (_, _, stamp, msg) in enumerate(read_messages(bag, [topic])):
         if index >= frames:
             break
-        started = time.perf_counter()
+        started = time.process_time()
         merged = merge_clouds([SourceCloud(topic, pointcloud2_to_array(msg, topic), stamp)], summary.extrinsics,
                               normaliser, index).points
         xyz = np.stack([merged["x"], merged["y"], merged["z"]], axis=1)
-        odometry.register(xyz, merged["time"])
-        times.append((time.perf_counter() - started) * 1e3)
-        sizes.append(len(merged))
-    print(f"{bag.name}: {len(times)} frames of ~{int(np.median(sizes))} points: odometry core "
-          f"{np.median(times):.1f} ms/frame median (min {np.min(times):.1f})")
+        merge_ms.append((time.process_time() - started) * 1e3)
+        merged_frames.append((xyz, merged["time"]))
+        stamps.append(stamp)
+    imu_topics = [t for t, ty in summary.topics.items() if ty == "sensor_msgs/msg/Imu"]
+    gyro = GyroIntegrator(keep_s=1e6)
+    for _, _, stamp, msg in read_messages(bag, imu_topics[:1]) if imu_topics else []:
+        gyro.add(stamp, [msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z])
+    try:
+        truth = ground_truth_poses(bag)[: len(merged_frames)]
+    except (KeyError, ValueError):
+        truth = None
+    print(f"{bag.name}: {len(merged_frames)} frames of ~{int(np.median([len(x) for x, _ in merged_frames]))} "
+          f"points; decode + merge {np.median(merge_ms):.1f} ms CPU median")
+    variants = [(v, False) for v in voxel_sizes] + ([(v, True) for v in voxel_sizes] if gyro.samples else [])
+    for voxel_size, with_imu in variants:
+        odometry = Odometry(OdometryConfig(voxel_size_m=voxel_size))
+        register_ms, deskew_ms, wall_ms, poses = [], [], [], []
+        for index, (xyz, times) in enumerate(merged_frames):
+            prior = gyro.rotation_between(stamps[index - 1], stamps[index]) if with_imu and index else None
+            wall, cpu = time.perf_counter(), time.process_time()
+            pose, _ = odometry.register(xyz, times, prior)
+            register_ms.append((time.process_time() - cpu) * 1e3)
+            cpu = time.process_time()
+            odometry.deskewed(xyz)
+            deskew_ms.append((time.process_time() - cpu) * 1e3)
+            wall_ms.append((time.perf_counter() - wall) * 1e3)
+            poses.append(pose)
+        node_ms = np.median(merge_ms) + np.median(register_ms) + np.median(deskew_ms)
+        accuracy = ""
+        if truth is not None and len(truth) == len(poses) and len(poses) > 1:
+            estimate = np.stack(poses)
+            rte = rte_percent(estimate, truth, [10.0]).get(10.0, float("nan"))
+            accuracy = f"  ATE {ate_m(estimate, truth):.3f} m  RTE@10m {rte:.2f} %"
+        label = (f"{voxel_size:g} m" if voxel_size > 0 else "auto (max range / 100)") + (" + IMU" if with_imu else "")
+        print(f"  voxel {label:22s} KISS-ICP {np.median(register_ms):5.1f} ms CPU  deskew {np.median(deskew_ms):4.1f}"
+              f"  => node core {node_ms:5.1f} ms CPU (wall {np.median(wall_ms):5.1f} without merge){accuracy}")
 
 
 def main() -> None:
@@ -85,10 +120,12 @@ def main() -> None:
     parser.add_argument("--lengths", nargs="+", type=float, default=[5.0, 10.0, 20.0])
     parser.add_argument("--speed", action="store_true", help="time the odometry core instead")
     parser.add_argument("--frames", type=int, default=50)
+    parser.add_argument("--voxel-sizes", nargs="+", type=float, default=[0.0],
+                        help="KISS-ICP voxel sizes to compare with --speed (0 = its own choice)")
     args = parser.parse_args()
     if args.speed:
         for bag in args.bags:
-            speed(bag, args.frames)
+            speed(bag, args.frames, args.voxel_sizes)
         return
     work = Path(tempfile.mkdtemp(prefix="salt-odom-"))
     for bag in args.bags:

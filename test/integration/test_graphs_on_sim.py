@@ -53,3 +53,24 @@ def test_sensor_that_stops_mid_bag(tmp_path):
         counts[topic] = counts.get(topic, 0) + 1
     assert counts["/salt/labels/hap"] == 10, counts
     assert counts["/salt/labels/vlp32"] == counts["/salt/labels/mid360"] == 20
+
+
+def _odometry_log(run: Path) -> str:
+    return "\n".join(p.read_text() for p in (run / "logs").glob("odometry*"))
+
+
+def test_imu_gives_the_rotation_prior_and_an_imu_that_stops_is_survived(tmp_path):
+    """The demo bag's /imu is found and used for every frame after the first; an IMU that stops
+    after 1 s leaves the later frames on the constant-velocity prediction, all labelled."""
+    salt_label(BAGS / "urban64.mcap", tmp_path / "imu", "--graph", "baseline")
+    assert "rotation prior in 19 frames, 0 frames without IMU coverage" in _odometry_log(tmp_path / "imu")
+    bag = tmp_path / "imu_stops.mcap"
+    with BagWriter(bag) as writer:
+        for topic, msgtype, stamp, raw in read_messages(BAGS / "urban64.mcap", raw=True):
+            if topic == "/imu" and stamp > 1_700_000_002_500_000_000:
+                continue
+            writer.write_raw(topic, msgtype, stamp, raw)
+    summary = salt_label(bag, tmp_path / "stops", "--graph", "baseline")
+    assert summary["frames_out"] == summary["frames_in"] == 20
+    log = _odometry_log(tmp_path / "stops")
+    assert "rotation prior in 9 frames, 10 frames without IMU coverage" in log, log[-2000:]

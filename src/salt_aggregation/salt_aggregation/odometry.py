@@ -12,7 +12,7 @@ class OdometryConfig:
     backend: str = "kiss_icp"  # "kiss_icp", or "none" for identity poses (static rigs, debugging)
     max_range_m: float = 100.0
     min_range_m: float = 0.5
-    voxel_size_m: float = 0.0  # 0 = KISS-ICP's own choice from max range
+    voxel_size_m: float = 1.5  # 0 = KISS-ICP's own choice (max range / 100)
     min_points: int = 100
     deskew: bool = True  # motion compensation from per-point times (used when the cloud has them)
 
@@ -25,6 +25,8 @@ class Odometry:
         self._pipeline = None
         self._last_pose = np.eye(4)
         self._deskew = False
+        self.frames_registered = 0
+        self.prior_frames = 0  # frames whose prediction used a rotation prior
         if config.backend not in ("kiss_icp", "none"):
             raise ValueError(f"unknown odometry backend {config.backend!r}")
 
@@ -37,14 +39,21 @@ class Odometry:
         kiss_config = load_config(None)
         kiss_config.data.max_range = self.config.max_range_m
         kiss_config.data.min_range = self.config.min_range_m
-        kiss_config.data.deskew = deskew
+        # Deskewing is done here (deskew_points, vectorised) before KISS-ICP sees the cloud: its
+        # own per-point SE(3) exponential costs ~10 ms more per 120k-point frame.
+        kiss_config.data.deskew = False
         kiss_config.mapping.voxel_size = (self.config.voxel_size_m if self.config.voxel_size_m > 0
                                           else self.config.max_range_m / 100.0)
         self._deskew = deskew
         return KissICP(config=kiss_config)
 
-    def register(self, xyz: np.ndarray, times_s: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+    def register(self, xyz: np.ndarray, times_s: np.ndarray | None = None,
+                 rotation_prior: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
         """(pose 4x4, valid). Too few points keep the last pose and report it invalid.
+
+        ``rotation_prior``: the base frame's rotation since the previous frame (3x3, e.g. from the
+        gyroscope, imu_prior.GyroIntegrator); it replaces the rotation of KISS-ICP's
+        constant-velocity prediction, used both as the initial guess and for the deskewing.
 
         ``times_s``: per-point time within the sweep; normalised to [0, 1] for KISS-ICP's
         deskewing (a sweep of a moving sensor is bent by the motion: 0.6 m at 6 m/s, 10 Hz)."""
@@ -65,8 +74,17 @@ class Odometry:
             # KISS-ICP's correction zero instead of dividing by a zero span.
             stamps = np.full(len(xyz), 0.5)
             stamps[0], stamps[-1] = 0.0, 1.0
-        self._pipeline.register_frame(np.asarray(xyz, dtype=np.float64), stamps)
+        if rotation_prior is not None and self.frames_registered:
+            prediction = np.array(self._pipeline.last_delta, dtype=np.float64)
+            prediction[:3, :3] = rotation_prior
+            self._pipeline.last_delta = prediction  # KISS-ICP's guess is last_pose @ last_delta
+            self.prior_frames += 1
+        points = np.asarray(xyz, dtype=np.float64)
+        if self._deskew:  # with the last frame's motion, as KISS-ICP's constant-velocity model does
+            points = deskew_points(points, stamps, np.asarray(self._pipeline.last_delta)).astype(np.float64)
+        self._pipeline.register_frame(points, stamps)
         self._last_pose = np.asarray(self._pipeline.last_pose, dtype=np.float64).copy()
+        self.frames_registered += 1
         self.last_sweep_fraction = stamps if self._deskew else None
         return self._last_pose.copy(), True
 
@@ -80,11 +98,29 @@ class Odometry:
 def deskew_points(xyz: np.ndarray, sweep_fraction: np.ndarray, delta: np.ndarray) -> np.ndarray:
     """Move each point of a sweep to where it was at mid-sweep, the instant KISS-ICP's pose
     stands for, given the motion ``delta`` (4x4) over one frame: a point taken at fraction s
-    of the sweep is moved by (s - 0.5) of that motion (rotation by the scaled rotation vector).
-    So the published cloud and its pose agree and superframes accumulate without the smear."""
+    of the sweep is moved by (s - 0.5) of that motion (rotation by the scaled rotation vector,
+    translation scaled linearly). So the published cloud and its pose agree and superframes
+    accumulate without the smear.
+
+    The rotation axis is the same for every point, only the angle changes, so Rodrigues'
+    formula runs as a few float32 array operations (~5x faster than one rotation per point)."""
     from scipy.spatial.transform import Rotation
 
-    offset = (np.asarray(sweep_fraction, dtype=np.float64) - 0.5)[:, None]
+    points = np.asarray(xyz, dtype=np.float32)
+    offset = np.asarray(sweep_fraction, dtype=np.float32) - np.float32(0.5)
     rotvec = Rotation.from_matrix(delta[:3, :3]).as_rotvec()
-    moved = Rotation.from_rotvec(offset * rotvec).apply(np.asarray(xyz, dtype=np.float64))
-    return (moved + offset * delta[:3, 3]).astype(np.float32)
+    angle = float(np.linalg.norm(rotvec))
+    if angle < 1e-12:
+        return points + offset[:, None] * delta[:3, 3].astype(np.float32)
+    axis = (rotvec / angle).astype(np.float32)
+    theta = offset * np.float32(angle)
+    cos, sin = np.cos(theta), np.sin(theta)
+    # Column by column: numpy's matmul with a 3-wide inner dimension is several times slower.
+    x, y, z = (np.ascontiguousarray(points[:, i]) for i in range(3))
+    along = (x * axis[0] + y * axis[1] + z * axis[2]) * (np.float32(1.0) - cos)
+    translation = delta[:3, 3].astype(np.float32)
+    out = np.empty_like(points)
+    out[:, 0] = x * cos + (axis[1] * z - axis[2] * y) * sin + along * axis[0] + offset * translation[0]
+    out[:, 1] = y * cos + (axis[2] * x - axis[0] * z) * sin + along * axis[1] + offset * translation[1]
+    out[:, 2] = z * cos + (axis[0] * y - axis[1] * x) * sin + along * axis[2] + offset * translation[2]
+    return out

@@ -11,8 +11,9 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry as OdometryMsg
 from nav_msgs.msg import Path
 from rclpy.node import Node
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import Imu, PointCloud2
 
+from salt_aggregation.imu_prior import GyroIntegrator
 from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_clouds
 from salt_aggregation.odometry import Odometry, OdometryConfig
 from salt_aggregation.sync import FrameSynchroniser, PendingFrame
@@ -42,7 +43,17 @@ PARAMS = [
     ParamSpec("odometry_backend", "kiss_icp", "pose estimator", choices=("kiss_icp", "none")),
     ParamSpec("max_range_m", 100.0, "KISS-ICP maximum range, m", min_value=1.0, max_value=1000.0),
     ParamSpec("min_range_m", 0.5, "KISS-ICP minimum range, m", min_value=0.0, max_value=100.0),
-    ParamSpec("voxel_size_m", 0.0, "KISS-ICP map voxel size, m; 0 = max_range_m / 100",
+    ParamSpec("voxel_size_m", 1.5, "KISS-ICP map voxel size, m (1.5: faster and as accurate as KISS-ICP's "
+              "max_range_m / 100 on the simulated scenes, BENCHMARKS.md); 0 = max_range_m / 100",
+              min_value=0.0, max_value=10.0),
+    ParamSpec("imu_topic", "", "sensor_msgs/Imu topic whose gyroscope gives the rotation prior of the "
+              "registration; '' = constant-velocity prediction only"),
+    ParamSpec("imu_orientation_in_base", [0.0, 0.0, 0.0, 1.0], "rotation of the IMU frame in the base frame "
+              "[qx, qy, qz, qw] (identity: the IMU measures in the base frame)"),
+    ParamSpec("imu_max_gap_s", 0.05, "longest gap between IMU samples still integrated; a frame whose "
+              "interval is not covered falls back to the constant-velocity prediction, s",
+              min_value=0.001, max_value=1.0),
+    ParamSpec("imu_wait_s", 0.5, "longest wall time a frame waits for IMU samples still in flight, s",
               min_value=0.0, max_value=10.0),
     ParamSpec("deskew_cloud", True, "publish the merged cloud moved to mid-sweep with the estimated motion "
               "(needs per-point 'time'); the pose then fits every point"),
@@ -68,6 +79,19 @@ class OdometryNode(Node):
             backend=self.params["odometry_backend"], max_range_m=self.params["max_range_m"],
             min_range_m=self.params["min_range_m"], voxel_size_m=self.params["voxel_size_m"]))
         self.frame_index = 0
+        self.previous_stamp_ns: int | None = None
+        self.gyro: GyroIntegrator | None = None
+        self.frames_without_imu = 0
+        self.last_imu_wall: float | None = None
+        self.imu_wait_started: float | None = None
+        if self.params["imu_topic"]:
+            quaternion = list(self.params["imu_orientation_in_base"])
+            if len(quaternion) != 4:
+                raise ValueError("parameter 'odometry.imu_orientation_in_base': expected 4 numbers "
+                                 f"[qx, qy, qz, qw], got {len(quaternion)}")
+            self.gyro = GyroIntegrator(self.params["imu_max_gap_s"],
+                                       imu_to_base=xyzquat_to_matrix([0.0, 0.0, 0.0, *quaternion])[:3, :3])
+            self.create_subscription(Imu, self.params["imu_topic"], self.on_imu, data_qos(depth=500))
         self.end = EndOfStream()
         self.stage_ms: list[float] = []
         self.scan_pub = self.create_publisher(Scan, "/salt/scan", data_qos())
@@ -100,9 +124,31 @@ class OdometryNode(Node):
         self.ready_frames.extend(self.sync.add(topic, stamp_to_ns(msg.header.stamp), msg))
         self._report_unmatched()
 
+    def on_imu(self, msg: Imu) -> None:
+        rate = msg.angular_velocity
+        self.last_imu_wall = time.monotonic()
+        accepted = self.gyro.add(stamp_to_ns(msg.header.stamp), [rate.x, rate.y, rate.z])
+        if not accepted and self.gyro.rejected in (1, 100):  # first and 100th: a hint, not a flood
+            self.get_logger().warning(f"topic '{self.params['imu_topic']}', field 'angular_velocity': sample "
+                                      f"{self.gyro.samples + self.gyro.rejected} not finite or out of order; "
+                                      f"left out ({self.gyro.rejected} so far)")
+
     def process_next(self) -> None:
-        if self.ready_frames:
+        if self.ready_frames and not self._waiting_for_imu(self.ready_frames[0]):
             self.publish_frame(self.ready_frames.popleft())
+            self.imu_wait_started = None
+
+    def _waiting_for_imu(self, frame: PendingFrame) -> bool:
+        """Hold a frame (bounded by imu_wait_s) until the gyroscope covers its interval: the executor
+        takes one message per subscription per cycle, so IMU samples sent just before the cloud may
+        still be queued. An IMU silent for a second is not waited for."""
+        if self.gyro is None or self.previous_stamp_ns is None or self.gyro.covers(frame.stamp_ns):
+            return False
+        now = time.monotonic()
+        if self.last_imu_wall is None or now - self.last_imu_wall > 1.0:
+            return False
+        self.imu_wait_started = self.imu_wait_started or now
+        return now - self.imu_wait_started < self.params["imu_wait_s"]
 
     def poll_sync(self) -> None:
         self.ready_frames.extend(self.sync.poll())
@@ -125,6 +171,11 @@ class OdometryNode(Node):
                                                  "end_of_stream", self.stage_ms))
             median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
             self.get_logger().info(f"end of stream after {self.frame_index} frames; median {median:.1f} ms/frame")
+            if self.gyro is not None:
+                self.get_logger().info(
+                    f"IMU '{self.params['imu_topic']}': {self.gyro.samples} samples, rotation prior in "
+                    f"{self.odometry.prior_frames} frames, {self.frames_without_imu} frames without IMU coverage "
+                    "(constant-velocity prediction)")
 
     def _report_unmatched(self) -> None:
         while self.sync.unmatched:
@@ -155,7 +206,13 @@ class OdometryNode(Node):
         merged = merge_clouds(sources, self.extrinsics, self.normaliser, index)
         warnings.extend(merged.warnings)
         xyz = np.stack([merged.points["x"], merged.points["y"], merged.points["z"]], axis=1)
-        pose, valid = self.odometry.register(xyz, merged.points["time"])
+        prior = None
+        if self.gyro is not None and self.previous_stamp_ns is not None:
+            prior = self.gyro.rotation_between(self.previous_stamp_ns, frame.stamp_ns)
+            if prior is None:
+                self.frames_without_imu += 1
+        self.previous_stamp_ns = frame.stamp_ns
+        pose, valid = self.odometry.register(xyz, merged.points["time"], prior)
         if valid and self.params["deskew_cloud"] and len(xyz):
             moved = self.odometry.deskewed(xyz)
             merged.points["x"], merged.points["y"], merged.points["z"] = moved[:, 0], moved[:, 1], moved[:, 2]

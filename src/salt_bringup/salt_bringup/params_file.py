@@ -99,6 +99,9 @@ def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | Non
         facts["odometry"]["max_wait_s"] = 10.0
         facts["odometry"].update({"lidar_topics": topics, "lidar_extrinsics": extrinsics_param(summary, topics),
                                   "base_frame": summary.base_frame})
+        imu_topics = sorted(t for t, ty in summary.topics.items() if ty == "sensor_msgs/msg/Imu")
+        if len(imu_topics) == 1:  # the gyroscope's rotation prior for KISS-ICP (several: the user picks one)
+            facts["odometry"]["imu_topic"] = imu_topics[0]
         names = {n.name for n in graph.nodes}
         if names & {"ground_split", "pseudo_camera"}:
             height, rings = estimate_base_height(bag, summary, topics[0])

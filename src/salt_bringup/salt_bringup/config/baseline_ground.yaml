@@ -17,7 +17,7 @@ odometry:
     max_pending_frames: 64
     max_range_m: 100.0
     min_range_m: 0.5
-    voxel_size_m: 0.0
+    voxel_size_m: 1.5
     base_frame: base_link
     odom_frame: odom
     end_timeout_s: 30.0
