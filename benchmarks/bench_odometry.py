@@ -3,7 +3,8 @@ aligning the first pose) and KITTI-style relative translation error (% of distan
 averaged over all segments of the given lengths), per bag.
 
     .venv/bin/python benchmarks/bench_odometry.py bags/urban64.mcap bags/indoor16.mcap bags/campus3.mcap
-    .venv/bin/python benchmarks/bench_odometry.py --speed BAG   # ms/frame of the odometry core
+    .venv/bin/python benchmarks/bench_odometry.py --speed BAG --voxel-sizes 0 1.5   # core: ms/frame, accuracy
+    .venv/bin/python benchmarks/bench_odometry.py --node BAG    # the node in-process: its ms/frame
 """
 
 from __future__ import annotations
@@ -114,15 +115,61 @@ def speed(bag: Path, frames: int, voxel_sizes: list[float]) -> None:
               f"  => node core {node_ms:5.1f} ms CPU (wall {np.median(wall_ms):5.1f} without merge){accuracy}")
 
 
+def node_speed(bag: Path, frames: int) -> None:
+    """The odometry node itself, in this process, fed the bag's clouds (and /imu) as rclpy
+    messages: median of its own ms/frame (cloud in -> Scan, Odometry, Path out), nothing else
+    running in the process, so the figure is the node's cost, not the graph's contention."""
+    import os
+
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    import rclpy
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import Imu, PointCloud2
+
+    from salt_aggregation.odometry_node import OdometryNode
+    from salt_aggregation.sync import PendingFrame
+    from salt_bringup.bag_index import summarise_bag
+    from salt_common.ros_msgs import stamp_to_ns
+
+    summary = summarise_bag(bag)
+    topic = summary.lidar_topics[0]
+    imu_topics = [t for t, ty in summary.topics.items() if ty == "sensor_msgs/msg/Imu"]
+    rclpy.init(args=["--ros-args", "-p", f"lidar_topics:=['{topic}']", "-p",
+                     f"imu_topic:={imu_topics[0] if imu_topics else ''}"])
+    try:
+        node = OdometryNode()
+        count = 0
+        for name, _, stamp, raw in read_messages(bag, [topic, *imu_topics[:1]], raw=True):
+            if name != topic:
+                node.on_imu(deserialize_message(raw, Imu))
+                continue
+            if count >= frames:
+                break
+            msg = deserialize_message(raw, PointCloud2)
+            node.publish_frame(PendingFrame(stamp_to_ns(msg.header.stamp), {topic: (stamp, msg)}))
+            count += 1
+        times = node.stage_ms[1:]  # the first frame builds KISS-ICP's map
+        print(f"{bag.name}: odometry node, {count} frames: {np.median(times):.1f} ms/frame median "
+              f"(p90 {np.percentile(times, 90):.1f}); rotation prior in {node.odometry.prior_frames} frames")
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("bags", nargs="+", type=Path)
     parser.add_argument("--lengths", nargs="+", type=float, default=[5.0, 10.0, 20.0])
     parser.add_argument("--speed", action="store_true", help="time the odometry core instead")
+    parser.add_argument("--node", action="store_true", help="time the odometry node in this process instead")
     parser.add_argument("--frames", type=int, default=50)
     parser.add_argument("--voxel-sizes", nargs="+", type=float, default=[0.0],
                         help="KISS-ICP voxel sizes to compare with --speed (0 = its own choice)")
     args = parser.parse_args()
+    if args.node:
+        for bag in args.bags:
+            node_speed(bag, args.frames)
+        return
     if args.speed:
         for bag in args.bags:
             speed(bag, args.frames, args.voxel_sizes)
