@@ -3,10 +3,12 @@
     PYTHONPATH=src/salt_common:src/salt_alignment .venv/bin/python benchmarks/bench_render.py
 
 A synthetic ~100k-voxel street superframe (salt_alignment.synthetic) rendered at 640x480 by the
-default rig's cameras. Hole fraction: empty pixels inside the morphological closing (7x7) of the
-filled mask, i.e. gaps within surfaces, not the open background. Columns: renders/s from the median
-and the best wall-clock run, median process CPU ms per render and the rate it implies (robust to
-other load on a shared machine), hole fraction, filled fraction, distinct visible voxels.
+default rig's cameras, with the compiled (numba, default) and the numpy reference backends. Hole
+fraction: empty pixels inside the morphological closing (7x7) of the filled mask, i.e. gaps within
+surfaces, not the open background. Columns: renders/s from the median and the best wall-clock run,
+median process CPU ms per render and the rate it implies (robust to other load on a shared machine),
+hole fraction, filled fraction, distinct visible voxels. The numba rows also give the speed-up over
+the numpy row of the same options (CPU time), and the first line the cold start of the kernels.
 """
 
 from __future__ import annotations
@@ -54,18 +56,30 @@ def main(argv: list[str] | None = None) -> int:
     colours = (np.repeat(scene.intensity[:, None], 3, axis=1) * 255).astype(np.uint8)
     print(f"superframe: {len(scene.centres)} voxels of {args.voxel_size} m, image 640x480, "
           f"{args.repeats} runs per camera")
-    variants = {
-        "voxel hull (default)": lambda cam: render_voxels(scene.centres, scene.voxel_size, cam, colours),
-        "voxel hull, no occlusion cull": lambda cam: render_voxels(
-            scene.centres, scene.voxel_size, cam, colours, occlusion_cull=False),
-        "voxel hull, pure (rect_max_px=0)": lambda cam: render_voxels(
-            scene.centres, scene.voxel_size, cam, colours, rect_max_px=0),
-        "point splat (centres, 1 px)": lambda cam: render_points(scene.centres, cam, colours),
-        "point splat (centres, 3x3 px)": lambda cam: render_points(scene.centres, cam, colours, radius_px=1),
-    }
-    print(f"{'renderer':36s} {'wall med/s':>10s} {'best/s':>7s} {'cpu ms':>7s} {'cpu/s':>6s} "
-          f"{'holes':>6s} {'filled':>6s} {'visible':>7s}")
-    for name, fn in variants.items():
+    # First call in this process: numba import + kernel compile, or load from its cache (cache=True).
+    start = time.perf_counter()
+    render_voxels(scene.centres, scene.voxel_size, cameras[0], colours)
+    print(f"numba first call (import + compile or cache load): {time.perf_counter() - start:.2f} s")
+
+    def hull(backend: str, **opts):
+        return lambda cam: render_voxels(scene.centres, scene.voxel_size, cam, colours, backend=backend, **opts)
+
+    hull_options = {"": {}, ", no occlusion cull": {"occlusion_cull": False},
+                    ", pure (rect_max_px=0)": {"rect_max_px": 0}}
+    variants = {}
+    for label, opts in hull_options.items():
+        variants[f"voxel hull numba{label}"] = hull("numba", **opts)
+        variants[f"voxel hull numpy{label}"] = hull("numpy", **opts)
+    variants["point splat (centres, 1 px)"] = lambda cam: render_points(scene.centres, cam, colours)
+    variants["point splat (centres, 3x3 px)"] = lambda cam: render_points(scene.centres, cam, colours, radius_px=1)
+    print(f"{'renderer':40s} {'wall med/s':>10s} {'best/s':>7s} {'cpu ms':>7s} {'cpu/s':>6s} "
+          f"{'holes':>6s} {'filled':>6s} {'visible':>7s} {'x numpy':>7s}")
+    cpu_of: dict[str, float] = {}
+    # numpy rows first so each numba row can print its speed-up; printed in the table's order.
+    order = sorted(variants, key=lambda name: "numba" in name)
+    rows: dict[str, str] = {}
+    for name in order:
+        fn = variants[name]
         all_times, all_cpu, holes, filled, visible = [], [], [], [], []
         for i, cam in enumerate(cameras):
             fn(cam)  # warm-up
@@ -82,9 +96,14 @@ def main(argv: list[str] | None = None) -> int:
                 tag = name.split(" (")[0].replace(" ", "_").replace(",", "")
                 cv2.imwrite(str(args.save_png / f"{tag}_cam{i}.png"), res.rgb[..., ::-1])
         cpu_ms = 1e3 * statistics.median(all_cpu)
-        print(f"{name:36s} {1 / statistics.median(all_times):10.1f} {1 / min(all_times):7.1f} "
-              f"{cpu_ms:7.1f} {1e3 / cpu_ms:6.1f} {np.mean(holes):6.3f} {np.mean(filled):6.3f} "
-              f"{np.mean(visible):7.0f}")
+        cpu_of[name] = cpu_ms
+        reference = cpu_of.get(name.replace("numba", "numpy")) if "numba" in name else None
+        ratio = f"{reference / cpu_ms:7.2f}" if reference else f"{'':7s}"
+        rows[name] = (f"{name:40s} {1 / statistics.median(all_times):10.1f} {1 / min(all_times):7.1f} "
+                      f"{cpu_ms:7.1f} {1e3 / cpu_ms:6.1f} {np.mean(holes):6.3f} {np.mean(filled):6.3f} "
+                      f"{np.mean(visible):7.0f} {ratio}")
+    for name in variants:
+        print(rows[name])
     return 0
 
 

@@ -25,11 +25,19 @@ How the hull is filled without a per-voxel loop (all steps vectorised over voxel
 
 Pixel convention (OpenCV): pixel (row r, column c) has its centre at image coordinates (u=c, v=r);
 a pixel belongs to a hull when its centre lies inside it (closed boundary).
+
+Two backends (``render_voxels(..., backend=...)``): "numpy" is the vectorised path described above,
+kept as the reference and as the fallback without numba; "numba" (default, ~3.5-4x less CPU) runs
+the same float32 geometry voxel by voxel in compiled kernels (``render_kernels``), writing each
+still-empty pixel in nearest-first order instead of materialising spans and fragments. The two give
+bit-identical index, depth and rgb images (ranks come from the same ``np.argsort`` of the same keys).
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -243,19 +251,87 @@ def _draw_rectangles(zbuffer: np.ndarray, col0: np.ndarray, col1: np.ndarray, ro
     np.minimum.at(zbuffer, pixel[valid], np.broadcast_to(ranks, valid.shape)[valid])
 
 
+Backend = Literal["numba", "numpy"]
+_numba_missing_warned = False
+
+
+def _kernels():
+    """The compiled kernels, imported on first use (numba's import costs 0.1-0.3 s); None without numba."""
+    global _numba_missing_warned
+    try:
+        from . import render_kernels
+    except ImportError as error:  # numba not installed: the numpy reference still works
+        if not _numba_missing_warned:
+            warnings.warn(f"numba unavailable ({error}); render_voxels falls back to numpy", stacklevel=3)
+            _numba_missing_warned = True
+        return None
+    return render_kernels
+
+
 def render_voxels(centres: np.ndarray, voxel_size: float, camera: PinholeCamera,
                   colours: np.ndarray | None = None, *, near: float = 0.05,
                   rect_max_px: float = 2.0, chunk_size: int = 8_192,
-                  occlusion_cull: bool = True) -> RenderResult:
+                  occlusion_cull: bool = True, backend: Backend = "numba") -> RenderResult:
     """Render voxels (centres (V, 3) in the world frame, edge ``voxel_size``) as filled projected hulls.
 
     ``colours``: (V, 3) uint8 per-voxel RGB (None: the rgb image stays black and only the index and
     depth maps matter, e.g. before pseudo-colouring). ``rect_max_px``: hulls whose u and v extents are
     both at most this many pixels are drawn as their rounded bounding rectangle (0 disables it: pure
-    hull fill, a voxel covering no pixel centre then disappears). Voxels are processed nearest first in
-    chunks of ``chunk_size`` that share one z-buffer (small temporaries stay in cache);
-    ``occlusion_cull`` skips voxels of later chunks whose screen box is already fully covered.
+    hull fill, a voxel covering no pixel centre then disappears). ``occlusion_cull`` skips voxels whose
+    screen box is already fully covered (exact: it never changes the result).
+
+    ``backend``: "numba" (default) draws voxel by voxel in compiled kernels (``render_kernels``);
+    "numpy" is the vectorised reference, which processes voxels nearest first in chunks of
+    ``chunk_size`` that share one z-buffer (the numba path ignores ``chunk_size``: it tests occlusion
+    per voxel). Both give identical index, depth and rgb images; without numba installed "numba"
+    falls back to "numpy" (with one warning).
     """
+    if backend not in ("numba", "numpy"):
+        raise ValueError(f"unknown render backend {backend!r}")
+    kernels = _kernels() if backend == "numba" else None
+    if kernels is not None:
+        return _render_numba(kernels, centres, voxel_size, camera, colours, near, rect_max_px, occlusion_cull)
+    return _render_numpy(centres, voxel_size, camera, colours, near, rect_max_px, chunk_size, occlusion_cull)
+
+
+def _render_numba(kernels, centres: np.ndarray, voxel_size: float, camera: PinholeCamera,
+                  colours: np.ndarray | None, near: float, rect_max_px: float,
+                  occlusion_cull: bool) -> RenderResult:
+    """``render_voxels`` through the compiled kernels; same float32 inputs as ``_render_numpy``."""
+    width, height = int(camera.width), int(camera.height)
+    world = np.ascontiguousarray(centres, dtype=np.float32).reshape(-1, 3)
+    rot = np.ascontiguousarray(camera.pose[:3, :3], dtype=np.float32)
+    origin = np.ascontiguousarray(camera.pose[:3, 3], dtype=np.float32)
+    fx, skew, cx = (np.float32(x) for x in camera.k[0])
+    fy, cy = np.float32(camera.k[1, 1]), np.float32(camera.k[1, 2])
+    half_diagonal = np.float32(0.5 * np.sqrt(3.0) * voxel_size)
+    # Thresholds as float64 holding the value numpy compares a float32 array with (NEP 50: a Python
+    # float is cast to float32, a numpy float64 is not), so the cull and the small test match exactly.
+    near_threshold = float(near + half_diagonal)
+    rect_max = float(np.float32(0.0) + rect_max_px)
+    ids, x, y, z, u, v, radius_u, radius_v, key = kernels.cull_voxels(
+        world, rot, origin, fx, skew, cx, fy, cy, near_threshold, half_diagonal, width, height)
+    # numpy's argsort, not numba's: equal distances must get the reference path's ranks.
+    sort = np.argsort(key)
+    offsets = np.ascontiguousarray((voxel_size * _CORNER_SIGNS).astype(np.float32) @ rot)
+    voxel_index = np.full(width * height, EMPTY_INDEX, dtype=np.uint32)
+    depth = np.zeros(width * height, dtype=np.float32)
+    rgb = np.zeros((width * height, 3), dtype=np.uint8)
+    palette = (np.zeros((0, 3), np.uint8) if colours is None
+               else np.ascontiguousarray(colours, dtype=np.uint8).reshape(-1, 3))
+    if colours is not None and len(palette) < len(world):  # the kernel does not bounds-check
+        raise ValueError(f"colours has {len(palette)} rows for {len(world)} voxels")
+    kernels.draw_voxels(sort, ids, x, y, z, u, v, radius_u, radius_v, world, origin, offsets, _SILHOUETTE,
+                        fx, skew, cx, fy, cy, np.float32(0.5 * voxel_size), rect_max, width, height,
+                        bool(occlusion_cull), palette, voxel_index, depth, rgb)
+    return RenderResult(rgb=rgb.reshape(height, width, 3), voxel_index=voxel_index.reshape(height, width),
+                        depth=depth.reshape(height, width))
+
+
+def _render_numpy(centres: np.ndarray, voxel_size: float, camera: PinholeCamera,
+                  colours: np.ndarray | None, near: float, rect_max_px: float, chunk_size: int,
+                  occlusion_cull: bool) -> RenderResult:
+    """The vectorised numpy reference of ``render_voxels`` (see the module docstring)."""
     width, height = int(camera.width), int(camera.height)
     world = np.asarray(centres, dtype=np.float32).reshape(-1, 3)
     rot = camera.pose[:3, :3].astype(np.float32)
