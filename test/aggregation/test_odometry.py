@@ -158,3 +158,16 @@ def test_rotation_prior_keeps_registration_right_through_a_sudden_turn():
     assert max(with_prior) < 0.5, with_prior
     without = _spin_sequence(with_prior=False)
     assert max(without) > 5.0, without  # the case the prior is for
+
+
+def test_gyro_is_complete_only_once_a_sample_at_the_end_has_arrived():
+    from salt_aggregation.imu_prior import GyroIntegrator
+
+    gyro = GyroIntegrator(max_gap_s=0.05)
+    for k in range(10):  # 0 .. 90 ms
+        gyro.add(k * 10_000_000, [0.0, 0.0, 1.0])
+    assert gyro.covers(100_000_000) and not gyro.complete_until(100_000_000)
+    early = gyro.rotation_between(0, 100_000_000)
+    gyro.add(100_000_000, [0.0, 0.0, 5.0])  # the sample at the end does not enter the integral
+    assert gyro.complete_until(100_000_000)
+    np.testing.assert_allclose(gyro.rotation_between(0, 100_000_000), early)

@@ -190,6 +190,9 @@ def test_same_bag_same_parameters_give_byte_identical_labels(tmp_path):
         second = sorted((runs[1] / "semantic_kitti/sequences/00" / folder).glob("*.label"))
         assert len(first) == len(second) == 20
         assert all(a.read_bytes() == b.read_bytes() for a, b in zip(first, second, strict=True))
+    # The bag has /imu: the gyroscope prior must not make the poses depend on message timing.
+    poses = [(run / "semantic_kitti/sequences/00/poses.txt").read_bytes() for run in runs]
+    assert poses[0] == poses[1]
 
 
 def test_a_killed_stage_is_named_and_what_was_written_stays_valid(tmp_path):

@@ -61,7 +61,8 @@ def _odometry_log(run: Path) -> str:
 
 def test_imu_gives_the_rotation_prior_and_an_imu_that_stops_is_survived(tmp_path):
     """The demo bag's /imu is found and used for every frame after the first; an IMU that stops
-    after 1 s leaves the later frames on the constant-velocity prediction, all labelled."""
+    after 1 s (frame 10's stamp) leaves the later frames on the constant-velocity prediction after
+    one bounded wait, named in the log, and every frame is labelled."""
     salt_label(BAGS / "urban64.mcap", tmp_path / "imu", "--graph", "baseline")
     assert "rotation prior in 19 frames, 0 frames without IMU coverage" in _odometry_log(tmp_path / "imu")
     bag = tmp_path / "imu_stops.mcap"
@@ -73,4 +74,5 @@ def test_imu_gives_the_rotation_prior_and_an_imu_that_stops_is_survived(tmp_path
     summary = salt_label(bag, tmp_path / "stops", "--graph", "baseline")
     assert summary["frames_out"] == summary["frames_in"] == 20
     log = _odometry_log(tmp_path / "stops")
-    assert "rotation prior in 9 frames, 10 frames without IMU coverage" in log, log[-2000:]
+    assert "rotation prior in 10 frames, 9 frames without IMU coverage" in log, log[-2000:]
+    assert "frame 11: topic '/imu': no sample up to the frame's stamp after 10.0 s" in log

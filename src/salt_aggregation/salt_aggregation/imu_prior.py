@@ -50,6 +50,12 @@ class GyroIntegrator:
         """Whether samples have arrived up to ``end_ns`` (within the allowed gap)."""
         return bool(self._stamps) and self._stamps[-1] >= end_ns - self.max_gap_ns
 
+    def complete_until(self, end_ns: int) -> bool:
+        """Whether a sample at or after ``end_ns`` has arrived: every sample that can enter the
+        integral up to ``end_ns`` is then known (samples arrive in order), so the rotation no longer
+        depends on when the caller asks — replays give the same poses every time."""
+        return bool(self._stamps) and self._stamps[-1] >= end_ns
+
     def rotation_between(self, start_ns: int, end_ns: int) -> np.ndarray | None:
         """Rotation of the base frame from ``start_ns`` to ``end_ns`` (3x3, R_start^T R_end), or None."""
         if end_ns <= start_ns or not self._stamps:

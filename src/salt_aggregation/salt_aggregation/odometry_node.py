@@ -53,7 +53,8 @@ PARAMS = [
     ParamSpec("imu_max_gap_s", 0.05, "longest gap between IMU samples still integrated; a frame whose "
               "interval is not covered falls back to the constant-velocity prediction, s",
               min_value=0.001, max_value=1.0),
-    ParamSpec("imu_wait_s", 0.5, "longest wall time a frame waits for IMU samples still in flight, s",
+    ParamSpec("imu_wait_s", 0.5, "longest wall time a frame waits for IMU samples still in flight (`salt label` "
+              "replays use 10), s",
               min_value=0.0, max_value=10.0),
     ParamSpec("deskew_cloud", True, "publish the merged cloud moved to mid-sweep with the estimated motion "
               "(needs per-point 'time'); the pose then fits every point"),
@@ -82,8 +83,8 @@ class OdometryNode(Node):
         self.previous_stamp_ns: int | None = None
         self.gyro: GyroIntegrator | None = None
         self.frames_without_imu = 0
-        self.last_imu_wall: float | None = None
         self.imu_wait_started: float | None = None
+        self.imu_stalled = False
         if self.params["imu_topic"]:
             quaternion = list(self.params["imu_orientation_in_base"])
             if len(quaternion) != 4:
@@ -91,7 +92,7 @@ class OdometryNode(Node):
                                  f"[qx, qy, qz, qw], got {len(quaternion)}")
             self.gyro = GyroIntegrator(self.params["imu_max_gap_s"],
                                        imu_to_base=xyzquat_to_matrix([0.0, 0.0, 0.0, *quaternion])[:3, :3])
-            self.create_subscription(Imu, self.params["imu_topic"], self.on_imu, data_qos(depth=500))
+            self.create_subscription(Imu, self.params["imu_topic"], self.on_imu, data_qos(depth=200))
         self.end = EndOfStream()
         self.stage_ms: list[float] = []
         self.scan_pub = self.create_publisher(Scan, "/salt/scan", data_qos())
@@ -126,7 +127,7 @@ class OdometryNode(Node):
 
     def on_imu(self, msg: Imu) -> None:
         rate = msg.angular_velocity
-        self.last_imu_wall = time.monotonic()
+        self.imu_stalled = False
         accepted = self.gyro.add(stamp_to_ns(msg.header.stamp), [rate.x, rate.y, rate.z])
         if not accepted and self.gyro.rejected in (1, 100):  # first and 100th: a hint, not a flood
             self.get_logger().warning(f"topic '{self.params['imu_topic']}', field 'angular_velocity': sample "
@@ -139,16 +140,25 @@ class OdometryNode(Node):
             self.imu_wait_started = None
 
     def _waiting_for_imu(self, frame: PendingFrame) -> bool:
-        """Hold a frame (bounded by imu_wait_s) until the gyroscope covers its interval: the executor
-        takes one message per subscription per cycle, so IMU samples sent just before the cloud may
-        still be queued. An IMU silent for a second is not waited for."""
-        if self.gyro is None or self.previous_stamp_ns is None or self.gyro.covers(frame.stamp_ns):
+        """Hold a frame (at most imu_wait_s) until an IMU sample at or after its stamp has arrived, so
+        the rotation prior never depends on when samples happen to arrive (replays give the same
+        poses every time). Samples can lag the clouds by seconds on a loaded machine (the executor
+        takes one message per subscription per cycle; DDS repairs a lost sample only at its next
+        heartbeat). After a wait runs out the IMU counts as stalled and no frame waits again until a
+        new sample arrives: an IMU that stops costs one wait, not one per frame."""
+        if self.gyro is None or self.previous_stamp_ns is None or self.imu_stalled:
+            return False
+        if self.gyro.complete_until(frame.stamp_ns):
             return False
         now = time.monotonic()
-        if self.last_imu_wall is None or now - self.last_imu_wall > 1.0:
-            return False
         self.imu_wait_started = self.imu_wait_started or now
-        return now - self.imu_wait_started < self.params["imu_wait_s"]
+        if now - self.imu_wait_started < self.params["imu_wait_s"]:
+            return True
+        self.imu_stalled = True
+        self.get_logger().warning(
+            f"frame {self.frame_index}: topic '{self.params['imu_topic']}': no sample up to the frame's stamp "
+            f"after {self.params['imu_wait_s']:.1f} s; going on without the IMU prior until it sends again")
+        return False
 
     def poll_sync(self) -> None:
         self.ready_frames.extend(self.sync.poll())

@@ -102,6 +102,7 @@ def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | Non
         imu_topics = sorted(t for t, ty in summary.topics.items() if ty == "sensor_msgs/msg/Imu")
         if len(imu_topics) == 1:  # the gyroscope's rotation prior for KISS-ICP (several: the user picks one)
             facts["odometry"]["imu_topic"] = imu_topics[0]
+            facts["odometry"]["imu_wait_s"] = 10.0  # replay: wait out DDS repairs, stay deterministic
         names = {n.name for n in graph.nodes}
         if names & {"ground_split", "pseudo_camera"}:
             height, rings = estimate_base_height(bag, summary, topics[0])
@@ -113,4 +114,10 @@ def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | Non
                 facts["pseudo_camera"]["ground_height_m"] = -height
                 facts["pseudo_camera"]["pictures_dir"] = str(out_dir / "pictures")
     params = merge_params(params, facts)
-    return merge_params(params, user)
+    params = merge_params(params, user)
+    # The player holds the replay until the IMU the odometry uses (the user may have changed it) has
+    # its subscriber, so the first samples are not lost and every run integrates the same ones.
+    imu_topic = params.get("odometry", {}).get("imu_topic", "")
+    if "player" in params and imu_topic:
+        params["player"]["matched_topics"] = [imu_topic]
+    return params

@@ -28,6 +28,8 @@ PARAMS = [
               "windows summed, else the graph deadlocks)", min_value=1, max_value=10000),
     ParamSpec("ready_nodes", [""], "nodes that must report on /salt/ready (every link of theirs matched) "
               "before replaying"),
+    ParamSpec("matched_topics", [""], "other replayed topics that must have a subscriber before replaying "
+              "(e.g. the IMU the odometry uses: its first samples must not be lost)"),
     ParamSpec("ready_timeout_s", 60.0, "longest wait for the graph to come up, s", min_value=0.0,
               max_value=3600.0),
     ParamSpec("ack_timeout_s", 300.0, "lockstep: longest wait for one acknowledgement, s",
@@ -62,8 +64,11 @@ class PlayerNode(Node):
             self.get_logger().info(note)
         self.publishers_by_topic = {}
         for topic in self.summary.replayed_topics:
+            # IMU samples come 10-20 per frame in bursts between clouds: a deep history keeps a reader
+            # that is slow to acknowledge from losing some (KEEP_LAST overwrites unacknowledged ones).
+            depth = 200 if self.summary.topics[topic] == "sensor_msgs/msg/Imu" else None
             self.publishers_by_topic[topic] = self.create_publisher(
-                message_class(self.summary.topics[topic]), topic, data_qos())
+                message_class(self.summary.topics[topic]), topic, data_qos(depth) if depth else data_qos())
         self.end_pub = self.create_publisher(StreamEnd, END_TOPIC, control_qos())
         self.frames_done = 0
         self.ack_event = threading.Condition()
@@ -95,7 +100,8 @@ class PlayerNode(Node):
         wanted_nodes = {n for n in self.params["ready_nodes"] if n}
         while True:
             missing = sorted(wanted_nodes - self.ready_nodes)
-            unmatched = [t for t in self.lidar_topics if self.publishers_by_topic[t].get_subscription_count() < 1]
+            needed = [*self.lidar_topics, *(t for t in self.params["matched_topics"] if t in self.publishers_by_topic)]
+            unmatched = [t for t in needed if self.publishers_by_topic[t].get_subscription_count() < 1]
             if self.params["lockstep"] and self.ack_sub.get_publisher_count() < 1:
                 unmatched.append(ACK_TOPIC)
             if not missing and not unmatched:
