@@ -16,8 +16,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
-from scipy import ndimage
 
 from .render import EMPTY_INDEX, RenderResult
 
@@ -52,17 +52,21 @@ class EqualisationCurve:
 
     def __call__(self, values: np.ndarray) -> np.ndarray:
         """Equalised values in [0, 1] (values outside the fitted range clip to its ends)."""
-        values = np.asarray(values, dtype=np.float64)
-        return self.cdf[self._bin(values, self.lo, self.hi, self.cdf.size)].astype(np.float32)
+        return self.cdf[self.bins_of(values)].astype(np.float32)
+
+    def bins_of(self, values: np.ndarray) -> np.ndarray:
+        """The histogram bin of each value (what the equalised value depends on)."""
+        return self._bin(np.asarray(values, dtype=np.float64), self.lo, self.hi, self.cdf.size)
 
 
 def depth_edges(depth: np.ndarray, filled: np.ndarray, radius: int = 1) -> np.ndarray:
     """``filter(depth)``: the largest absolute depth difference to a filled pixel of the
     (2 radius + 1)^2 neighbourhood, at filled pixels (0 elsewhere); empty neighbours are ignored."""
-    size = 2 * radius + 1
+    kernel = np.ones((2 * radius + 1, 2 * radius + 1), np.uint8)
     d = depth.astype(np.float32)
-    highest = ndimage.maximum_filter(np.where(filled, d, -np.inf), size=size, mode="nearest")
-    lowest = ndimage.minimum_filter(np.where(filled, d, np.inf), size=size, mode="nearest")
+    # OpenCV's grey dilation / erosion (replicated border): several times faster than ndimage's.
+    highest = cv2.dilate(np.where(filled, d, -np.inf).astype(np.float32), kernel, borderType=cv2.BORDER_REPLICATE)
+    lowest = cv2.erode(np.where(filled, d, np.inf).astype(np.float32), kernel, borderType=cv2.BORDER_REPLICATE)
     edge = np.maximum(highest - d, d - lowest)
     return np.where(filled, edge, 0.0).astype(np.float32)
 
@@ -99,6 +103,19 @@ class ColourStatistics:
         all_edges = np.concatenate(edges) if edges else np.zeros(0, np.float32)
         return cls(EqualisationCurve.fit(intensity, config.bins), EqualisationCurve.fit(all_edges, config.bins))
 
+    def colour_table(self, config: PseudoColourConfig) -> np.ndarray:
+        """RGB (uint8) of every (intensity bin, depth-edge bin) pair: a pixel's colour depends on these
+        two bins only, so Eq. hsi runs once per batch on bins x bins entries instead of per pixel.
+        Same float32 / float64 steps as the per-pixel formula, so the colours are identical."""
+        tables = self.__dict__.setdefault("_tables", {})  # frozen dataclass: cache outside the fields
+        if config not in tables:
+            hue = self.intensity.cdf.astype(np.float32) * config.hue_span_deg
+            intensity = np.clip(config.beta1 + config.beta2 * self.edges.cdf.astype(np.float32), 0.0, 1.0)
+            hue_grid, intensity_grid = np.meshgrid(hue, intensity, indexing="ij")
+            rgb = hsi_to_rgb(hue_grid, config.saturation, intensity_grid)
+            tables[config] = np.rint(rgb * 255.0).astype(np.uint8)
+        return tables[config]
+
 
 def hsi_to_rgb(hue_deg: np.ndarray, saturation: np.ndarray | float, intensity: np.ndarray) -> np.ndarray:
     """HSI (hue in degrees, S and I in [0, 1]) -> RGB float in [0, 1], shape (..., 3)."""
@@ -122,11 +139,10 @@ def pseudo_colour(render: RenderResult, voxel_intensity: np.ndarray, stats: Colo
     """The pseudo-colour RGB image (H, W, 3) uint8 of a render (Eq. hsi); empty pixels stay black."""
     filled = render.filled
     index = render.voxel_index[filled]
-    hue = stats.intensity(np.asarray(voxel_intensity)[index]) * config.hue_span_deg
-    edges = depth_edges(render.depth, filled, config.edge_radius)[filled]
-    intensity = np.clip(config.beta1 + config.beta2 * stats.edges(edges), 0.0, 1.0)
+    hue_bins = stats.intensity.bins_of(np.asarray(voxel_intensity)[index])
+    edge_bins = stats.edges.bins_of(depth_edges(render.depth, filled, config.edge_radius)[filled])
     rgb = np.zeros(filled.shape + (3,), dtype=np.uint8)
-    rgb[filled] = np.rint(hsi_to_rgb(hue, config.saturation, intensity) * 255.0).astype(np.uint8)
+    rgb[filled] = stats.colour_table(config)[hue_bins, edge_bins]
     return rgb
 
 

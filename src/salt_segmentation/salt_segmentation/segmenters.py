@@ -119,16 +119,24 @@ class WatershedConfig:
 def fill_gaps(rgb: np.ndarray, depth: np.ndarray, valid: np.ndarray, close_px: int
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(filled region, depth, rgb): the valid mask closed with a ``close_px`` ellipse; inside it, empty
-    pixels take depth and colour of their nearest valid pixel (one exact distance transform)."""
+    pixels take depth and colour of their nearest valid pixel. The nearest pixel comes from OpenCV's
+    labelled distance transform (5x5 chamfer, ~4x faster than scipy's exact one; the gaps are a few
+    pixels wide, where the two agree up to ties)."""
     region = valid.copy()
     if close_px >= 2 and valid.any():
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px))
         region |= cv2.morphologyEx(valid.astype(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
-    if not valid.any() or valid.all():
-        return region, depth.astype(np.float32, copy=True), rgb.copy()
-    _, (rows, cols) = ndimage.distance_transform_edt(~valid, return_indices=True)
-    depth_f = np.where(region, depth[rows, cols], 0.0).astype(np.float32)
-    rgb_f = np.where(region[..., None], rgb[rows, cols], 0).astype(np.uint8)
+    depth_f = np.where(valid, depth, 0.0).astype(np.float32)
+    rgb_f = np.where(valid[..., None], rgb, 0).astype(np.uint8)
+    gaps = np.flatnonzero(region & ~valid)
+    if not valid.any() or not len(gaps):
+        return region, depth_f, rgb_f
+    # Zero pixels are the features; DIST_LABEL_PIXEL numbers them 1.. in raster order.
+    _, labels = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    nearest = np.flatnonzero(valid.ravel())[labels.ravel()[gaps] - 1]
+    depth_f.ravel()[gaps] = np.asarray(depth, dtype=np.float32).ravel()[nearest]
+    rgb_f.reshape(-1, rgb_f.shape[-1])[gaps] = np.asarray(rgb).reshape(-1, rgb.shape[-1])[nearest]
     return region, depth_f, rgb_f
 
 
@@ -231,9 +239,16 @@ class WatershedSegmenter:
             basins = np.where(lines, grown, basins)
 
         if cfg.cut_at_depth_edges:
-            parts, _ = ndimage.label(region & ~edge)
+            parts, n_parts = ndimage.label(region & ~edge)
         else:
-            parts = region.astype(np.int32)
+            parts, n_parts = region.astype(np.int32), 1
+        # Pixels grouped by basin once: an object's mask is then built from its own basins' pixels
+        # only (O(pixels) for all objects together, instead of two full-image isin per object).
+        flat_basins, flat_parts = basins.ravel(), parts.ravel()
+        candidates = np.flatnonzero(valid.ravel() & (flat_basins > BACKGROUND))
+        by_basin = candidates[np.argsort(flat_basins[candidates], kind="stable")]
+        sorted_basins = flat_basins[by_basin]
+        own_part = np.zeros(n_parts + 1, dtype=bool)
         out: Masks = {}
         for object_id, rows, cols in seeds:
             # an object's mask: the basins its seeds ended in (a duplicate prompt whose marker another
@@ -248,9 +263,17 @@ class WatershedSegmenter:
                 window = parts[max(rows.min() - 2, 0):rows.max() + 3, max(cols.min() - 2, 0):cols.max() + 3]
                 own_parts = np.union1d(own_parts, np.unique(window))
             own_parts = own_parts[own_parts > 0]
-            mask = np.isin(basins, own_basins) & np.isin(parts, own_parts) & valid
-            if int(mask.sum()) >= cfg.min_mask_px:
-                out[object_id] = out[object_id] | mask if object_id in out else mask
+            starts = np.searchsorted(sorted_basins, own_basins, side="left")
+            ends = np.searchsorted(sorted_basins, own_basins, side="right")
+            pixels = np.concatenate([by_basin[a:b] for a, b in zip(starts, ends, strict=True)])
+            own_part[own_parts] = True
+            pixels = pixels[own_part[flat_parts[pixels]]]
+            own_part[own_parts] = False
+            if len(pixels) >= cfg.min_mask_px:
+                mask = out.get(object_id)
+                if mask is None:
+                    mask = out[object_id] = np.zeros((height, width), dtype=bool)
+                mask.ravel()[pixels] = True
         return out
 
 
