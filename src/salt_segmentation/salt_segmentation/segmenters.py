@@ -33,7 +33,6 @@ from typing import Any, Protocol
 
 import cv2
 import numpy as np
-from scipy import ndimage
 
 from salt_segmentation.prompts import FramePrompt
 
@@ -144,20 +143,13 @@ def depth_edges(depth: np.ndarray, region: np.ndarray, abs_m: float, rel: float)
     """Pixels on the *far* side of a depth discontinuity with a 4-neighbour (the near side keeps its
     pixels, so a thin occluder in front is not erased), and region pixels next to empty space."""
     edge = np.zeros(depth.shape, dtype=bool)
-    for axis in (0, 1):
-        a = np.take(depth, np.arange(depth.shape[axis] - 1), axis=axis)
-        b = np.take(depth, np.arange(1, depth.shape[axis]), axis=axis)
-        both = np.take(region, np.arange(depth.shape[axis] - 1), axis=axis) & \
-            np.take(region, np.arange(1, depth.shape[axis]), axis=axis)
+    # (first, second) neighbour pairs as views: rows r / r + 1, then columns c / c + 1
+    for a, b, both, edge_a, edge_b in (
+            (depth[:-1], depth[1:], region[:-1] & region[1:], edge[:-1], edge[1:]),
+            (depth[:, :-1], depth[:, 1:], region[:, :-1] & region[:, 1:], edge[:, :-1], edge[:, 1:])):
         jump = both & (np.abs(a - b) > abs_m + rel * np.minimum(a, b))
-        far_is_a = jump & (a > b)
-        far_is_b = jump & (b > a)
-        if axis == 0:
-            edge[:-1] |= far_is_a
-            edge[1:] |= far_is_b
-        else:
-            edge[:, :-1] |= far_is_a
-            edge[:, 1:] |= far_is_b
+        edge_a |= jump & (a > b)
+        edge_b |= jump & (b > a)
     return edge
 
 
@@ -234,12 +226,14 @@ class WatershedSegmenter:
         basins = cv2.watershed(image, markers)
         # watershed lines (-1) between two basins: give them to a neighbouring basin (3x3 max)
         lines = basins == -1
-        if lines.any():
-            grown = ndimage.grey_dilation(basins, size=(3, 3))
-            basins = np.where(lines, grown, basins)
+        if lines.any():  # basin ids are small integers: exact in float32, which OpenCV dilates fast
+            grown = cv2.dilate(basins.astype(np.float32), np.ones((3, 3), np.uint8), borderType=cv2.BORDER_REPLICATE)
+            basins = np.where(lines, grown.astype(np.int32), basins)
 
         if cfg.cut_at_depth_edges:
-            parts, n_parts = ndimage.label(region & ~edge)
+            # 4-connected parts (ndimage.label's default); the numbering does not matter, only the sets
+            n_parts, parts = cv2.connectedComponents((region & ~edge).astype(np.uint8), connectivity=4)
+            n_parts -= 1  # label 0 is the background
         else:
             parts, n_parts = region.astype(np.int32), 1
         # Pixels grouped by basin once: an object's mask is then built from its own basins' pixels
