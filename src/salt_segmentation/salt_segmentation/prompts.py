@@ -26,6 +26,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 from sklearn.cluster import DBSCAN
 
+from salt_segmentation import grid_dbscan
 from salt_segmentation.label_space import IdAllocator
 
 NOISE = -1
@@ -51,7 +52,10 @@ class PromptConfig:
     depth_tolerance_rel: float = 0.02
     search_radius_px: int = 1  # visibility is also accepted at a pixel this close (thin objects)
     near_m: float = 0.05
-    dbscan_n_jobs: int | None = None
+    dbscan_n_jobs: int | None = None  # scikit-learn backend only
+    # "grid": salt_segmentation.grid_dbscan (numba; exactly scikit-learn's core points and noise, ~5x faster);
+    # "sklearn": sklearn.cluster.DBSCAN
+    dbscan_backend: str = "grid"
     # > 0: DBSCAN runs on cells of this size (voxels merged at their centroid, weights summed) and every
     # voxel takes its cell's labels: ~6x faster at 0.4 m on 0.2 m superframes (adjusted Rand index 0.98 to
     # DBSCAN on the voxels on the synthetic street; urban64 sim, 40 frames: PQ 52.8 / LSTQ 54.4 against
@@ -71,6 +75,7 @@ class PromptConfig:
             ("depth_tolerance_rel", self.depth_tolerance_rel >= 0.0, "must be >= 0"),
             ("search_radius_px", 0 <= self.search_radius_px <= 10, "must be in [0, 10]"),
             ("dbscan_cell_m", self.dbscan_cell_m >= 0.0, "must be >= 0"),
+            ("dbscan_backend", self.dbscan_backend in ("grid", "sklearn"), "must be 'grid' or 'sklearn'"),
         ]
         for name, ok, reason in checks:
             if not ok:
@@ -119,9 +124,11 @@ class CameraView:
 
 
 def _dbscan(centres: np.ndarray, eps: float, min_samples: int, weights: np.ndarray | None,
-            n_jobs: int | None) -> np.ndarray:
+            n_jobs: int | None, backend: str = "grid") -> np.ndarray:
     if len(centres) == 0:
         return np.zeros(0, dtype=np.int64)
+    if backend == "grid":  # same core points and noise as scikit-learn's, ~5x faster (grid_dbscan)
+        return grid_dbscan.dbscan(centres, eps, min_samples, weights)
     model = DBSCAN(eps=eps, min_samples=min_samples, n_jobs=n_jobs)
     return model.fit_predict(centres, sample_weight=weights).astype(np.int64)
 
@@ -143,8 +150,10 @@ def bilevel_dbscan(centres: np.ndarray, config: PromptConfig, counts: np.ndarray
         coarse_config = PromptConfig(**{**config.__dict__, "dbscan_cell_m": 0.0, "weight_by_point_count": True})
         fine, coarse = bilevel_dbscan(cell_centres, coarse_config, mass)
         return fine[inverse], coarse[inverse]
-    fine = _dbscan(centres, config.fine_eps_m, config.fine_min_samples, weights, config.dbscan_n_jobs)
-    coarse = _dbscan(centres, config.coarse_eps_m, config.coarse_min_samples, weights, config.dbscan_n_jobs)
+    fine = _dbscan(centres, config.fine_eps_m, config.fine_min_samples, weights, config.dbscan_n_jobs,
+                   config.dbscan_backend)
+    coarse = _dbscan(centres, config.coarse_eps_m, config.coarse_min_samples, weights, config.dbscan_n_jobs,
+                     config.dbscan_backend)
     return fine, coarse
 
 

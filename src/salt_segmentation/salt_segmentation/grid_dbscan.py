@@ -1,0 +1,145 @@
+"""DBSCAN on a uniform grid of cells of size eps, compiled with numba (pure core).
+
+Prompts cluster every keyframe's voxels twice (eps 0.6 m and 1.2 m); scikit-learn's DBSCAN first
+materialises every point's neighbourhood (~100 neighbours per voxel at 1.2 m on 0.2 m voxels) and
+took ~0.3-0.7 s per call on 30k voxels here, a stall of the segmentation stage at each keyframe.
+Here the points are sorted by cell, and a point's neighbours are searched in the 27 cells around
+it (a neighbour within eps is at most one cell away), twice: once to count them (core points) and
+once when a core point is expanded. No neighbourhood is stored, so memory stays O(points).
+
+The result is a DBSCAN clustering with scikit-learn's conventions: a point is core when the total
+weight of the points within eps (itself included, distance <= eps) reaches ``min_samples``;
+clusters are numbered in the order of their first core point; noise is -1. Core points and noise
+are exactly scikit-learn's; a border point reachable from two clusters may join the other one
+(DBSCAN leaves that choice to the visiting order).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:
+    from numba import njit
+except ImportError:  # pragma: no cover - numba is a pinned dependency; keep the module importable
+    njit = None
+
+NOISE = -1
+
+
+def _cell_keys(points: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(cell coordinates (N, 3) int64 shifted to start at 1, packed key per point, dims (3,))."""
+    cells = np.floor(points / eps).astype(np.int64)
+    cells -= cells.min(axis=0) - 1  # >= 1, so the neighbour cell c - 1 is still >= 0
+    dims = cells.max(axis=0) + 2
+    keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    return cells, keys, dims
+
+
+def _kernels():  # compiled on first use (cached on disk by numba)
+    @njit(cache=True, nogil=True)
+    def cell_range(sorted_keys, key):
+        lo, hi = 0, sorted_keys.size
+        while lo < hi:  # first index with sorted_keys >= key
+            mid = (lo + hi) >> 1
+            if sorted_keys[mid] < key:
+                lo = mid + 1
+            else:
+                hi = mid
+        start = lo
+        hi = sorted_keys.size
+        while lo < hi:  # first index with sorted_keys > key
+            mid = (lo + hi) >> 1
+            if sorted_keys[mid] <= key:
+                lo = mid + 1
+            else:
+                hi = mid
+        return start, lo
+
+    @njit(cache=True, nogil=True)
+    def neighbour_weight(points, cells, dims, order, sorted_keys, weights, eps2):
+        n = points.shape[0]
+        total = np.zeros(n, dtype=np.float64)
+        for i in range(n):
+            acc = 0.0
+            for dx in range(-1, 2):
+                for dy in range(-1, 2):
+                    for dz in range(-1, 2):
+                        key = ((cells[i, 0] + dx) * dims[1] + cells[i, 1] + dy) * dims[2] + cells[i, 2] + dz
+                        start, stop = cell_range(sorted_keys, key)
+                        for s in range(start, stop):
+                            j = order[s]
+                            d0 = points[i, 0] - points[j, 0]
+                            d1 = points[i, 1] - points[j, 1]
+                            d2 = points[i, 2] - points[j, 2]
+                            if d0 * d0 + d1 * d1 + d2 * d2 <= eps2:
+                                acc += weights[j]
+            total[i] = acc
+        return total
+
+    @njit(cache=True, nogil=True)
+    def expand(points, cells, dims, order, sorted_keys, core, eps2):
+        n = points.shape[0]
+        labels = np.full(n, -1, dtype=np.int64)
+        stack = np.empty(n, dtype=np.int64)
+        cluster = 0
+        for seed in range(n):
+            if labels[seed] != -1 or not core[seed]:
+                continue
+            labels[seed] = cluster
+            top = 0
+            stack[top] = seed
+            top += 1
+            while top > 0:
+                top -= 1
+                i = stack[top]
+                for dx in range(-1, 2):
+                    for dy in range(-1, 2):
+                        for dz in range(-1, 2):
+                            key = ((cells[i, 0] + dx) * dims[1] + cells[i, 1] + dy) * dims[2] + cells[i, 2] + dz
+                            start, stop = cell_range(sorted_keys, key)
+                            for s in range(start, stop):
+                                j = order[s]
+                                if labels[j] != -1:
+                                    continue
+                                d0 = points[i, 0] - points[j, 0]
+                                d1 = points[i, 1] - points[j, 1]
+                                d2 = points[i, 2] - points[j, 2]
+                                if d0 * d0 + d1 * d1 + d2 * d2 <= eps2:
+                                    labels[j] = cluster
+                                    if core[j]:  # only core points reach further
+                                        stack[top] = j
+                                        top += 1
+            cluster += 1
+        return labels
+
+    return neighbour_weight, expand
+
+
+_compiled = None
+
+
+def dbscan(points: np.ndarray, eps: float, min_samples: float, weights: np.ndarray | None = None) -> np.ndarray:
+    """Cluster label per point (int64, NOISE = -1)."""
+    global _compiled
+    if njit is None:
+        raise ImportError("grid_dbscan needs numba (pip install numba)")
+    points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(points) == 0:
+        return np.zeros(0, dtype=np.int64)
+    if not eps > 0:
+        raise ValueError(f"eps must be > 0, got {eps}")
+    if not np.isfinite(points).all():
+        raise ValueError("points must be finite")
+    weights = (np.ones(len(points)) if weights is None
+               else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1))
+    if len(weights) != len(points):
+        raise ValueError(f"{len(weights)} weights for {len(points)} points")
+    if _compiled is None:
+        _compiled = _kernels()
+    neighbour_weight, expand = _compiled
+    cells, keys, dims = _cell_keys(points, eps)
+    order = np.argsort(keys, kind="stable")
+    sorted_keys = np.ascontiguousarray(keys[order])
+    eps2 = float(eps) * float(eps)
+    core = neighbour_weight(points, cells, dims, order, sorted_keys, weights, eps2) >= min_samples
+    return expand(points, cells, dims, order, sorted_keys, core, eps2)
