@@ -23,6 +23,8 @@ try:
 except ImportError:  # pragma: no cover - numba is a pinned dependency; keep the module importable
     njit = None
 
+_jit = njit(cache=True, nogil=True) if njit is not None else (lambda f: f)
+
 NOISE = -1
 
 
@@ -35,92 +37,92 @@ def _cell_keys(points: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray, 
     return cells, keys, dims
 
 
-def _kernels():  # compiled on first use (cached on disk by numba)
-    @njit(cache=True, nogil=True)
-    def cell_range(sorted_keys, key):
-        lo, hi = 0, sorted_keys.size
-        while lo < hi:  # first index with sorted_keys >= key
-            mid = (lo + hi) >> 1
-            if sorted_keys[mid] < key:
-                lo = mid + 1
-            else:
-                hi = mid
-        start = lo
-        hi = sorted_keys.size
-        while lo < hi:  # first index with sorted_keys > key
-            mid = (lo + hi) >> 1
-            if sorted_keys[mid] <= key:
-                lo = mid + 1
-            else:
-                hi = mid
-        return start, lo
+@_jit
+def _cell_range(sorted_keys: np.ndarray, key: int) -> tuple[int, int]:
+    """[start, stop) of the points of cell ``key`` in the sorted keys (two binary searches)."""
+    lo, hi = 0, sorted_keys.size
+    while lo < hi:  # first index with sorted_keys >= key
+        mid = (lo + hi) >> 1
+        if sorted_keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    start = lo
+    hi = sorted_keys.size
+    while lo < hi:  # first index with sorted_keys > key
+        mid = (lo + hi) >> 1
+        if sorted_keys[mid] <= key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return start, lo
 
-    @njit(cache=True, nogil=True)
-    def neighbour_weight(points, cells, dims, order, sorted_keys, weights, eps2):
-        n = points.shape[0]
-        total = np.zeros(n, dtype=np.float64)
-        for i in range(n):
-            acc = 0.0
+
+@_jit
+def _neighbour_weight(points: np.ndarray, cells: np.ndarray, dims: np.ndarray, order: np.ndarray,
+                      sorted_keys: np.ndarray, weights: np.ndarray, eps2: float) -> np.ndarray:
+    """Total weight of the points within eps of each point (itself included)."""
+    n = points.shape[0]
+    total = np.zeros(n, dtype=np.float64)
+    for i in range(n):
+        acc = 0.0
+        for dx in range(-1, 2):
+            for dy in range(-1, 2):
+                for dz in range(-1, 2):
+                    key = ((cells[i, 0] + dx) * dims[1] + cells[i, 1] + dy) * dims[2] + cells[i, 2] + dz
+                    start, stop = _cell_range(sorted_keys, key)
+                    for s in range(start, stop):
+                        j = order[s]
+                        d0 = points[i, 0] - points[j, 0]
+                        d1 = points[i, 1] - points[j, 1]
+                        d2 = points[i, 2] - points[j, 2]
+                        if d0 * d0 + d1 * d1 + d2 * d2 <= eps2:
+                            acc += weights[j]
+        total[i] = acc
+    return total
+
+
+@_jit
+def _expand(points: np.ndarray, cells: np.ndarray, dims: np.ndarray, order: np.ndarray, sorted_keys: np.ndarray,
+            core: np.ndarray, eps2: float) -> np.ndarray:
+    """Clusters grown from core points in index order (depth-first); border points join the first."""
+    n = points.shape[0]
+    labels = np.full(n, -1, dtype=np.int64)
+    stack = np.empty(n, dtype=np.int64)
+    cluster = 0
+    for seed in range(n):
+        if labels[seed] != -1 or not core[seed]:
+            continue
+        labels[seed] = cluster
+        top = 0
+        stack[top] = seed
+        top += 1
+        while top > 0:
+            top -= 1
+            i = stack[top]
             for dx in range(-1, 2):
                 for dy in range(-1, 2):
                     for dz in range(-1, 2):
                         key = ((cells[i, 0] + dx) * dims[1] + cells[i, 1] + dy) * dims[2] + cells[i, 2] + dz
-                        start, stop = cell_range(sorted_keys, key)
+                        start, stop = _cell_range(sorted_keys, key)
                         for s in range(start, stop):
                             j = order[s]
+                            if labels[j] != -1:
+                                continue
                             d0 = points[i, 0] - points[j, 0]
                             d1 = points[i, 1] - points[j, 1]
                             d2 = points[i, 2] - points[j, 2]
                             if d0 * d0 + d1 * d1 + d2 * d2 <= eps2:
-                                acc += weights[j]
-            total[i] = acc
-        return total
-
-    @njit(cache=True, nogil=True)
-    def expand(points, cells, dims, order, sorted_keys, core, eps2):
-        n = points.shape[0]
-        labels = np.full(n, -1, dtype=np.int64)
-        stack = np.empty(n, dtype=np.int64)
-        cluster = 0
-        for seed in range(n):
-            if labels[seed] != -1 or not core[seed]:
-                continue
-            labels[seed] = cluster
-            top = 0
-            stack[top] = seed
-            top += 1
-            while top > 0:
-                top -= 1
-                i = stack[top]
-                for dx in range(-1, 2):
-                    for dy in range(-1, 2):
-                        for dz in range(-1, 2):
-                            key = ((cells[i, 0] + dx) * dims[1] + cells[i, 1] + dy) * dims[2] + cells[i, 2] + dz
-                            start, stop = cell_range(sorted_keys, key)
-                            for s in range(start, stop):
-                                j = order[s]
-                                if labels[j] != -1:
-                                    continue
-                                d0 = points[i, 0] - points[j, 0]
-                                d1 = points[i, 1] - points[j, 1]
-                                d2 = points[i, 2] - points[j, 2]
-                                if d0 * d0 + d1 * d1 + d2 * d2 <= eps2:
-                                    labels[j] = cluster
-                                    if core[j]:  # only core points reach further
-                                        stack[top] = j
-                                        top += 1
-            cluster += 1
-        return labels
-
-    return neighbour_weight, expand
-
-
-_compiled = None
+                                labels[j] = cluster
+                                if core[j]:  # only core points reach further
+                                    stack[top] = j
+                                    top += 1
+        cluster += 1
+    return labels
 
 
 def dbscan(points: np.ndarray, eps: float, min_samples: float, weights: np.ndarray | None = None) -> np.ndarray:
     """Cluster label per point (int64, NOISE = -1)."""
-    global _compiled
     if njit is None:
         raise ImportError("grid_dbscan needs numba (pip install numba)")
     points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
@@ -134,12 +136,9 @@ def dbscan(points: np.ndarray, eps: float, min_samples: float, weights: np.ndarr
                else np.ascontiguousarray(weights, dtype=np.float64).reshape(-1))
     if len(weights) != len(points):
         raise ValueError(f"{len(weights)} weights for {len(points)} points")
-    if _compiled is None:
-        _compiled = _kernels()
-    neighbour_weight, expand = _compiled
     cells, keys, dims = _cell_keys(points, eps)
     order = np.argsort(keys, kind="stable")
     sorted_keys = np.ascontiguousarray(keys[order])
     eps2 = float(eps) * float(eps)
-    core = neighbour_weight(points, cells, dims, order, sorted_keys, weights, eps2) >= min_samples
-    return expand(points, cells, dims, order, sorted_keys, core, eps2)
+    core = _neighbour_weight(points, cells, dims, order, sorted_keys, weights, eps2) >= min_samples
+    return _expand(points, cells, dims, order, sorted_keys, core, eps2)
