@@ -15,9 +15,8 @@ from salt_alignment.rig import RIG_MODES
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import f32_array, matrix_to_pose, pose_msg_to_matrix, u8_array, u32_array
-from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
-from salt_common.stream import EndOfStream
-from salt_msgs.msg import PseudoImage, StreamEnd, Superframe
+from salt_common.ros_stage import StageEnd, StageReport, data_qos, median_ms, run_node
+from salt_msgs.msg import PseudoImage, Superframe
 
 PARAMS = [
     ParamSpec("input_topic", "/salt/superframe", "superframes to render"),
@@ -50,7 +49,6 @@ class PseudoCameraNode(Node):
             alpha_deg=self.params["alpha_deg"], ground_height_m=self.params["ground_height_m"],
             metric_model=self.params["metric_model"]))
         self.input_topic, self.output_topic = self.params["input_topic"], self.params["output_topic"]
-        self.end = EndOfStream()
         self.frames_out = 0
         self.images_out = 0
         self.pictures = 0
@@ -58,10 +56,8 @@ class PseudoCameraNode(Node):
         self.pub = self.create_publisher(PseudoImage, self.output_topic, data_qos(64))
         self.image_pubs = {i: self.create_publisher(Image, f"{self.output_topic}/cam{i}/rgb", data_qos(4))
                            for i in self.params["image_cameras"]}
-        self.end_pub = self.create_publisher(StreamEnd, end_topic(self.output_topic), control_qos())
         self.create_subscription(Superframe, self.input_topic, self.on_superframe, data_qos())
-        self.create_subscription(StreamEnd, end_topic(self.input_topic), self.on_end, control_qos())
-        self.create_timer(0.2, self.check_end)
+        self.end = StageEnd(self, [self.input_topic], self.output_topic, self.params["end_timeout_s"], self.finish)
 
     def on_superframe(self, superframe: Superframe) -> None:
         started = time.perf_counter()
@@ -124,15 +120,10 @@ class PseudoCameraNode(Node):
         image.data = u8_array(rgb)
         return image
 
-    def on_end(self, msg: StreamEnd) -> None:
-        self.end.announce({self.input_topic: stream_end_counts(msg).get(self.input_topic, msg.frames_sent)})
-
-    def check_end(self) -> None:
-        if self.end.ready(self.params["end_timeout_s"]):
-            self.end_pub.publish(make_stream_end(self, {self.output_topic: self.images_out}, self.frames_out,
-                                                 "end_of_stream", self.stage_ms))
-            median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
-            self.get_logger().info(f"end of stream after {self.frames_out} superframes; median {median:.1f} ms")
+    def finish(self) -> StageReport:
+        # One PseudoImage per camera: the output topic counts images, frames_sent superframes.
+        summary = f"end of stream after {self.frames_out} superframes; median {median_ms(self.stage_ms):.1f} ms"
+        return StageReport(self.images_out, summary, self.stage_ms, frames=self.frames_out)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from salt_common.stream import EndOfStream
 from salt_msgs.msg import StreamEnd
 
 DATA_DEPTH = 64
@@ -37,14 +40,78 @@ def make_stream_end(node: Any, counts: dict[str, int], frames_sent: int, reason:
     msg.counts = [int(v) for v in counts.values()]
     msg.reason = reason
     if stage_ms:
-        import numpy as np
-
-        msg.stage_ms_median = float(np.median(stage_ms))
+        msg.stage_ms_median = median_ms(stage_ms)
     return msg
+
+
+def median_ms(stage_ms: Sequence[float]) -> float:
+    """Median of a stage's per-frame times; 0 before its first frame."""
+    import numpy as np
+
+    return float(np.median(stage_ms)) if len(stage_ms) else 0.0
 
 
 def stream_end_counts(msg: StreamEnd) -> dict[str, int]:
     return dict(zip(msg.topics, (int(c) for c in msg.counts), strict=True))
+
+
+@dataclass
+class StageReport:
+    """What a stage reports once it has flushed at the end of its stream."""
+
+    outputs: int  # messages sent on its output topic
+    summary: str  # the info line logged
+    stage_ms: list[float]  # per-frame processing times; the StreamEnd carries their median
+    frames: int | None = None  # frames sent, where a frame is not one output message
+
+
+class StageEnd:
+    """End of stream of one stage.
+
+    Listens to ``<input>/end`` of every input and counts what arrives (``count``); once
+    every input's announced messages are in, or ``timeout_s`` after the last input
+    announced its end, it calls ``finish`` (flush the core, return a StageReport),
+    publishes ``<output_topic>/end`` and logs the report's summary. With ``missing_noun``
+    it first logs, as an error, each input that fell short ("5 scans of '/t' never arrived").
+    """
+
+    def __init__(self, node: Any, inputs: Sequence[str], output_topic: str, timeout_s: float,
+                 finish: Callable[[], StageReport], missing_noun: str | None = None,
+                 period_s: float = 0.2) -> None:
+        self.node = node
+        self.output_topic = output_topic
+        self.timeout_s = float(timeout_s)
+        self.finish = finish
+        self.missing_noun = missing_noun
+        # Every input must announce its end: a join flushes only once all of them have.
+        self.stream = EndOfStream(required=tuple(inputs))
+        self.pub = node.create_publisher(StreamEnd, end_topic(output_topic), control_qos())
+        for topic in inputs:
+            node.create_subscription(StreamEnd, end_topic(topic), lambda msg, t=topic: self.on_end(t, msg),
+                                     control_qos())
+        self.timer = node.create_timer(period_s, self.check)
+
+    def count(self, topic: str, n: int = 1) -> None:
+        self.stream.count(topic, n)
+
+    def on_end(self, topic: str, msg: StreamEnd) -> None:
+        # The sender's count for this topic, else its frame count (a sender naming other topics).
+        self.stream.announce({topic: stream_end_counts(msg).get(topic, int(msg.frames_sent))})
+
+    def check(self) -> bool:
+        """Flush and announce the end once the stream is complete; True on that one call."""
+        if not self.stream.ready(self.timeout_s):
+            return False
+        logger = self.node.get_logger()
+        if self.missing_noun:
+            for topic, n in self.stream.missing().items():
+                logger.error(f"end of stream: {n} {self.missing_noun} of '{topic}' never arrived")
+        report = self.finish()
+        frames = report.outputs if report.frames is None else report.frames
+        self.pub.publish(make_stream_end(self.node, {self.output_topic: report.outputs}, frames, "end_of_stream",
+                                         report.stage_ms))
+        logger.info(report.summary)
+        return True
 
 
 READY_TOPIC = "/salt/ready"

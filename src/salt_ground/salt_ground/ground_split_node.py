@@ -17,18 +17,10 @@ from sensor_msgs.msg import PointField
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import u8_array
-from salt_common.ros_stage import (
-    control_qos,
-    data_qos,
-    end_topic,
-    make_stream_end,
-    run_node,
-    stream_end_counts,
-)
-from salt_common.stream import EndOfStream
+from salt_common.ros_stage import StageEnd, StageReport, data_qos, run_node
 from salt_ground.cloud_fields import UINT8_DATATYPE, with_uint8_field
 from salt_ground.ground_split import GroundSplitConfig, GroundSplitter
-from salt_msgs.msg import Scan, StreamEnd
+from salt_msgs.msg import Scan
 
 PARAMS = [
     ParamSpec("input_topic", "/salt/scan", "salt_msgs/Scan input"),
@@ -87,12 +79,10 @@ class GroundSplitNode(Node):
         self.output_topic = self.params["output_topic"]
         self.published = 0
         self.stage_ms: list[float] = []
-        self.end = EndOfStream()
         self.pub = self.create_publisher(Scan, self.output_topic, data_qos(50))
-        self.end_pub = self.create_publisher(StreamEnd, end_topic(self.output_topic), control_qos())
         self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos(50))
-        self.create_subscription(StreamEnd, end_topic(self.input_topic), self.on_end, control_qos())
-        self.create_timer(0.2, self.check_end)
+        self.end = StageEnd(self, [self.input_topic], self.output_topic, self.params["end_timeout_s"],
+                            self.finish, missing_noun="scans")
         mode = "ground + ceiling" if self.splitter.config.indoor else "ground"
         self.get_logger().info(f"{self.input_topic} -> {self.output_topic} ({mode}, {self.params['beams']} beams)")
 
@@ -124,18 +114,8 @@ class GroundSplitNode(Node):
         self.published += 1
         self.stage_ms.append((time.perf_counter() - started) * 1e3)
 
-    def on_end(self, msg: StreamEnd) -> None:
-        counts = stream_end_counts(msg)
-        self.end.announce({self.input_topic: counts.get(self.input_topic, int(msg.frames_sent))})
-
-    def check_end(self) -> None:
-        if not self.end.ready(self.params["end_timeout_s"]):
-            return
-        for topic, n in self.end.missing().items():
-            self.get_logger().error(f"end of stream: {n} scans of '{topic}' never arrived")
-        self.end_pub.publish(make_stream_end(self, {self.output_topic: self.published}, self.published,
-                                             "end_of_stream", self.stage_ms))
-        self.get_logger().info(f"end of stream after {self.published} scans")
+    def finish(self) -> StageReport:
+        return StageReport(self.published, f"end of stream after {self.published} scans", self.stage_ms)
 
 
 NODE_CLASS = GroundSplitNode

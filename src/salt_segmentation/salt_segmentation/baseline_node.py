@@ -11,10 +11,9 @@ from rclpy.node import Node
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import as_u32, u32_array
-from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
-from salt_common.stream import EndOfStream
+from salt_common.ros_stage import StageEnd, StageReport, data_qos, median_ms, run_node
 from salt_ground.ground_split import GroundSplitConfig, estimate_sensor_height
-from salt_msgs.msg import PointLabels, Scan, StreamEnd
+from salt_msgs.msg import PointLabels, Scan
 from salt_segmentation.baseline import BaselineConfig, label_scan, label_scan_with_ground
 
 PARAMS = [
@@ -52,17 +51,14 @@ class BaselineLabelerNode(Node):
         self.height_estimated = False
         self.pending_ground: dict[int, PointLabels] = {}
         ground_topic = self.params["ground_labels_topic"]
-        self.end = EndOfStream(required=(self.input_topic, ground_topic) if self.use_ground_stages else ())
         self.frames_out = 0
         self.stage_ms: list[float] = []
         self.pub = self.create_publisher(PointLabels, self.output_topic, data_qos())
-        self.end_pub = self.create_publisher(StreamEnd, end_topic(self.output_topic), control_qos())
         self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos())
         if self.use_ground_stages:
             self.create_subscription(PointLabels, ground_topic, self.on_ground, data_qos())
-            self.create_subscription(StreamEnd, end_topic(ground_topic), self.on_ground_end, control_qos())
-        self.create_subscription(StreamEnd, end_topic(self.input_topic), self.on_end, control_qos())
-        self.create_timer(0.2, self.check_end)
+        inputs = [self.input_topic, ground_topic] if self.use_ground_stages else [self.input_topic]
+        self.end = StageEnd(self, inputs, self.output_topic, self.params["end_timeout_s"], self.finish)
 
     def on_scan(self, scan: Scan) -> None:
         self.end.count(self.input_topic)
@@ -114,24 +110,15 @@ class BaselineLabelerNode(Node):
         self.frames_out += 1
         self.stage_ms.append((time.perf_counter() - started) * 1e3)
 
-    def on_ground_end(self, msg: StreamEnd) -> None:
-        self.end.announce({self.params["ground_labels_topic"]: int(msg.frames_sent)})
-
-    def on_end(self, msg: StreamEnd) -> None:
-        self.end.announce({self.input_topic: stream_end_counts(msg).get(self.input_topic, msg.frames_sent)})
-
-    def check_end(self) -> None:
-        if self.end.ready(self.params["end_timeout_s"]):
-            for index in sorted(self.pending_scans):
-                # Never lose a frame: without its ground labels it gets the self-contained baseline.
-                self.get_logger().error(f"frame {index}: no ground labels arrived; labelled with the "
-                                        "Patchwork++ baseline instead")
-                self.label(self.pending_scans.pop(index), None)
-            self.pending_ground.clear()
-            self.end_pub.publish(make_stream_end(self, {self.output_topic: self.frames_out}, self.frames_out,
-                                                 "end_of_stream", self.stage_ms))
-            median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
-            self.get_logger().info(f"end of stream after {self.frames_out} frames; median {median:.1f} ms/frame")
+    def finish(self) -> StageReport:
+        for index in sorted(self.pending_scans):
+            # Never lose a frame: without its ground labels it gets the self-contained baseline.
+            self.get_logger().error(f"frame {index}: no ground labels arrived; labelled with the "
+                                    "Patchwork++ baseline instead")
+            self.label(self.pending_scans.pop(index), None)
+        self.pending_ground.clear()
+        summary = f"end of stream after {self.frames_out} frames; median {median_ms(self.stage_ms):.1f} ms/frame"
+        return StageReport(self.frames_out, summary, self.stage_ms)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -14,9 +14,8 @@ from rclpy.node import Node
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import as_u32, pose_msg_to_matrix, u32_array
-from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
-from salt_common.stream import EndOfStream
-from salt_msgs.msg import PointLabels, PseudoImage, StreamEnd, Superframe
+from salt_common.ros_stage import StageEnd, StageReport, data_qos, median_ms, run_node
+from salt_msgs.msg import PointLabels, PseudoImage, Superframe
 from salt_segmentation.fusion import FusionConfig
 from salt_segmentation.label_space import frame_point_labels
 from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
@@ -87,18 +86,16 @@ class SegmentationNode(Node):
         self.views: dict[int, dict[int, PseudoImage]] = {}
         self.ground: dict[int, PointLabels] = {}
         self.next_frame = 0  # superframes enter the pipeline in frame order
-        self.end = EndOfStream(required=(p["superframe_topic"], p["image_topic"], p["ground_topic"]))
         self.frames_out = 0
         self.stage_ms: list[float] = []
         self.pub = self.create_publisher(PointLabels, p["output_topic"], data_qos())
-        self.end_pub = self.create_publisher(StreamEnd, end_topic(p["output_topic"]), control_qos())
-        for topic, msg_type, callback in ((p["superframe_topic"], Superframe, self.on_superframe),
-                                          (p["image_topic"], PseudoImage, self.on_image),
-                                          (p["ground_topic"], PointLabels, self.on_ground)):
+        inputs = ((p["superframe_topic"], Superframe, self.on_superframe),
+                  (p["image_topic"], PseudoImage, self.on_image),
+                  (p["ground_topic"], PointLabels, self.on_ground))
+        for topic, msg_type, callback in inputs:
             self.create_subscription(msg_type, topic, callback, data_qos(256 if msg_type is PseudoImage else 64))
-            self.create_subscription(StreamEnd, end_topic(topic), lambda m, t=topic: self.on_end(t, m),
-                                     control_qos())
-        self.create_timer(0.2, self.check_end)
+        self.end = StageEnd(self, [topic for topic, _, _ in inputs], p["output_topic"], p["end_timeout_s"],
+                            self.finish)
 
     # --- joining the three inputs by frame index -----------------------------------------
     def on_superframe(self, msg: Superframe) -> None:
@@ -197,19 +194,11 @@ class SegmentationNode(Node):
         self.frames_out += 1
 
     # --- end of stream ----------------------------------------------------------------
-    def on_end(self, topic: str, msg: StreamEnd) -> None:
-        self.end.announce({topic: stream_end_counts(msg).get(topic, int(msg.frames_sent))})
-
-    def check_end(self) -> None:
-        if not self.end.ready(self.params["end_timeout_s"]):
-            return
-        self._advance(final=True)
+    def finish(self) -> StageReport:
+        self._advance(final=True)  # frames whose inputs never all arrived get fallback labels
         self._publish(self.pipeline.flush())
-        self.end_pub.publish(make_stream_end(self, {self.params["output_topic"]: self.frames_out}, self.frames_out,
-                                             "end_of_stream", self.stage_ms))
-        median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
-        self.get_logger().info(f"end of stream after {self.frames_out} frames; median {median:.1f} ms/frame "
-                               f"(pipeline: {self.pipeline.stats})")
+        return StageReport(self.frames_out, f"end of stream after {self.frames_out} frames; median "
+                           f"{median_ms(self.stage_ms):.1f} ms/frame (pipeline: {self.pipeline.stats})", self.stage_ms)
 
 
 def main(argv: list[str] | None = None) -> int:
