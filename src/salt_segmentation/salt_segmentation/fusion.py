@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+
+from salt_segmentation.voxel_graph import label_components
 
 EMPTY_INDEX = np.uint32(0xFFFFFFFF)
 
@@ -224,23 +224,8 @@ def same_label_components(keys: np.ndarray, labels: np.ndarray, radius: int = 1)
     n = sel.size
     if n == 0:
         return out
-    k = np.asarray(keys, dtype=np.int64)[sel]
-    lab = labels[sel]
-    packed = _pack(k)
-    order = np.argsort(packed)
-    sorted_keys = packed[order]
-    rows, cols = [], []
-    for offset in _half_offsets(radius):
-        neighbour = _pack(k + offset)
-        pos = np.minimum(np.searchsorted(sorted_keys, neighbour), n - 1)
-        other = order[pos]
-        hit = (sorted_keys[pos] == neighbour) & (lab[other] == lab)
-        rows.append(np.flatnonzero(hit))
-        cols.append(other[hit])
-    r, c = np.concatenate(rows), np.concatenate(cols)
-    graph = coo_matrix((np.ones(r.size, dtype=np.int8), (r, c)), shape=(n, n))
-    _, component = connected_components(graph, directed=False)
-    out[sel] = component
+    # numba merge walk + union-find (voxel_graph); same numbering as scipy's connected_components
+    out[sel] = label_components(np.asarray(keys, dtype=np.int64)[sel], labels[sel], _half_offsets(radius))
     return out
 
 
@@ -324,17 +309,20 @@ def grow_labels(labels: np.ndarray, centres: np.ndarray, radius: float, neighbou
     labels = np.array(labels, dtype=np.uint32, copy=True)
     pts = np.asarray(centres, dtype=np.float64)
     frontier = np.flatnonzero(labels != 0)
+    known_tree = None  # the first round's frontier is every labelled voxel: one tree serves both queries
     for _ in range(iterations):
         todo = np.flatnonzero(labels == 0)
         if frontier.size == 0 or todo.size == 0 or radius <= 0:
             break
-        near, _ = cKDTree(pts[frontier]).query(pts[todo], k=1, distance_upper_bound=radius)
+        known = np.flatnonzero(labels != 0)
+        frontier_tree = cKDTree(pts[frontier])
+        known_tree = frontier_tree if known_tree is None else cKDTree(pts[known])
+        near, _ = frontier_tree.query(pts[todo], k=1, distance_upper_bound=radius)
         todo = todo[np.isfinite(near)]
         if todo.size == 0:
             break
-        known = np.flatnonzero(labels != 0)
         k = min(neighbours, known.size)
-        dist, idx = cKDTree(pts[known]).query(pts[todo], k=k, distance_upper_bound=radius)
+        dist, idx = known_tree.query(pts[todo], k=k, distance_upper_bound=radius)
         dist, idx = dist.reshape(todo.size, k), idx.reshape(todo.size, k)
         found = np.isfinite(dist)
         votes = np.where(found, labels[known[np.minimum(idx, known.size - 1)]], 0).astype(np.int64)

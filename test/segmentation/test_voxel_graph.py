@@ -1,0 +1,40 @@
+"""Same-label voxel components (numba merge walk + union-find) against scipy's connected_components
+on the explicit neighbour graph: identical ids, numbering included."""
+
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from salt_segmentation.fusion import _half_offsets
+from salt_segmentation.voxel_graph import label_components, pack_keys
+
+
+def _reference(keys: np.ndarray, labels: np.ndarray, radius: int) -> np.ndarray:
+    tree = cKDTree(keys.astype(np.float64))
+    pairs = tree.query_pairs(r=radius * np.sqrt(3) + 1e-9, p=2.0, output_type="ndarray")
+    close = (np.abs(keys[pairs[:, 0]] - keys[pairs[:, 1]]).max(axis=1) <= radius)
+    same = labels[pairs[:, 0]] == labels[pairs[:, 1]]
+    pairs = pairs[close & same]
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(keys), len(keys)))
+    return connected_components(graph, directed=False)[1]
+
+
+@pytest.mark.parametrize(("seed", "radius"), [(0, 1), (1, 2), (2, 1)])
+def test_matches_scipy_components_exactly(seed, radius):
+    rng = np.random.default_rng(seed)
+    keys = np.unique(rng.integers(-25, 25, size=(6000, 3)), axis=0)
+    rng.shuffle(keys)
+    labels = rng.integers(1, 4, size=len(keys))
+    ours = label_components(keys, labels, _half_offsets(radius))
+    np.testing.assert_array_equal(ours, _reference(keys, labels, radius))
+
+
+def test_negative_and_far_keys_pack_linearly():
+    keys = np.array([[-5, 7, -300000], [-5, 8, -300001], [1 << 19, -(1 << 19), 3]])
+    packed = pack_keys(keys)
+    offset = pack_keys(np.array([[0, 1, -1]])) - pack_keys(np.zeros((1, 3), np.int64))
+    assert packed[1] - packed[0] == offset[0]
+    np.testing.assert_array_equal(label_components(keys, np.ones(3), _half_offsets(1)), [0, 0, 1])
+    assert label_components(np.zeros((0, 3), np.int64), np.zeros(0), _half_offsets(1)).shape == (0,)
