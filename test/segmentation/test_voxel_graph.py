@@ -38,3 +38,12 @@ def test_negative_and_far_keys_pack_linearly():
     assert packed[1] - packed[0] == offset[0]
     np.testing.assert_array_equal(label_components(keys, np.ones(3), _half_offsets(1)), [0, 0, 1])
     assert label_components(np.zeros((0, 3), np.int64), np.zeros(0), _half_offsets(1)).shape == (0,)
+
+
+def test_vote_labels_mode_with_ties_to_the_smaller_id():
+    from salt_segmentation.voxel_graph import vote_labels
+
+    voxel = np.array([0, 0, 0, 2, 2, 3, 3, 3, 3])
+    ids = np.array([7, 5, 7, 9, 4, 6, 8, 8, 6])
+    np.testing.assert_array_equal(vote_labels(voxel, ids, 5), [7, 0, 4, 6, 0])
+    assert vote_labels(np.zeros(0, np.int64), np.zeros(0, np.int64), 3).tolist() == [0, 0, 0]

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from salt_segmentation.voxel_graph import label_components
+from salt_segmentation.voxel_graph import label_components, vote_labels
 
 EMPTY_INDEX = np.uint32(0xFFFFFFFF)
 
@@ -207,12 +207,8 @@ def unproject_masks(camera_masks: Sequence[tuple[Mapping[int, np.ndarray], np.nd
         return labels
     if int(voxel.max()) >= n_voxels:
         raise ValueError(f"voxel index {int(voxel.max())} out of range for {n_voxels} voxels")
-    # one int64 key per (voxel, id) pair: a 1-D sort instead of a lexicographic unique
-    key, votes = np.unique((voxel << 32) | ids, return_counts=True)
-    pair_voxel, pair_id = key >> 32, key & 0xFFFFFFFF
-    best = _first_per_group(pair_voxel, -votes.astype(np.int64) * (1 << 33) + pair_id)
-    labels[pair_voxel[best]] = pair_id[best].astype(np.uint32)
-    return labels
+    # counting sort by voxel and a per-voxel mode (numba): O(votes), no global sort of ~1M votes
+    return vote_labels(voxel, ids, n_voxels).astype(np.uint32)
 
 
 def same_label_components(keys: np.ndarray, labels: np.ndarray, radius: int = 1) -> np.ndarray:

@@ -90,3 +90,38 @@ def label_components(keys: np.ndarray, labels: np.ndarray, offsets: np.ndarray) 
     np.minimum.at(smallest, root, np.arange(n))
     _, component = np.unique(smallest[root], return_inverse=True)
     return component.reshape(-1).astype(np.int64)
+
+
+@njit(cache=True, nogil=True)
+def _vote(voxel: np.ndarray, ids: np.ndarray, n_voxels: int) -> np.ndarray:
+    # counting sort of the votes by voxel (O(votes)), then the mode of each voxel's few ids
+    starts = np.zeros(n_voxels + 1, dtype=np.int64)
+    for v in voxel:
+        starts[v + 1] += 1
+    for v in range(n_voxels):
+        starts[v + 1] += starts[v]
+    fill = starts[:-1].copy()
+    bucket = np.empty(voxel.size, dtype=np.int64)
+    for k in range(voxel.size):
+        bucket[fill[voxel[k]]] = ids[k]
+        fill[voxel[k]] += 1
+    labels = np.zeros(n_voxels, dtype=np.int64)
+    for v in range(n_voxels):
+        a, b = starts[v], starts[v + 1]
+        if a == b:
+            continue
+        votes = np.sort(bucket[a:b])
+        best, best_count, run = votes[0], 1, 1
+        for k in range(1, votes.size):
+            run = run + 1 if votes[k] == votes[k - 1] else 1
+            if run > best_count:  # strictly more: on a tie the smaller id (seen first) stays
+                best, best_count = votes[k], run
+        labels[v] = best
+    return labels
+
+
+def vote_labels(voxel: np.ndarray, ids: np.ndarray, n_voxels: int) -> np.ndarray:
+    """Per voxel 0..n_voxels-1 the id with most votes (ties: the smaller id; 0 without votes), from
+    one (voxel, id) pair per vote."""
+    return _vote(np.ascontiguousarray(voxel, dtype=np.int64), np.ascontiguousarray(ids, dtype=np.int64),
+                 int(n_voxels))
