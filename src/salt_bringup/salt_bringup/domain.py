@@ -49,4 +49,10 @@ def ros_environment(domain_id: int, static_peers: str | None = None) -> dict[str
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["PYTHONUNBUFFERED"] = "1"
+    # One BLAS / OpenMP thread per node: the graph is one process per node already, and every
+    # process's own thread pool on top oversubscribes the cores (a (N, 3) @ (3, 3) point transform
+    # took 65 ms instead of 6 ms with OpenBLAS threads fighting the other nodes). A value the user
+    # set wins (e.g. more torch threads for a SAM2 node on its own machine).
+    for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(name, "1")
     return env
