@@ -14,6 +14,20 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from salt_common.typestore import get_typestore
 
 SINGLE_FILE_SUFFIXES = {".mcap": "mcap", ".db3": "sqlite3"}
+COMPRESSIONS = ("none", "zstd")  # MCAP chunk compression; rosbags writes no lz4 chunks
+
+
+def resolve_storage(path: str | Path, storage: str | None = None) -> str:
+    """The storage plugin a bag at ``path`` is written with: ``storage``, else the one its
+    suffix implies, else mcap; ValueError for an unknown one or a suffix that contradicts it."""
+    path = Path(path)
+    implied = SINGLE_FILE_SUFFIXES.get(path.suffix)
+    storage = storage or implied or "mcap"
+    if storage not in ("mcap", "sqlite3"):
+        raise ValueError(f"storage must be 'mcap' or 'sqlite3', got {storage!r}")
+    if implied and implied != storage:
+        raise ValueError(f"{path}: suffix {path.suffix} does not match storage {storage}")
+    return storage
 
 
 class BagWriter:
@@ -23,22 +37,30 @@ class BagWriter:
     temporary rosbag2 folder beside it and renamed into place on close, so a killed
     writer never leaves a half-written file under the final name); any other path
     gives a rosbag2 folder with metadata.yaml.
+
+    ``compression`` ('none' or 'zstd') compresses MCAP chunks; sqlite3 storage takes only 'none'.
     """
 
-    def __init__(self, path: str | Path, storage: str | None = None):
+    def __init__(self, path: str | Path, storage: str | None = None, compression: str = "none"):
         self.path = Path(path)
-        implied = SINGLE_FILE_SUFFIXES.get(self.path.suffix)
-        storage = storage or implied or "mcap"
-        if storage not in ("mcap", "sqlite3"):
-            raise ValueError(f"storage must be 'mcap' or 'sqlite3', got {storage!r}")
-        if implied and implied != storage:
-            raise ValueError(f"{self.path}: suffix {self.path.suffix} does not match storage {storage}")
-        self._single_file = implied is not None
+        storage = resolve_storage(self.path, storage)
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression must be one of {', '.join(map(repr, COMPRESSIONS))} "
+                             f"(lz4 is not written by rosbags), got {compression!r}")
+        if storage == "sqlite3" and compression != "none":
+            raise ValueError(f"{self.path}: sqlite3 storage has no compression (got {compression!r}); "
+                             "use compression 'none', or MCAP storage for zstd chunks")
+        self._single_file = self.path.suffix in SINGLE_FILE_SUFFIXES
         self._folder = self.path.with_name(self.path.name + ".partial") if self._single_file else self.path
         if self._single_file and self._folder.exists():
             shutil.rmtree(self._folder)
         plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
         self._writer = Writer(self._folder, version=9, storage_plugin=plugin)
+        if compression == "zstd":
+            from rosbags.rosbag2 import CompressionFormat, CompressionMode
+
+            # STORAGE mode = the MCAP writer compresses each chunk (not whole files or messages).
+            self._writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self._connections: dict[str, Any] = {}
         self._store = get_typestore()
         self._closed = False

@@ -8,15 +8,13 @@ written once first), ``/imu`` (sensor_msgs/Imu in base_link, 100 Hz).
 
 from __future__ import annotations
 
-import inspect
-import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from salt_common import semantic_kitti as sk
-from salt_common.bag import BagWriter
+from salt_common.bag import BagWriter, resolve_storage
 from salt_common.transforms import matrix_to_quaternion
 from salt_common.typestore import make_header, make_point_labels, make_pointcloud2, msg_class, pose_msg
 from salt_sim.sensors import MountedLidar
@@ -40,22 +38,9 @@ def label_topic(name: str) -> str:
 
 
 def open_bag_writer(path: str | Path, storage: str | None, compression: str) -> BagWriter:
-    """A BagWriter; MCAP chunks are zstd compressed when ``compression == "zstd"``."""
-    params = inspect.signature(BagWriter.__init__).parameters
-    if "compression" in params:
-        return BagWriter(path, storage=storage, compression=compression)
-    writer = BagWriter(path, storage=storage)
-    inner = getattr(writer, "_writer", None)
-    if compression == "zstd" and (storage or "mcap") == "mcap" and Path(path).suffix != ".db3":
-        if inner is None or not hasattr(inner, "set_compression"):
-            warnings.warn("salt_common BagWriter exposes no rosbags writer: writing uncompressed MCAP", stacklevel=2)
-            return writer
-        # salt_common.bag.BagWriter has no compression option (yet): set it on the rosbags
-        # writer before it is opened. MCAP "storage" compression = zstd chunks.
-        from rosbags.rosbag2 import CompressionFormat, CompressionMode
-
-        inner.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
-    return writer
+    """A BagWriter; ``compression`` is for MCAP chunks, so a sqlite3 bag is written uncompressed."""
+    mcap = resolve_storage(path, storage) == "mcap"
+    return BagWriter(path, storage=storage, compression=compression if mcap else "none")
 
 
 def _vector3(values: np.ndarray):
