@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 import time
-from collections import deque
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -13,6 +12,7 @@ from nav_msgs.msg import Path
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, PointCloud2
 
+from salt_aggregation.frame_queue import DROPPED_FRAMES_KEY, OVERLOAD_POLICIES, FrameQueue, InFlightWindow
 from salt_aggregation.imu_prior import GyroIntegrator
 from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_clouds
 from salt_aggregation.odometry import Odometry, OdometryConfig
@@ -20,10 +20,18 @@ from salt_aggregation.sync import FrameSynchroniser, PendingFrame
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array
 from salt_common.ros_msgs import matrix_to_pose, ns_to_time, stamp_to_ns, to_ros_pointcloud2
-from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
+from salt_common.ros_stage import (
+    DATA_DEPTH,
+    control_qos,
+    data_qos,
+    end_topic,
+    make_stream_end,
+    run_node,
+    stream_end_counts,
+)
 from salt_common.stream import EndOfStream
 from salt_common.transforms import xyzquat_to_matrix
-from salt_msgs.msg import Scan, StreamEnd
+from salt_msgs.msg import FrameAck, Scan, StreamEnd
 
 PARAMS = [
     ParamSpec("lidar_topics", ["/lidar/points"], "PointCloud2 topics to merge; the first is the primary "
@@ -58,6 +66,21 @@ PARAMS = [
               min_value=0.0, max_value=10.0),
     ParamSpec("deskew_cloud", True, "publish the merged cloud moved to mid-sweep with the estimated motion "
               "(needs per-point 'time'); the pose then fits every point"),
+    ParamSpec("overload_policy", "drop_oldest", "what happens when frames come faster than the graph takes them: "
+              "drop_oldest = at most max_queued_frames wait here and the oldest beyond that are dropped, each "
+              "logged and listed in run.json (live input); block = nothing is dropped here, the input is expected "
+              "to wait (the lockstep player; `salt label` sets it): live input cannot wait, so with block the "
+              "overflow is lost uncounted in DDS's keep-last queue", choices=OVERLOAD_POLICIES),
+    ParamSpec("max_queued_frames", 8, "frames waiting here for the merge and KISS-ICP at most (drop_oldest drops "
+              "the oldest beyond it; block stops taking clouds from DDS while more wait)",
+              min_value=1, max_value=10000),
+    ParamSpec("in_flight_frames", 24, "drop_oldest: frames published but not yet acknowledged by the writer "
+              "(/salt/ack) at most, so no stage further down ever queues more; larger than the stages' windows "
+              "summed (else frames wait for acknowledgements that need more frames); 0 = no limit",
+              min_value=0, max_value=10000),
+    ParamSpec("in_flight_timeout_s", 30.0, "drop_oldest: with in_flight_frames reached and no acknowledgement "
+              "for this long, one frame goes out anyway (acknowledgements may be lost before DDS matched), s",
+              min_value=0.1, max_value=3600.0),
     ParamSpec("input_end_topic", "/salt/player/end", "StreamEnd topic of the input"),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for clouds still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
@@ -106,9 +129,31 @@ class OdometryNode(Node):
         self.create_subscription(StreamEnd, self.params["input_end_topic"], self.on_end, control_qos())
         self.create_timer(0.2, self.check_end)
         self.create_timer(0.1, self.poll_sync)
-        self.ready_frames: deque[PendingFrame] = deque()
+        self.ready_frames = FrameQueue(self.params["overload_policy"], self.params["max_queued_frames"])
+        self.skip_notices: list[str] = []  # dropped frames, told to the writer with the next Scan
+        drop_oldest = self.params["overload_policy"] == "drop_oldest"
+        self.window = InFlightWindow(self.params["in_flight_frames"] if drop_oldest else 0,
+                                     self.params["in_flight_timeout_s"])
+        self.ack_sub = None
+        if self.window.max_frames:
+            self.ack_sub = self.create_subscription(FrameAck, "/salt/ack", self.on_ack, data_qos())
         self.create_timer(0.002, self.process_next)
         self.get_logger().info(f"merging {topics} into /salt/scan ({self.params['odometry_backend']})")
+        self._log_policy()
+
+    def _log_policy(self) -> None:
+        limit = self.params["max_queued_frames"]
+        if self.params["overload_policy"] == "drop_oldest":
+            window = f"{self.window.max_frames} frames" if self.window.max_frames else "no limit"
+            self.get_logger().info(f"overload_policy drop_oldest: at most {limit} frames wait here (the oldest "
+                                   f"beyond are dropped, logged and listed in run.json); in flight to the writer: "
+                                   f"{window}")
+        else:
+            self.get_logger().info(
+                f"overload_policy block: no frame is dropped here; the input must wait for the graph (the lockstep "
+                f"player does). Live input cannot be blocked: while more than {limit} frames wait, clouds stay in "
+                f"DDS's keep-last queue (depth {DATA_DEPTH} per topic), which loses the oldest uncounted; use "
+                "drop_oldest for live input")
 
     def _parse_extrinsics(self, topics: list[str], flat: list[float]) -> dict[str, np.ndarray]:
         if flat == [0.0] or not flat:
@@ -122,8 +167,21 @@ class OdometryNode(Node):
         # Only bookkeeping here: the merge and KISS-ICP run from a timer, so every topic's
         # queue is drained promptly and the sync's wall-time waits measure real arrival.
         self.end.count(topic)
-        self.ready_frames.extend(self.sync.add(topic, stamp_to_ns(msg.header.stamp), msg))
+        self._queue(self.sync.add(topic, stamp_to_ns(msg.header.stamp), msg))
         self._report_unmatched()
+
+    def _queue(self, frames: list[PendingFrame]) -> None:
+        for dropped in self.ready_frames.push(frames):
+            notice = dropped.notice()
+            self.get_logger().warning(notice)
+            self.skip_notices.append(notice)
+        # block: process here, before this callback returns, so the executor takes no more clouds
+        # than the node processes and the overflow stays in DDS's bounded queue.
+        while self.ready_frames.over_limit and not self._waiting_for_imu(self.ready_frames.head):
+            self._publish_next()
+
+    def on_ack(self, msg: FrameAck) -> None:
+        self.window.acknowledged(int(msg.frame_index), time.monotonic())
 
     def on_imu(self, msg: Imu) -> None:
         rate = msg.angular_velocity
@@ -135,9 +193,25 @@ class OdometryNode(Node):
                                       f"left out ({self.gyro.rejected} so far)")
 
     def process_next(self) -> None:
-        if self.ready_frames and not self._waiting_for_imu(self.ready_frames[0]):
-            self.publish_frame(self.ready_frames.popleft())
-            self.imu_wait_started = None
+        if self.ready_frames and self._window_allows() and not self._waiting_for_imu(self.ready_frames.head):
+            self._publish_next()
+
+    def _publish_next(self) -> None:
+        self.publish_frame(self.ready_frames.pop())
+        self.imu_wait_started = None
+
+    def _window_allows(self) -> bool:
+        """drop_oldest: hold frames while the graph has in_flight_frames unacknowledged (only once the
+        writer's acknowledgements are matched: a graph without a writer is not held)."""
+        if self.ack_sub is None or self.ack_sub.get_publisher_count() < 1:
+            return True
+        timeouts = self.window.timeouts
+        allowed = self.window.allows(time.monotonic())
+        if self.window.timeouts != timeouts:
+            self.get_logger().warning(
+                f"frame {self.frame_index}: no acknowledgement on /salt/ack for {self.window.timeout_s:.0f} s with "
+                f"{self.window.in_flight()} frames in flight; publishing one more anyway")
+        return allowed
 
     def _waiting_for_imu(self, frame: PendingFrame) -> bool:
         """Hold a frame (at most imu_wait_s) until an IMU sample at or after its stamp has arrived, so
@@ -161,7 +235,7 @@ class OdometryNode(Node):
         return False
 
     def poll_sync(self) -> None:
-        self.ready_frames.extend(self.sync.poll())
+        self._queue(self.sync.poll())
         self._report_unmatched()
 
     def on_end(self, msg: StreamEnd) -> None:
@@ -177,10 +251,14 @@ class OdometryNode(Node):
             for frame in self.sync.flush():
                 self.publish_frame(frame)
             self._report_unmatched()
-            self.end_pub.publish(make_stream_end(self, {"/salt/scan": self.frame_index}, self.frame_index,
-                                                 "end_of_stream", self.stage_ms))
+            dropped = self.ready_frames.dropped
+            self.end_pub.publish(make_stream_end(self, {"/salt/scan": self.frame_index, DROPPED_FRAMES_KEY: dropped},
+                                                 self.frame_index, "end_of_stream", self.stage_ms))
             median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
             self.get_logger().info(f"end of stream after {self.frame_index} frames; median {median:.1f} ms/frame")
+            if dropped:
+                self.get_logger().warning(f"{dropped} frames dropped by overload_policy drop_oldest "
+                                          f"(max_queued_frames {self.params['max_queued_frames']}); listed in run.json")
             if self.gyro is not None:
                 self.get_logger().info(
                     f"IMU '{self.params['imu_topic']}': {self.gyro.samples} samples, rotation prior in "
@@ -235,10 +313,13 @@ class OdometryNode(Node):
         scan.pose = matrix_to_pose(pose)
         scan.odom_frame_id = self.params["odom_frame"]
         scan.pose_valid = valid
-        scan.warnings = warnings
         for warning in warnings:
             self.get_logger().warning(warning)
+        # Frames dropped before this one ride along (already logged) so the writer can list them.
+        scan.warnings = warnings + self.skip_notices
+        self.skip_notices = []
         self.scan_pub.publish(scan)
+        self.window.sent()
         self._publish_odometry(scan)
         self.stage_ms.append((time.perf_counter() - started) * 1e3)
 

@@ -52,6 +52,10 @@ def run_label(args: argparse.Namespace) -> int:
         params["player"]["rate"] = args.rate
     if args.no_lockstep:
         params["player"]["lockstep"] = False
+    if "overload_policy" not in user.get("odometry", {}) and "odometry" in params:
+        # Lockstep replay never overloads the graph: nothing may be dropped. Without lockstep the
+        # replay is live-like and keeps the graph's drop_oldest (bounded queues, drops listed).
+        params["odometry"]["overload_policy"] = "block" if params["player"].get("lockstep", True) else "drop_oldest"
     if args.indoor and "ground_split" in params:
         params["ground_split"]["indoor"] = True
     params_file = out / "params.yaml"

@@ -13,6 +13,7 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import PointCloud2
 
+from salt_aggregation.frame_queue import DROPPED_FRAMES_KEY, is_skip_notice, parse_skip_notice
 from salt_bringup.writer_core import SemanticKittiWriter, split_labels, write_run_summary
 from salt_common.bag import BagWriter
 from salt_common.params import ParamSpec, declare_parameters
@@ -55,7 +56,12 @@ class WriterNode(Node):
         self.scans: dict[int, Scan] = {}
         self.labels: dict[int, PointLabels] = {}
         self.frames_done = 0
+        self.written: set[int] = set()
         self.frame_report: list[dict] = []
+        # Frames in the stream that were not written: dropped by the odometry's overload policy (told
+        # in the next Scan's warnings) or lost further down (gaps in the frame indices); run.json lists them.
+        self.skipped_frames: list[dict] = []
+        self.frames_dropped_upstream = 0
         self.problems: list[str] = []
         self.stage_times: dict[str, float] = {}
         self.player_counts: dict[str, int] = {}
@@ -78,6 +84,10 @@ class WriterNode(Node):
     # --- inputs -------------------------------------------------------------------------
     def on_scan(self, scan: Scan) -> None:
         self.end.count("/salt/scan")
+        for warning in scan.warnings:
+            if is_skip_notice(warning):
+                entry = parse_skip_notice(warning) or {"stage": "odometry", "reason": warning}
+                self.skipped_frames.append({"frame": None, **entry, "before_frame": int(scan.frame_index)})
         self.scans[scan.frame_index] = scan
         self._try_write(scan.frame_index)
 
@@ -88,6 +98,7 @@ class WriterNode(Node):
 
     def on_scan_end(self, msg: StreamEnd) -> None:
         self.end.announce({"/salt/scan": int(msg.frames_sent)})
+        self.frames_dropped_upstream = stream_end_counts(msg).get(DROPPED_FRAMES_KEY, 0)
 
     def on_labels_end(self, msg: StreamEnd) -> None:
         self.end.announce({self.labels_topic: int(msg.frames_sent)})
@@ -105,7 +116,7 @@ class WriterNode(Node):
 
     def _write_frame(self, scan: Scan, labels_msg: PointLabels) -> None:
         index = scan.frame_index
-        problems = list(scan.warnings)
+        problems = [w for w in scan.warnings if not is_skip_notice(w)]  # skip notices are about other frames
         try:
             points = pointcloud2_to_array(scan.cloud, "/salt/scan")
         except PointCloudError as error:
@@ -153,6 +164,7 @@ class WriterNode(Node):
             xyzi = np.stack([points["x"], points["y"], points["z"], points["intensity"]], axis=1)
             self.kitti.write_frame(index, xyzi, labels, pose, stamp_ns / 1e9)
         self.frames_done += 1
+        self.written.add(index)
         self.problems.extend(problems)
         self.frame_report.append({"frame": index, "points": int(len(points)),
                                   "segments": int(len(np.unique(labels[labels > 0]))),
@@ -175,21 +187,52 @@ class WriterNode(Node):
         for index in missing_frames:
             what = "labels" if index in self.scans else "scan"
             self.problems.append(f"frame {index}: no {what} arrived before the end of stream; not written")
+            self._skip(index, f"no {what} arrived before the end of stream")
+        # A gap in the frame indices: neither the scan nor the labels of a frame ever arrived.
+        for index in sorted(set(range(expected)) - self.written - set(missing_frames)):
+            self.problems.append(f"frame {index}: neither its scan nor its labels arrived (lost between the "
+                                 "stages); not written")
+            self._skip(index, "neither its scan nor its labels arrived (lost between the stages)")
         if self.frames_done != expected:
             self.problems.append(f"{self.frames_done} frames written, {expected} frames in the stream")
         self.finish(expected)
 
+    def _skip(self, index: int, reason: str) -> None:
+        self.skipped_frames.append({"frame": index, "stamp_ns": None, "topics": [], "stage": "writer",
+                                    "reason": reason})
+
+    def _account_for_drops(self) -> int:
+        """Frames the odometry dropped (its StreamEnd count, or the notices seen when it never came);
+        a drop whose notice was lost with its Scan is still listed."""
+        told = sum(1 for entry in self.skipped_frames if entry["stage"] == "odometry")
+        for _ in range(self.frames_dropped_upstream - told):
+            self.skipped_frames.append({"frame": None, "stamp_ns": None, "topics": [], "stage": "odometry",
+                                        "reason": "dropped by the odometry's overload policy; its details were "
+                                                  "lost with the Scan that carried them"})
+        dropped = max(self.frames_dropped_upstream, told)
+        if self.skipped_frames:
+            stages = {}
+            for entry in self.skipped_frames:
+                stages[entry["stage"]] = stages.get(entry["stage"], 0) + 1
+            self.problems.append(f"{len(self.skipped_frames)} frames not labelled, listed in skipped_frames ("
+                                 + ", ".join(f"{n} by {stage}" for stage, n in sorted(stages.items())) + ")")
+        return dropped
+
     def finish(self, frames_expected: int, interrupted: bool = False) -> None:
         self.finished = True
+        dropped = self._account_for_drops()
+        frames_in = frames_expected + dropped
         if self.kitti:
             self.kitti.finish()
         if self.bag:
             self.bag.close()
         summary = {
-            "complete": not interrupted and self.frames_done == frames_expected,
+            "complete": not interrupted and self.frames_done == frames_in,
             "bag": self.params["source_bag"] or None,
-            "frames_in": frames_expected,
+            "frames_in": frames_in,  # frames the odometry formed: published + dropped by its overload policy
             "frames_out": self.frames_done,
+            "frames_dropped": dropped,
+            "skipped_frames": self.skipped_frames,
             "player_messages": self.player_counts,
             "stage_ms_median": self.stage_times,
             "wall_s": round(time.monotonic() - self.started, 3),
@@ -200,7 +243,9 @@ class WriterNode(Node):
         if not interrupted:
             self.end_pub.publish(make_stream_end(self, {"frames": self.frames_done}, self.frames_done,
                                                  "complete" if self.ok else "incomplete"))
-        self.get_logger().info(f"wrote {self.frames_done}/{frames_expected} frames to {self.run_dir}")
+        self.get_logger().info(f"wrote {self.frames_done}/{frames_in} frames to {self.run_dir}"
+                               + (f" ({len(self.skipped_frames)} skipped, listed in run.json)"
+                                  if self.skipped_frames else ""))
 
     def destroy_node(self) -> None:
         """Stopped before the end of stream (Ctrl-C, a dead stage): close what was written, so

@@ -15,6 +15,10 @@ odometry:
     sync_tolerance_ms: 50.0
     max_wait_s: 1.0
     max_pending_frames: 64
+    overload_policy: drop_oldest  # live; `salt label` sets block (lockstep) unless --no-lockstep
+    max_queued_frames: 8      # drop_oldest: frames waiting here at most, the oldest beyond are dropped
+    in_flight_frames: 8      # drop_oldest: unacknowledged by the writer at most (= player window_frames)
+    in_flight_timeout_s: 30.0
     max_range_m: 100.0
     min_range_m: 0.5
     voxel_size_m: 1.5
