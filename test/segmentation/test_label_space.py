@@ -77,3 +77,15 @@ def test_fill_from_nearest_within_a_subset():
     assert fill_from_nearest(xyz, labels).tolist() == [7, 7, 7, 9]
     subset = np.array([False, True, True, True])
     assert fill_from_nearest(xyz, labels, subset).tolist() == [7, 9, 9, 9]
+
+
+def test_fill_frame_voxels_uses_the_nearest_labelled_voxel_of_the_frame():
+    from salt_segmentation.label_space import NO_VOXEL, fill_frame_voxels
+
+    centres = np.array([[0.0, 0, 0], [0.2, 0, 0], [5.0, 0, 0], [5.2, 0, 0], [0.4, 0, 0]])
+    voxel_labels = np.array([7, 0, 9, 0, 0], dtype=np.uint32)
+    point_voxel = np.array([0, 1, 1, 2, 3, NO_VOXEL], dtype=np.uint32)  # voxel 4 has no point of this frame
+    filled = fill_frame_voxels(point_voxel, voxel_labels, centres)
+    np.testing.assert_array_equal(filled, [7, 7, 9, 9, 0])
+    # inconsistent sizes are left to frame_point_labels to report
+    np.testing.assert_array_equal(fill_frame_voxels(point_voxel, voxel_labels, centres[:2]), voxel_labels)

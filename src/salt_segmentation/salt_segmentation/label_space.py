@@ -123,6 +123,21 @@ def fill_from_nearest(xyz: np.ndarray, labels: np.ndarray, subset: np.ndarray | 
     return labels
 
 
+def fill_frame_voxels(point_voxel: np.ndarray, voxel_labels: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """Voxel labels where each unlabelled voxel that a point of the frame falls in takes the label of
+    the nearest labelled voxel of the frame (voxel centres stand in for the points: within half a voxel,
+    and one voxel holds many points, so the search runs over far fewer items). For a node that has the
+    superframe's voxels but not the points' coordinates."""
+    point_voxel = np.asarray(point_voxel, dtype=np.uint32)
+    voxel_labels = np.asarray(voxel_labels, dtype=np.uint32)
+    if len(centres) != len(voxel_labels):
+        return voxel_labels  # inconsistent input: frame_point_labels reports it
+    inside = point_voxel[point_voxel != NO_VOXEL]
+    used = np.zeros(len(voxel_labels), dtype=bool)
+    used[inside[inside < len(voxel_labels)]] = True
+    return fill_from_nearest(centres, voxel_labels, used)
+
+
 def frame_point_labels(point_voxel: np.ndarray, voxel_labels: np.ndarray, ground_labels: np.ndarray,
                        xyz: np.ndarray | None = None, *, space: LabelSpace | None = None,
                        fallback_ground_id: int | None = None, fallback_object_id: int | None = None) -> np.ndarray:

@@ -17,7 +17,7 @@ from salt_common.ros_msgs import as_u32, pose_msg_to_matrix, u32_array
 from salt_common.ros_stage import StageEnd, StageReport, data_qos, median_ms, run_node
 from salt_msgs.msg import PointLabels, PseudoImage, Superframe
 from salt_segmentation.fusion import FusionConfig
-from salt_segmentation.label_space import frame_point_labels
+from salt_segmentation.label_space import fill_frame_voxels, frame_point_labels
 from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
 from salt_segmentation.prompts import PromptConfig
 from salt_segmentation.segmenters import Sam2Config, WatershedConfig
@@ -63,6 +63,7 @@ class FrameMeta:
     frame_index: int
     point_voxel: np.ndarray
     ground: np.ndarray
+    centres: np.ndarray  # superframe voxel centres: unlabelled voxels take their nearest labelled one
 
 
 class SegmentationNode(Node):
@@ -158,7 +159,8 @@ class SegmentationNode(Node):
                 voxel_index=as_u32(image.voxel_index).reshape(h, w),
                 k=np.asarray(image.k, dtype=np.float64).reshape(3, 3),
                 pose=pose_msg_to_matrix(image.camera_pose)))
-        meta = FrameMeta(superframe.header, index, as_u32(superframe.point_voxel).copy(), as_u32(ground.labels).copy())
+        meta = FrameMeta(superframe.header, index, as_u32(superframe.point_voxel).copy(), as_u32(ground.labels).copy(),
+                         centres)
         return SuperframeInput(frame_index=index, is_keyframe=bool(superframe.is_keyframe), centres=centres,
                                voxel_size=float(superframe.voxel_size_m), pose=pose_msg_to_matrix(superframe.pose),
                                views=views, counts=counts, meta=meta)
@@ -167,7 +169,8 @@ class SegmentationNode(Node):
     def _publish(self, finals) -> None:
         for final in finals:
             meta: FrameMeta = final.meta
-            labels = frame_point_labels(meta.point_voxel, final.voxel_labels, meta.ground)
+            voxel_labels = fill_frame_voxels(meta.point_voxel, final.voxel_labels, meta.centres)
+            labels = frame_point_labels(meta.point_voxel, voxel_labels, meta.ground)
             self._send(labels, meta.header, meta.frame_index)
 
     def _publish_fallback(self, index: int) -> None:
