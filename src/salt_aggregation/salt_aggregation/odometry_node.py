@@ -22,6 +22,7 @@ from salt_common.pointcloud import PointCloudError, pointcloud2_to_array
 from salt_common.ros_msgs import matrix_to_pose, ns_to_time, stamp_to_ns, to_ros_pointcloud2
 from salt_common.ros_stage import (
     DATA_DEPTH,
+    burst_qos,
     control_qos,
     data_qos,
     end_topic,
@@ -115,7 +116,7 @@ class OdometryNode(Node):
                                  f"[qx, qy, qz, qw], got {len(quaternion)}")
             self.gyro = GyroIntegrator(self.params["imu_max_gap_s"],
                                        imu_to_base=xyzquat_to_matrix([0.0, 0.0, 0.0, *quaternion])[:3, :3])
-            self.create_subscription(Imu, self.params["imu_topic"], self.on_imu, data_qos(depth=200))
+            self.create_subscription(Imu, self.params["imu_topic"], self.on_imu, burst_qos())
         self.end = EndOfStream()
         self.stage_ms: list[float] = []
         self.scan_pub = self.create_publisher(Scan, "/salt/scan", data_qos())
@@ -137,7 +138,10 @@ class OdometryNode(Node):
         self.ack_sub = None
         if self.window.max_frames:
             self.ack_sub = self.create_subscription(FrameAck, "/salt/ack", self.on_ack, data_qos())
-        self.create_timer(0.002, self.process_next)
+        # Runs only while frames wait (cancelled when the queue is empty): an idle 2 ms timer alone
+        # costs a third of a core in rclpy's executor.
+        self.process_timer = self.create_timer(0.002, self.process_next)
+        self.process_timer.cancel()
         self.get_logger().info(f"merging {topics} into /salt/scan ({self.params['odometry_backend']})")
         self._log_policy()
 
@@ -179,6 +183,8 @@ class OdometryNode(Node):
         # than the node processes and the overflow stays in DDS's bounded queue.
         while self.ready_frames.over_limit and not self._waiting_for_imu(self.ready_frames.head):
             self._publish_next()
+        if self.ready_frames and self.process_timer.is_canceled():
+            self.process_timer.reset()
 
     def on_ack(self, msg: FrameAck) -> None:
         self.window.acknowledged(int(msg.frame_index), time.monotonic())
@@ -195,6 +201,8 @@ class OdometryNode(Node):
     def process_next(self) -> None:
         if self.ready_frames and self._window_allows() and not self._waiting_for_imu(self.ready_frames.head):
             self._publish_next()
+        if not self.ready_frames:
+            self.process_timer.cancel()
 
     def _publish_next(self) -> None:
         self.publish_frame(self.ready_frames.pop())

@@ -15,7 +15,7 @@ from salt_alignment.rig import RIG_MODES
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import f32_array, matrix_to_pose, pose_msg_to_matrix, u8_array, u32_array
-from salt_common.ros_stage import StageEnd, StageReport, data_qos, median_ms, run_node
+from salt_common.ros_stage import StageEnd, StageReport, burst_qos, data_qos, median_ms, run_node
 from salt_msgs.msg import PseudoImage, Superframe
 
 PARAMS = [
@@ -53,7 +53,7 @@ class PseudoCameraNode(Node):
         self.images_out = 0
         self.pictures = 0
         self.stage_ms: list[float] = []
-        self.pub = self.create_publisher(PseudoImage, self.output_topic, data_qos(64))
+        self.pub = self.create_publisher(PseudoImage, self.output_topic, burst_qos())
         self.image_pubs = {i: self.create_publisher(Image, f"{self.output_topic}/cam{i}/rgb", data_qos(4))
                            for i in self.params["image_cameras"]}
         self.create_subscription(Superframe, self.input_topic, self.on_superframe, data_qos())

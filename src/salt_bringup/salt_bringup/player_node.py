@@ -14,7 +14,7 @@ from std_msgs.msg import String
 from salt_bringup.bag_index import REPLAYED_TYPES, summarise_bag
 from salt_common.bag import BagDamage, read_messages
 from salt_common.params import ParamSpec, declare_parameters
-from salt_common.ros_stage import READY_TOPIC, control_qos, data_qos, make_stream_end, run_node
+from salt_common.ros_stage import READY_TOPIC, burst_qos, control_qos, data_qos, make_stream_end, run_node
 from salt_msgs.msg import FrameAck, StreamEnd
 
 PARAMS = [
@@ -64,11 +64,11 @@ class PlayerNode(Node):
             self.get_logger().info(note)
         self.publishers_by_topic = {}
         for topic in self.summary.replayed_topics:
-            # IMU samples come 10-20 per frame in bursts between clouds: a deep history keeps a reader
-            # that is slow to acknowledge from losing some (KEEP_LAST overwrites unacknowledged ones).
-            depth = 200 if self.summary.topics[topic] == "sensor_msgs/msg/Imu" else None
+            # IMU samples come 10-20 per frame in bursts between clouds: keep-all, so none is
+            # overwritten before the odometry acknowledged it (ros_stage.burst_qos)
+            imu = self.summary.topics[topic] == "sensor_msgs/msg/Imu"
             self.publishers_by_topic[topic] = self.create_publisher(
-                message_class(self.summary.topics[topic]), topic, data_qos(depth) if depth else data_qos())
+                message_class(self.summary.topics[topic]), topic, burst_qos() if imu else data_qos())
         self.end_pub = self.create_publisher(StreamEnd, END_TOPIC, control_qos())
         self.frames_done = 0
         self.ack_event = threading.Condition()

@@ -20,6 +20,16 @@ def data_qos(depth: int = DATA_DEPTH) -> QoSProfile:
                       reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
+def burst_qos() -> QoSProfile:
+    """Reliable, keep-all: for topics with many messages per frame (8 pseudo-images, 10-20 IMU samples).
+    A keep-last writer overwrites samples not yet acknowledged once its depth is reached, and a
+    sample DDS must repair (a fragment of a 3 MB image lost in a full socket buffer) is then gone for
+    good: the stage waiting for it stalls the graph. Bounded all the same: lockstep (or the odometry's
+    in-flight window when live) limits the frames in flight, hence the messages."""
+    return QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 def control_qos() -> QoSProfile:
     """Reliable and transient-local: a late joiner still gets the last control message."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,

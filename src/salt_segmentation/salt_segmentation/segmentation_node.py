@@ -14,7 +14,7 @@ from rclpy.node import Node
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import as_u32, pose_msg_to_matrix, u32_array
-from salt_common.ros_stage import StageEnd, StageReport, data_qos, median_ms, run_node
+from salt_common.ros_stage import StageEnd, StageReport, burst_qos, data_qos, median_ms, run_node
 from salt_msgs.msg import PointLabels, PseudoImage, Superframe
 from salt_segmentation.fusion import FusionConfig
 from salt_segmentation.label_space import fill_frame_voxels, frame_point_labels
@@ -94,7 +94,8 @@ class SegmentationNode(Node):
                   (p["image_topic"], PseudoImage, self.on_image),
                   (p["ground_topic"], PointLabels, self.on_ground))
         for topic, msg_type, callback in inputs:
-            self.create_subscription(msg_type, topic, callback, data_qos(256 if msg_type is PseudoImage else 64))
+            qos = burst_qos() if msg_type is PseudoImage else data_qos(64)  # 8 images per frame: keep-all
+            self.create_subscription(msg_type, topic, callback, qos)
         self.end = StageEnd(self, [topic for topic, _, _ in inputs], p["output_topic"], p["end_timeout_s"],
                             self.finish)
 
