@@ -43,15 +43,21 @@ SALT = [sys.executable, "-m", "salt_bringup.cli"]
 def peak_rss_of_tree(process: subprocess.Popen, stop: threading.Event, out: dict) -> None:
     """Sum of RSS over `salt` and every node process it started, sampled every 0.5 s."""
     root = psutil.Process(process.pid)
-    peak = 0
+    peak, samples, started = 0, [], time.monotonic()
     while not stop.is_set():
         try:
             total = root.memory_info().rss + sum(c.memory_info().rss for c in root.children(recursive=True))
             peak = max(peak, total)
+            samples.append((time.monotonic() - started, total / 2**20))
         except psutil.Error:
             pass
         time.sleep(0.5)
     out["peak_rss_mb"] = peak / 2**20
+    # RSS at tenths of the run (does memory grow with the bag's length?)
+    if samples:
+        duration = samples[-1][0]
+        out["rss_mb_by_tenth"] = [round(max((m for t, m in samples if t <= duration * k / 10), default=0.0))
+                                  for k in range(1, 11)]
 
 
 def run_variant(bag: Path, out: Path, graph: str, overrides: dict, extra: list[str]) -> dict:
@@ -105,6 +111,9 @@ def main() -> None:
                   f"PQ_th {s['PQ_th']:5.1f} PQ_st {s['PQ_st']:5.1f} mIoU {s['mIoU']:5.1f} LSTQ {s['LSTQ']:5.1f} | "
                   f"{result['frames'] / result['graph_s']:4.2f} fr/s, peak RSS {result.get('peak_rss_mb', 0):6.0f} MB",
                   flush=True)
+            if "rss_mb_by_tenth" in result:
+                tenths = " ".join(map(str, result["rss_mb_by_tenth"]))
+                print(f"        peak RSS up to each tenth of the run, MB: {tenths}", flush=True)
             print("        stage ms/frame (median): " + ", ".join(
                 f"{k} {v:.0f}" for k, v in sorted(result["stage_ms"].items())), flush=True)
     if args.json:
