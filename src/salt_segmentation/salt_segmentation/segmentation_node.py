@@ -48,6 +48,10 @@ PARAMS = [
               max_value=100.0),
     ParamSpec("smoothing_size_ratio", 0.8, "smoothing: smallest per-axis box size ratio", min_value=0.0,
               max_value=1.0),
+    ParamSpec("dbscan_backend", "grid", "prompt clustering: 'grid' (numba, ~5x faster) or 'sklearn'; the same "
+              "core points, noise and numbering", choices=("grid", "sklearn")),
+    ParamSpec("fill_unlabelled_voxels", True, "a frame's voxels no segment reached take the id of the nearest "
+              "labelled voxel of the frame (false: they keep the one 'unsegmented object' id)"),
     ParamSpec("window_frames", 10, "frames after which a frame's labels are final (latency; state older "
               "than this is dropped)", min_value=1, max_value=1000),
     ParamSpec("end_timeout_s", 120.0, "after the end of stream, how long to wait for inputs in flight, s",
@@ -77,7 +81,8 @@ class SegmentationNode(Node):
                                 device=p["sam2_device"]) if p["backend"] == "sam2" else WatershedConfig())
         self.pipeline = ZeroShotSegmentation(PipelineConfig(
             prompts=PromptConfig(fine_eps_m=p["fine_eps_m"], fine_min_samples=p["fine_min_samples"],
-                                 coarse_eps_m=p["coarse_eps_m"], coarse_min_samples=p["coarse_min_samples"]),
+                                 coarse_eps_m=p["coarse_eps_m"], coarse_min_samples=p["coarse_min_samples"],
+                                 dbscan_backend=p["dbscan_backend"]),
             fusion=FusionConfig(use_3d_nms=p["use_3d_nms"], nms_iou=p["nms_iou"], use_4d_nms=p["use_4d_nms"],
                                 psi_threshold=p["psi_threshold"], use_smoothing=p["use_smoothing"],
                                 smoothing_distance_m=p["smoothing_distance_m"],
@@ -170,7 +175,9 @@ class SegmentationNode(Node):
     def _publish(self, finals) -> None:
         for final in finals:
             meta: FrameMeta = final.meta
-            voxel_labels = fill_frame_voxels(meta.point_voxel, final.voxel_labels, meta.centres)
+            voxel_labels = final.voxel_labels
+            if self.params["fill_unlabelled_voxels"]:
+                voxel_labels = fill_frame_voxels(meta.point_voxel, voxel_labels, meta.centres)
             labels = frame_point_labels(meta.point_voxel, voxel_labels, meta.ground)
             self._send(labels, meta.header, meta.frame_index)
 
