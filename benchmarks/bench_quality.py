@@ -11,6 +11,7 @@ end-to-end frames/s, the per-stage median ms/frame and the peak RSS of the whole
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import subprocess
 import sys
@@ -44,15 +45,23 @@ def peak_rss_of_tree(process: subprocess.Popen, stop: threading.Event, out: dict
     """Sum of RSS over `salt` and every node process it started, sampled every 0.5 s."""
     root = psutil.Process(process.pid)
     peak, samples, started = 0, [], time.monotonic()
+    cpu_s: dict[str, float] = {}  # node module -> its last CPU time (user + system), start-up included
     while not stop.is_set():
         try:
-            total = root.memory_info().rss + sum(c.memory_info().rss for c in root.children(recursive=True))
+            children = root.children(recursive=True)
+            total = root.memory_info().rss + sum(c.memory_info().rss for c in children)
             peak = max(peak, total)
             samples.append((time.monotonic() - started, total / 2**20))
+            for child in children:
+                with contextlib.suppress(psutil.Error):
+                    name = next((a for a in child.cmdline() if a.endswith("_node")), child.name())
+                    times = child.cpu_times()
+                    cpu_s[name.rsplit(".", 1)[-1]] = times.user + times.system
         except psutil.Error:
             pass
         time.sleep(0.5)
     out["peak_rss_mb"] = peak / 2**20
+    out["cpu_s"] = cpu_s
     # RSS at tenths of the run (does memory grow with the bag's length?)
     if samples:
         duration = samples[-1][0]
@@ -114,6 +123,13 @@ def main() -> None:
             if "rss_mb_by_tenth" in result:
                 tenths = " ".join(map(str, result["rss_mb_by_tenth"]))
                 print(f"        peak RSS up to each tenth of the run, MB: {tenths}", flush=True)
+            if result.get("cpu_s"):
+                cpu = result["cpu_s"]
+                print(f"        CPU ms/frame per node (start-up included; {sum(cpu.values()) / result['wall_s']:.2f} "
+                      "cores busy on average): " + ", ".join(
+                          f"{k} {1e3 * v / max(result['frames'], 1):.0f}" for k, v in sorted(cpu.items(),
+                                                                                        key=lambda kv: -kv[1])),
+                      flush=True)
             print("        stage ms/frame (median): " + ", ".join(
                 f"{k} {v:.0f}" for k, v in sorted(result["stage_ms"].items())), flush=True)
     if args.json:
