@@ -183,3 +183,22 @@ def test_sam2_tiny_random_model_runs_the_video_path_on_cpu(tmp_path):
         frames, prompts)
     assert set(chunked[1]) == {1001, 1002} and set(chunked[2]) == {1001}
     assert chunked[0] == {}
+
+
+def test_watershed_masks_carry_their_pixels_and_unproject_like_dense_masks():
+    from salt_segmentation.fusion import unproject_masks
+    from salt_segmentation.segmenters import PixelMask, mask_pixels
+
+    frame, _, _ = synthetic_frame(seed=3)
+    masks = WatershedSegmenter().segment([frame], [[prompt(1000, 90, 120), prompt(2000, 91, 120),
+                                                    prompt(3000, 230, 120)]])[0]
+    assert all(isinstance(m, PixelMask) for m in masks.values())
+    for mask in masks.values():
+        np.testing.assert_array_equal(mask_pixels(mask), np.flatnonzero(np.asarray(mask)))
+        assert (mask & mask).pixels is None  # derived arrays are plain masks again
+    dense = {k: np.array(m, dtype=bool) for k, m in masks.items()}
+    n_voxels = H * W
+    np.testing.assert_array_equal(unproject_masks([(masks, frame.voxel_index)], n_voxels),
+                                  unproject_masks([(dense, frame.voxel_index)], n_voxels))
+    with pytest.raises(ValueError, match="mask of object"):
+        unproject_masks([({1: np.zeros((2, 2), bool)}, frame.voxel_index)], n_voxels)

@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
+from salt_segmentation.segmenters import mask_pixels
 from salt_segmentation.voxel_graph import label_components, vote_labels
 
 EMPTY_INDEX = np.uint32(0xFFFFFFFF)
@@ -192,9 +193,12 @@ def unproject_masks(camera_masks: Sequence[tuple[Mapping[int, np.ndarray], np.nd
     votes for the voxel it shows; the id with most votes wins (ties: the smaller id)."""
     voxel_parts, id_parts = [], []
     for masks, voxel_index in camera_masks:
-        index = np.asarray(voxel_index, dtype=np.uint32)
+        shape = np.shape(voxel_index)
+        index = np.asarray(voxel_index, dtype=np.uint32).ravel()
         for object_id, mask in masks.items():
-            hit = index[np.asarray(mask, dtype=bool)]
+            if np.shape(mask) != shape:
+                raise ValueError(f"mask of object {object_id} is {np.shape(mask)}, its voxel index map {shape}")
+            hit = index[mask_pixels(mask)]  # the watershed's masks carry their pixels: no image scan
             hit = hit[hit != EMPTY_INDEX]
             voxel_parts.append(hit.astype(np.int64))
             id_parts.append(np.full(hit.size, int(object_id), dtype=np.int64))

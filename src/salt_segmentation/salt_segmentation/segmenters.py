@@ -59,6 +59,32 @@ class SegmenterFrame:
 Masks = dict[int, np.ndarray]
 
 
+class PixelMask(np.ndarray):
+    """A boolean mask (H, W) that also carries its pixels as sorted flat indices, so a consumer that
+    only needs the pixels (unprojection: ~40 masks x 8 images per frame) reads those instead of
+    scanning the whole image per mask. Any array derived from it (a slice, ``mask & other``) is a
+    plain mask again: ``pixels`` is None there."""
+
+    pixels: np.ndarray | None
+
+    @classmethod
+    def from_pixels(cls, shape: tuple[int, int], pixels: np.ndarray) -> PixelMask:
+        mask = np.zeros(shape, dtype=bool)
+        mask.ravel()[pixels] = True
+        out = mask.view(cls)
+        out.pixels = pixels
+        return out
+
+    def __array_finalize__(self, obj: object) -> None:
+        self.pixels = None
+
+
+def mask_pixels(mask: np.ndarray) -> np.ndarray:
+    """Flat indices of a mask's pixels in raster order (what ``index[mask]`` visits)."""
+    pixels = getattr(mask, "pixels", None)
+    return pixels if pixels is not None else np.flatnonzero(np.asarray(mask, dtype=bool))
+
+
 class Segmenter(Protocol):
     def segment(self, frames: Sequence[SegmenterFrame], prompts: Sequence[Sequence[FramePrompt]]) -> list[Masks]:
         ...
@@ -243,7 +269,7 @@ class WatershedSegmenter:
         by_basin = candidates[np.argsort(flat_basins[candidates], kind="stable")]
         sorted_basins = flat_basins[by_basin]
         own_part = np.zeros(n_parts + 1, dtype=bool)
-        out: Masks = {}
+        pixels_of: dict[int, list[np.ndarray]] = {}
         for object_id, rows, cols in seeds:
             # an object's mask: the basins its seeds ended in (a duplicate prompt whose marker another
             # overwrote gets that one's mask: 3D / 4D NMS see the duplicate) ...
@@ -264,11 +290,9 @@ class WatershedSegmenter:
             pixels = pixels[own_part[flat_parts[pixels]]]
             own_part[own_parts] = False
             if len(pixels) >= cfg.min_mask_px:
-                mask = out.get(object_id)
-                if mask is None:
-                    mask = out[object_id] = np.zeros((height, width), dtype=bool)
-                mask.ravel()[pixels] = True
-        return out
+                pixels_of.setdefault(object_id, []).append(pixels)
+        return {object_id: PixelMask.from_pixels((height, width), np.unique(np.concatenate(parts)))
+                for object_id, parts in pixels_of.items()}
 
 
 # --------------------------------------------------------------------------------------------------
