@@ -89,3 +89,21 @@ def test_batch_statistics_keep_material_colour_stable_across_frames() -> None:
 
     assert np.abs(chroma(img_a, vis_a) - chroma(img_b, vis_b)).max() < 0.02
     assert img_a[~ren_a.filled].max() == 0
+
+
+def test_numba_colour_pass_gives_the_numpy_bytes() -> None:
+    import pytest
+
+    from salt_alignment.pseudo_colour import ColourStatistics, PseudoColourConfig, pseudo_colour
+
+    scene = make_street_scene(voxel_size=0.2)
+    cameras = PseudoCameraRig.build().cameras(ground_frame([1, 0, 0], [0, 0, 1], 0.0), 6.0, np.deg2rad(20.0))
+    renders = [render_voxels(scene.centres, scene.voxel_size, c, None) for c in cameras[:4]]
+    stats = ColourStatistics.fit([scene.intensity], renders)
+    for config in (PseudoColourConfig(), PseudoColourConfig(edge_radius=2)):
+        for render in renders:
+            reference = pseudo_colour(render, scene.intensity, stats, config, backend="numpy")
+            assert reference.any()
+            np.testing.assert_array_equal(pseudo_colour(render, scene.intensity, stats, config), reference)
+    with pytest.raises(ValueError, match="backend"):
+        pseudo_colour(renders[0], scene.intensity, stats, backend="gpu")

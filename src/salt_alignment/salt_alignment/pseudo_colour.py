@@ -135,14 +135,28 @@ def hsi_to_rgb(hue_deg: np.ndarray, saturation: np.ndarray | float, intensity: n
 
 
 def pseudo_colour(render: RenderResult, voxel_intensity: np.ndarray, stats: ColourStatistics,
-                  config: PseudoColourConfig = PseudoColourConfig()) -> np.ndarray:
-    """The pseudo-colour RGB image (H, W, 3) uint8 of a render (Eq. hsi); empty pixels stay black."""
+                  config: PseudoColourConfig = PseudoColourConfig(), backend: str = "numba") -> np.ndarray:
+    """The pseudo-colour RGB image (H, W, 3) uint8 of a render (Eq. hsi); empty pixels stay black.
+
+    ``backend``: "numba" (one compiled pass over the pixels, ``colour_kernels``) or "numpy" (the
+    array formulation, kept as the reference); both give the same bytes."""
+    table = stats.colour_table(config)
+    if backend == "numba":
+        from .colour_kernels import colour_pixels
+
+        return colour_pixels(np.ascontiguousarray(render.voxel_index, dtype=np.uint32),
+                             np.ascontiguousarray(render.depth, dtype=np.float32),
+                             np.ascontiguousarray(voxel_intensity), int(config.edge_radius),
+                             float(stats.intensity.lo), float(stats.intensity.hi), float(stats.edges.lo),
+                             float(stats.edges.hi), int(table.shape[0]), table)
+    if backend != "numpy":
+        raise ValueError(f"backend {backend!r}: expected 'numba' or 'numpy'")
     filled = render.filled
     index = render.voxel_index[filled]
     hue_bins = stats.intensity.bins_of(np.asarray(voxel_intensity)[index])
     edge_bins = stats.edges.bins_of(depth_edges(render.depth, filled, config.edge_radius)[filled])
     rgb = np.zeros(filled.shape + (3,), dtype=np.uint8)
-    rgb[filled] = stats.colour_table(config)[hue_bins, edge_bins]
+    rgb[filled] = table[hue_bins, edge_bins]
     return rgb
 
 
