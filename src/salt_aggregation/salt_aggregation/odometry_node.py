@@ -22,12 +22,12 @@ from salt_common.pointcloud import PointCloudError, pointcloud2_to_array
 from salt_common.ros_msgs import matrix_to_pose, ns_to_time, stamp_to_ns, to_ros_pointcloud2
 from salt_common.ros_stage import (
     DATA_DEPTH,
-    burst_qos,
     control_qos,
     data_qos,
     end_topic,
     make_stream_end,
     run_node,
+    sensor_qos,
     stream_end_counts,
 )
 from salt_common.stream import EndOfStream
@@ -55,6 +55,10 @@ PARAMS = [
     ParamSpec("voxel_size_m", 1.5, "KISS-ICP map voxel size, m (1.5: faster and as accurate as KISS-ICP's "
               "max_range_m / 100 on the simulated scenes, BENCHMARKS.md); 0 = max_range_m / 100",
               min_value=0.0, max_value=10.0),
+    ParamSpec("sensor_reliability", "reliable", "QoS reliability of the LiDAR and IMU subscriptions: 'reliable' "
+              "(nothing lost; matches reliable publishers only) or 'best_effort' (also receives from drivers "
+              "publishing with the sensor-data QoS; large clouds need large socket buffers)",
+              choices=("reliable", "best_effort")),
     ParamSpec("imu_topic", "", "sensor_msgs/Imu topic whose gyroscope gives the rotation prior of the "
               "registration; '' = constant-velocity prediction only"),
     ParamSpec("imu_orientation_in_base", [0.0, 0.0, 0.0, 1.0], "rotation of the IMU frame in the base frame "
@@ -116,7 +120,8 @@ class OdometryNode(Node):
                                  f"[qx, qy, qz, qw], got {len(quaternion)}")
             self.gyro = GyroIntegrator(self.params["imu_max_gap_s"],
                                        imu_to_base=xyzquat_to_matrix([0.0, 0.0, 0.0, *quaternion])[:3, :3])
-            self.create_subscription(Imu, self.params["imu_topic"], self.on_imu, burst_qos())
+            self.create_subscription(Imu, self.params["imu_topic"], self.on_imu,
+                                     sensor_qos(self.params["sensor_reliability"], burst=True))
         self.end = EndOfStream()
         self.stage_ms: list[float] = []
         self.scan_pub = self.create_publisher(Scan, "/salt/scan", data_qos())
@@ -126,7 +131,8 @@ class OdometryNode(Node):
         self.path = Path()
         self.path.header.frame_id = self.params["odom_frame"]
         for topic in topics:
-            self.create_subscription(PointCloud2, topic, lambda msg, t=topic: self.on_cloud(t, msg), data_qos())
+            self.create_subscription(PointCloud2, topic, lambda msg, t=topic: self.on_cloud(t, msg),
+                                     sensor_qos(self.params["sensor_reliability"]))
         self.create_subscription(StreamEnd, self.params["input_end_topic"], self.on_end, control_qos())
         self.create_timer(0.2, self.check_end)
         self.create_timer(0.1, self.poll_sync)

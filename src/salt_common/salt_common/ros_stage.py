@@ -30,6 +30,20 @@ def burst_qos() -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE)
 
 
+def sensor_qos(reliability: str, burst: bool = False) -> QoSProfile:
+    """Subscription QoS for raw sensor topics (LiDAR clouds, IMU). "reliable": nothing is lost and
+    the lockstep player paces the graph, but only reliable publishers match. "best_effort" also
+    matches drivers publishing with the sensor-data QoS (best effort, which a reliable subscription
+    never receives from); a fragment lost in a full socket buffer loses the whole cloud, so large
+    clouds need large receive buffers (net.core.rmem_default)."""
+    if reliability == "reliable":
+        return burst_qos() if burst else data_qos()
+    if reliability != "best_effort":
+        raise ValueError(f"sensor reliability {reliability!r}: expected 'reliable' or 'best_effort'")
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000 if burst else DATA_DEPTH,
+                      reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+
+
 def control_qos() -> QoSProfile:
     """Reliable and transient-local: a late joiner still gets the last control message."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
