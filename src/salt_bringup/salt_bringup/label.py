@@ -107,9 +107,12 @@ def _run(graph: GraphSpec, params_file: Path, out: Path, args: argparse.Namespac
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_STATIC_PEERS")
                        if k in env})
     if args.remote:
-        print(f"salt: expecting {args.remote} from another host (ROS_STATIC_PEERS={env.get('ROS_STATIC_PEERS', '')}); "
-              f"start there: ROS_DOMAIN_ID={lease.domain_id} python -m <node module> --ros-args --params-file "
-              f"{params_file}", file=sys.stderr)
+        modules = {node.name: node.module for node in graph.nodes}
+        for name in args.remote:
+            print(f"salt: expecting '{name}' from another host (ROS_STATIC_PEERS={env.get('ROS_STATIC_PEERS', '')}); "
+                  f"start there, with a copy of {params_file}: ROS_DOMAIN_ID={lease.domain_id} "
+                  f"ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_STATIC_PEERS=<this host's address> python -m "
+                  f"{modules.get(name, '<node module>')} --ros-args --params-file {params_file.name}", file=sys.stderr)
     print(f"salt: graph '{graph.name}', ROS_DOMAIN_ID {lease.domain_id}, "
           f"{'one process' if args.single_process else 'one process per node'}; logs in {out / 'logs'}",
           file=sys.stderr)
