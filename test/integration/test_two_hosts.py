@@ -228,7 +228,7 @@ def test_graph_split_over_two_hosts_gives_the_labels_of_one_host(tmp_path, two_h
         host_a_log = (tmp_path / "host_a.log").read_text()
         assert status == 0, f"salt on host A: {status}\n{host_a_log}\nhost B:\n{(tmp_path / 'host_b.log').read_text()}"
         assert f"expecting '{REMOTE_NODE}' from another host" in host_a_log
-        assert f"python -m salt_segmentation.baseline_node --ros-args" in host_a_log
+        assert "python -m salt_segmentation.baseline_node --ros-args" in host_a_log
         # A remote node keeps running after the run (README): Ctrl-C stops it cleanly.
         assert node_b.poll() is None, (tmp_path / "host_b.log").read_text()
         os.killpg(node_b.pid, signal.SIGINT)
