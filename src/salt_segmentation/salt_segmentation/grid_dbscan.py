@@ -59,6 +59,20 @@ def _cell_range(sorted_keys: np.ndarray, key: int) -> tuple[int, int]:
 
 
 @_jit
+def _neighbour_cell(cells: np.ndarray, dims: np.ndarray, i: int, dx: int, dy: int, dz: int) -> int:
+    """Packed key of the cell at offset (dx, dy, dz) from point i's cell."""
+    return ((cells[i, 0] + dx) * dims[1] + cells[i, 1] + dy) * dims[2] + cells[i, 2] + dz
+
+
+@_jit
+def _within(points: np.ndarray, i: int, j: int, eps2: float) -> bool:
+    d0 = points[i, 0] - points[j, 0]
+    d1 = points[i, 1] - points[j, 1]
+    d2 = points[i, 2] - points[j, 2]
+    return d0 * d0 + d1 * d1 + d2 * d2 <= eps2
+
+
+@_jit
 def _neighbour_weight(points: np.ndarray, cells: np.ndarray, dims: np.ndarray, order: np.ndarray,
                       sorted_keys: np.ndarray, weights: np.ndarray, eps2: float) -> np.ndarray:
     """Total weight of the points within eps of each point (itself included)."""
@@ -69,14 +83,10 @@ def _neighbour_weight(points: np.ndarray, cells: np.ndarray, dims: np.ndarray, o
         for dx in range(-1, 2):
             for dy in range(-1, 2):
                 for dz in range(-1, 2):
-                    key = ((cells[i, 0] + dx) * dims[1] + cells[i, 1] + dy) * dims[2] + cells[i, 2] + dz
-                    start, stop = _cell_range(sorted_keys, key)
+                    start, stop = _cell_range(sorted_keys, _neighbour_cell(cells, dims, i, dx, dy, dz))
                     for s in range(start, stop):
                         j = order[s]
-                        d0 = points[i, 0] - points[j, 0]
-                        d1 = points[i, 1] - points[j, 1]
-                        d2 = points[i, 2] - points[j, 2]
-                        if d0 * d0 + d1 * d1 + d2 * d2 <= eps2:
+                        if _within(points, i, j, eps2):
                             acc += weights[j]
         total[i] = acc
     return total
@@ -103,16 +113,10 @@ def _expand(points: np.ndarray, cells: np.ndarray, dims: np.ndarray, order: np.n
             for dx in range(-1, 2):
                 for dy in range(-1, 2):
                     for dz in range(-1, 2):
-                        key = ((cells[i, 0] + dx) * dims[1] + cells[i, 1] + dy) * dims[2] + cells[i, 2] + dz
-                        start, stop = _cell_range(sorted_keys, key)
+                        start, stop = _cell_range(sorted_keys, _neighbour_cell(cells, dims, i, dx, dy, dz))
                         for s in range(start, stop):
                             j = order[s]
-                            if labels[j] != -1:
-                                continue
-                            d0 = points[i, 0] - points[j, 0]
-                            d1 = points[i, 1] - points[j, 1]
-                            d2 = points[i, 2] - points[j, 2]
-                            if d0 * d0 + d1 * d1 + d2 * d2 <= eps2:
+                            if labels[j] == -1 and _within(points, i, j, eps2):
                                 labels[j] = cluster
                                 if core[j]:  # only core points reach further
                                     stack[top] = j
