@@ -39,7 +39,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from salt_segmentation.segmenters import mask_pixels
-from salt_segmentation.voxel_graph import label_components, vote_labels
+from salt_segmentation.voxel_graph import label_components, pack_keys, vote_labels
 
 EMPTY_INDEX = np.uint32(0xFFFFFFFF)
 
@@ -122,11 +122,6 @@ def _first_per_group(group: np.ndarray, key: np.ndarray) -> np.ndarray:
 def voxel_keys(centres: np.ndarray, voxel_size: float) -> np.ndarray:
     """Integer voxel coordinates of voxel centres (centre = (key + 0.5) * size)."""
     return np.floor(np.asarray(centres, dtype=np.float64) / voxel_size).astype(np.int64)
-
-
-def _pack(keys: np.ndarray) -> np.ndarray:
-    shifted = keys + (1 << 20)  # 21 bits per axis
-    return (shifted[:, 0] << 42) | (shifted[:, 1] << 21) | shifted[:, 2]
 
 
 def _half_offsets(radius: int) -> np.ndarray:
@@ -629,7 +624,7 @@ class TemporalFusion:
         world = frame.centres.astype(np.float64) @ frame.pose[:3, :3].T + frame.pose[:3, 3]
         boxes = label_boxes(labels, world, 0.5 * frame.voxel_size)
         consecutive = self._previous_index is not None and frame.frame_index - self._previous_index <= 1
-        world_keys = _pack(voxel_keys(world[nz], frame.voxel_size))
+        world_keys = pack_keys(voxel_keys(world[nz], frame.voxel_size))
         if cfg.use_smoothing and self._previous is not None and consecutive:
             matches = matched_by_smoothing(boxes, self._previous, cfg.smoothing_distance_m, cfg.smoothing_size_ratio)
             for current_id, previous_id in matches:

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+
+from salt_segmentation.voxel_graph import label_components
 
 # 13 of the 26 neighbour offsets: each undirected edge is found once.
 _HALF_NEIGHBOURHOOD = np.array(
@@ -19,32 +19,9 @@ def voxel_keys(xyz: np.ndarray, voxel_size_m: float) -> tuple[np.ndarray, np.nda
     return unique, inverse.reshape(-1)
 
 
-def _pack(coords: np.ndarray) -> np.ndarray:
-    # 21 bits per axis (offset to be non-negative) fit one int64 key.
-    shifted = coords + (1 << 20)
-    return (shifted[:, 0] << 42) | (shifted[:, 1] << 21) | shifted[:, 2]
-
-
 def connected_voxel_components(voxels: np.ndarray) -> np.ndarray:
-    """Component label (0..C-1) of each voxel under 26-connectivity."""
-    n = len(voxels)
-    if n == 0:
-        return np.zeros(0, dtype=np.int64)
-    keys = _pack(voxels)
-    order = np.argsort(keys)
-    sorted_keys = keys[order]
-    rows, cols = [], []
-    for offset in _HALF_NEIGHBOURHOOD:
-        neighbour = _pack(voxels + offset)
-        pos = np.searchsorted(sorted_keys, neighbour)
-        pos = np.minimum(pos, n - 1)
-        hit = sorted_keys[pos] == neighbour
-        rows.append(np.flatnonzero(hit))
-        cols.append(order[pos[hit]])
-    rows_all, cols_all = np.concatenate(rows), np.concatenate(cols)
-    graph = coo_matrix((np.ones(len(rows_all), dtype=np.int8), (rows_all, cols_all)), shape=(n, n))
-    _, labels = connected_components(graph, directed=False)
-    return labels
+    """Component label (0..C-1) of each voxel under 26-connectivity (numbered by smallest voxel index)."""
+    return label_components(voxels, np.zeros(len(voxels), dtype=np.int64), _HALF_NEIGHBOURHOOD)
 
 
 def cluster_points(xyz: np.ndarray, voxel_size_m: float, min_points: int) -> np.ndarray:
