@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -219,6 +220,7 @@ def run_node(node_factory: Any, argv: list[str] | None = None, until: Any = None
     rclpy.init(args=argv if argv is not None else sys.argv)
     node = None
     status = 0
+    profiler = _profiler_from_env()
     try:
         node = node_factory()
         readiness = ReadinessReporter(node)  # noqa: F841 - lives as long as the node
@@ -233,8 +235,23 @@ def run_node(node_factory: Any, argv: list[str] | None = None, until: Any = None
     except (KeyboardInterrupt, ExternalShutdownException):
         status = 0  # a requested stop (Ctrl-C, SIGTERM from `salt`) is a clean exit
     finally:
+        if profiler is not None and node is not None:
+            profiler.disable()
+            profiler.dump_stats(os.path.join(os.environ["SALT_PROFILE_DIR"], f"{node.get_name()}.prof"))
         if node is not None:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
     return status
+
+
+def _profiler_from_env() -> Any:
+    """``SALT_PROFILE_DIR=DIR`` (development): each node writes ``DIR/<node>.prof`` (cProfile) when it ends."""
+    if not os.environ.get("SALT_PROFILE_DIR"):
+        return None
+    import cProfile
+
+    os.makedirs(os.environ["SALT_PROFILE_DIR"], exist_ok=True)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    return profiler

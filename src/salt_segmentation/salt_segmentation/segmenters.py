@@ -35,6 +35,7 @@ import cv2
 import numpy as np
 
 from salt_segmentation.prompts import FramePrompt
+from salt_segmentation.watershed_kernels import prepare_watershed
 
 EMPTY_INDEX = np.uint32(0xFFFFFFFF)
 BACKGROUND = 1  # watershed marker label of empty space and negative clicks; objects are 2..
@@ -179,6 +180,52 @@ def depth_edges(depth: np.ndarray, region: np.ndarray, abs_m: float, rel: float)
     return edge
 
 
+def prepare_frame(rgb: np.ndarray, depth: np.ndarray, valid: np.ndarray, config: WatershedConfig,
+                  backend: str = "numba") -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(region, gap-filled rgb, barrier, cut, markers) of one frame: the filled region (``fill_gaps``),
+    barrier 255 at depth edges (``depth_edges``) and outside the region, cut = region minus edges as
+    uint8 (its 4-connected parts are the depth-connected surfaces), markers = BACKGROUND outside the
+    region. ``backend`` "numba" (one compiled pass, ``watershed_kernels``) or "numpy" (the reference):
+    identical results."""
+    if backend == "numpy":
+        region, depth_f, rgb_f = fill_gaps(rgb, depth, valid, config.close_px)
+        edge = depth_edges(depth_f, region, config.depth_edge_abs_m, config.depth_edge_rel)
+        barrier = np.where(edge | ~region, 255, 0).astype(np.uint8)
+        markers = np.where(region, 0, BACKGROUND).astype(np.int32)
+        return region, rgb_f, barrier, (region & ~edge).astype(np.uint8), markers
+    if backend != "numba":
+        raise ValueError(f"backend={backend!r}: must be 'numba' or 'numpy'")
+    region = valid.copy()
+    if config.close_px >= 2:
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (config.close_px, config.close_px))
+        region |= cv2.morphologyEx(valid.astype(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
+    if (region & ~valid).any():
+        _, nearest_label = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
+                                                           labelType=cv2.DIST_LABEL_PIXEL)
+    else:
+        nearest_label = np.zeros(valid.shape, np.int32)  # no gap pixel reads it
+    _, rgb_f, barrier, cut, markers = prepare_watershed(
+        np.ascontiguousarray(rgb), np.ascontiguousarray(depth, dtype=np.float32), valid, region, nearest_label,
+        config.depth_edge_abs_m, config.depth_edge_rel, BACKGROUND)
+    return region, rgb_f, barrier, cut, markers
+
+
+def _small_unique(values: np.ndarray) -> np.ndarray:
+    """``np.unique`` by sort: for the few-element arrays of the per-seed loop, numpy's hash-based unique
+    costs ~50 us a call (~120k calls per 100 frames)."""
+    values = np.sort(values, axis=None)
+    if values.size < 2:
+        return values
+    keep = np.empty(values.size, dtype=bool)
+    keep[0] = True
+    np.not_equal(values[1:], values[:-1], out=keep[1:])
+    return values[keep]
+
+
+def _is_sorted(values: np.ndarray) -> bool:
+    return values.size < 2 or bool((values[1:] > values[:-1]).all())
+
+
 def _disc_offsets(radius: int) -> tuple[np.ndarray, np.ndarray]:
     r = np.arange(-radius, radius + 1)
     dr, dc = np.meshgrid(r, r, indexing="ij")
@@ -205,18 +252,12 @@ class WatershedSegmenter:
         height, width = depth.shape
         if not prompts or not valid.any():
             return {}
-        region, depth_f, rgb_f = fill_gaps(rgb, depth, valid, cfg.close_px)
-        if cfg.median_px >= 3:
-            rgb_f = cv2.medianBlur(rgb_f, cfg.median_px)
-        edge = depth_edges(depth_f, region, cfg.depth_edge_abs_m, cfg.depth_edge_rel)
+        region, rgb_f, barrier, cut, markers = prepare_frame(rgb, depth, valid, cfg)
         # Flooding image: cv2.watershed floods by the largest channel difference between neighbours, so a
         # 255 step at depth edges and at empty space makes them the last pixels any basin crosses.
-        grey = cv2.cvtColor(rgb_f, cv2.COLOR_RGB2GRAY)
-        barrier = np.where(edge | ~region, 255, 0).astype(np.uint8)
-        image = np.dstack([grey, barrier, barrier])
-
-        markers = np.zeros((height, width), dtype=np.int32)
-        markers[~region] = BACKGROUND
+        if cfg.median_px >= 3:
+            rgb_f = cv2.medianBlur(rgb_f, cfg.median_px)
+        image = cv2.merge([cv2.cvtColor(rgb_f, cv2.COLOR_RGB2GRAY), barrier, barrier])
         dr, dc = _disc_offsets(cfg.seed_radius_px)
 
         def disc(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -258,7 +299,7 @@ class WatershedSegmenter:
 
         if cfg.cut_at_depth_edges:
             # 4-connected parts (ndimage.label's default); the numbering does not matter, only the sets
-            n_parts, parts = cv2.connectedComponents((region & ~edge).astype(np.uint8), connectivity=4)
+            n_parts, parts = cv2.connectedComponents(cut, connectivity=4)
             n_parts -= 1  # label 0 is the background
         else:
             parts, n_parts = region.astype(np.int32), 1
@@ -273,25 +314,28 @@ class WatershedSegmenter:
         for object_id, rows, cols in seeds:
             # an object's mask: the basins its seeds ended in (a duplicate prompt whose marker another
             # overwrote gets that one's mask: 3D / 4D NMS see the duplicate) ...
-            own_basins = np.unique(basins[rows, cols])
+            own_basins = _small_unique(basins[rows, cols])
             own_basins = own_basins[own_basins > BACKGROUND]
             if own_basins.size == 0:
                 continue
             # ... cut to the depth-connected parts holding its seeds (a seed on an edge pixel looks around)
-            own_parts = np.unique(parts[rows, cols])
+            own_parts = parts[rows, cols]
             if (own_parts == 0).any():
                 window = parts[max(rows.min() - 2, 0):rows.max() + 3, max(cols.min() - 2, 0):cols.max() + 3]
-                own_parts = np.union1d(own_parts, np.unique(window))
+                own_parts = np.concatenate([own_parts, window.ravel()])
             own_parts = own_parts[own_parts > 0]
             starts = np.searchsorted(sorted_basins, own_basins, side="left")
             ends = np.searchsorted(sorted_basins, own_basins, side="right")
-            pixels = np.concatenate([by_basin[a:b] for a, b in zip(starts, ends, strict=True)])
+            pixels = by_basin[starts[0]:ends[0]] if len(starts) == 1 else \
+                np.concatenate([by_basin[a:b] for a, b in zip(starts, ends, strict=True)])
             own_part[own_parts] = True
             pixels = pixels[own_part[flat_parts[pixels]]]
             own_part[own_parts] = False
             if len(pixels) >= cfg.min_mask_px:
                 pixels_of.setdefault(object_id, []).append(pixels)
-        return {object_id: PixelMask.from_pixels((height, width), np.unique(np.concatenate(parts)))
+        # one basin's pixels are in raster order already; several basins (or seeds) need a sort
+        return {object_id: PixelMask.from_pixels((height, width), parts[0] if len(parts) == 1 and _is_sorted(parts[0])
+                                                 else _small_unique(np.concatenate(parts)))
                 for object_id, parts in pixels_of.items()}
 
 
