@@ -4,8 +4,9 @@ Prompts cluster every keyframe's voxels twice (eps 0.6 m and 1.2 m); scikit-lear
 materialises every point's neighbourhood (~100 neighbours per voxel at 1.2 m on 0.2 m voxels) and
 took ~0.3-0.7 s per call on 30k voxels here, a stall of the segmentation stage at each keyframe.
 Here the points are sorted by cell, and a point's neighbours are searched in the 27 cells around
-it (a neighbour within eps is at most one cell away), twice: once to count them (core points) and
-once when a core point is expanded. No neighbourhood is stored, so memory stays O(points).
+it (a neighbour within eps is at most one cell away; the 27 ranges are looked up once per occupied
+cell), twice: once to weigh them (core points; the scan stops when the weight reaches min_samples)
+and once when a core point is expanded. No neighbourhood is stored, so memory stays O(points).
 
 The result is a DBSCAN clustering with scikit-learn's conventions: a point is core when the total
 weight of the points within eps (itself included, distance <= eps) reaches ``min_samples``;
@@ -59,9 +60,33 @@ def _cell_range(sorted_keys: np.ndarray, key: int) -> tuple[int, int]:
 
 
 @_jit
-def _neighbour_cell(cells: np.ndarray, dims: np.ndarray, i: int, dx: int, dy: int, dz: int) -> int:
-    """Packed key of the cell at offset (dx, dy, dz) from point i's cell."""
-    return ((cells[i, 0] + dx) * dims[1] + cells[i, 1] + dy) * dims[2] + cells[i, 2] + dz
+def _cell_table(cells: np.ndarray, dims: np.ndarray, order: np.ndarray, sorted_keys: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The 27 neighbour cells of every occupied cell as [start, stop) ranges of the sorted points, in the
+    (dx, dy, dz) loop order: (starts (C, 27), stops (C, 27), occupied cell of each point (N,)). Points of
+    one cell share the ranges, so the binary searches run once per cell instead of once per point."""
+    n = sorted_keys.size
+    n_cells = 0
+    for s in range(n):
+        if s == 0 or sorted_keys[s] != sorted_keys[s - 1]:
+            n_cells += 1
+    starts = np.empty((n_cells, 27), dtype=np.int64)
+    stops = np.empty((n_cells, 27), dtype=np.int64)
+    point_cell = np.empty(n, dtype=np.int64)
+    c = -1
+    for s in range(n):
+        i = order[s]
+        if s == 0 or sorted_keys[s] != sorted_keys[s - 1]:
+            c += 1
+            k = 0
+            for dx in range(-1, 2):
+                for dy in range(-1, 2):
+                    for dz in range(-1, 2):
+                        key = ((cells[i, 0] + dx) * dims[1] + cells[i, 1] + dy) * dims[2] + cells[i, 2] + dz
+                        starts[c, k], stops[c, k] = _cell_range(sorted_keys, key)
+                        k += 1
+        point_cell[i] = c
+    return starts, stops, point_cell
 
 
 @_jit
@@ -73,27 +98,29 @@ def _within(points: np.ndarray, i: int, j: int, eps2: float) -> bool:
 
 
 @_jit
-def _neighbour_weight(points: np.ndarray, cells: np.ndarray, dims: np.ndarray, order: np.ndarray,
-                      sorted_keys: np.ndarray, weights: np.ndarray, eps2: float) -> np.ndarray:
-    """Total weight of the points within eps of each point (itself included)."""
+def _core_points(points: np.ndarray, order: np.ndarray, starts: np.ndarray, stops: np.ndarray,
+                 point_cell: np.ndarray, weights: np.ndarray, eps2: float, min_samples: float) -> np.ndarray:
+    """Whether the total weight of the points within eps of each point (itself included) reaches
+    ``min_samples``. Weights are >= 0, so the partial sums only grow: the scan of a point stops as soon as
+    its sum reaches the threshold (same sums in the same order up to there: the same decision)."""
     n = points.shape[0]
-    total = np.zeros(n, dtype=np.float64)
+    core = np.zeros(n, dtype=np.bool_)
     for i in range(n):
+        c = point_cell[i]
         acc = 0.0
-        for dx in range(-1, 2):
-            for dy in range(-1, 2):
-                for dz in range(-1, 2):
-                    start, stop = _cell_range(sorted_keys, _neighbour_cell(cells, dims, i, dx, dy, dz))
-                    for s in range(start, stop):
-                        j = order[s]
-                        if _within(points, i, j, eps2):
-                            acc += weights[j]
-        total[i] = acc
-    return total
+        for k in range(27):
+            for s in range(starts[c, k], stops[c, k]):
+                j = order[s]
+                if _within(points, i, j, eps2):
+                    acc += weights[j]
+            if acc >= min_samples:
+                break
+        core[i] = acc >= min_samples
+    return core
 
 
 @_jit
-def _expand(points: np.ndarray, cells: np.ndarray, dims: np.ndarray, order: np.ndarray, sorted_keys: np.ndarray,
+def _expand(points: np.ndarray, order: np.ndarray, starts: np.ndarray, stops: np.ndarray, point_cell: np.ndarray,
             core: np.ndarray, eps2: float) -> np.ndarray:
     """Clusters grown from core points in index order (depth-first); border points join the first."""
     n = points.shape[0]
@@ -110,17 +137,15 @@ def _expand(points: np.ndarray, cells: np.ndarray, dims: np.ndarray, order: np.n
         while top > 0:
             top -= 1
             i = stack[top]
-            for dx in range(-1, 2):
-                for dy in range(-1, 2):
-                    for dz in range(-1, 2):
-                        start, stop = _cell_range(sorted_keys, _neighbour_cell(cells, dims, i, dx, dy, dz))
-                        for s in range(start, stop):
-                            j = order[s]
-                            if labels[j] == -1 and _within(points, i, j, eps2):
-                                labels[j] = cluster
-                                if core[j]:  # only core points reach further
-                                    stack[top] = j
-                                    top += 1
+            c = point_cell[i]
+            for k in range(27):
+                for s in range(starts[c, k], stops[c, k]):
+                    j = order[s]
+                    if labels[j] == -1 and _within(points, i, j, eps2):
+                        labels[j] = cluster
+                        if core[j]:  # only core points reach further
+                            stack[top] = j
+                            top += 1
         cluster += 1
     return labels
 
@@ -143,6 +168,9 @@ def dbscan(points: np.ndarray, eps: float, min_samples: float, weights: np.ndarr
     cells, keys, dims = _cell_keys(points, eps)
     order = np.argsort(keys, kind="stable")
     sorted_keys = np.ascontiguousarray(keys[order])
+    if (weights < 0).any():
+        raise ValueError("weights must be >= 0 (points per voxel)")
     eps2 = float(eps) * float(eps)
-    core = _neighbour_weight(points, cells, dims, order, sorted_keys, weights, eps2) >= min_samples
-    return _expand(points, cells, dims, order, sorted_keys, core, eps2)
+    starts, stops, point_cell = _cell_table(cells, dims, order, sorted_keys)
+    core = _core_points(points, order, starts, stops, point_cell, weights, eps2, float(min_samples))
+    return _expand(points, order, starts, stops, point_cell, core, eps2)
