@@ -39,7 +39,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from salt_segmentation.segmenters import mask_pixels
-from salt_segmentation.voxel_graph import label_components, pack_keys, vote_labels
+from salt_segmentation.voxel_graph import grow_lattice_labels, label_components, pack_keys, vote_labels
 
 EMPTY_INDEX = np.uint32(0xFFFFFFFF)
 
@@ -300,7 +300,8 @@ def grow_labels(labels: np.ndarray, centres: np.ndarray, radius: float, neighbou
     """Step 3.3: every unlabelled voxel with labelled voxels within ``radius`` takes the most frequent
     label among its ``neighbours`` nearest labelled ones (ties: the nearest). Repeated ``iterations``
     times, so labels spread into hidden parts of objects but not across gaps wider than the radius.
-    Each round only looks at unlabelled voxels near the voxels labelled in the round before."""
+    Each round only looks at unlabelled voxels near the voxels labelled in the round before. For any
+    points; voxels of one grid use ``voxel_graph.grow_lattice_labels`` (same rule, faster)."""
     labels = np.array(labels, dtype=np.uint32, copy=True)
     pts = np.asarray(centres, dtype=np.float64)
     frontier = np.flatnonzero(labels != 0)
@@ -361,8 +362,10 @@ def segment_superframe(centres: np.ndarray, voxel_size: float,
     merged: dict[int, int] = {}
     if config.use_3d_nms:
         labels, pairs, merged = nms_3d(labels, centres, voxel_size, config.nms_iou, config.nms_containment)
-    labels = grow_labels(labels, centres, config.growth_radius_m, config.growth_neighbours,
-                         config.growth_iterations)
+    # superframe voxels lie on one grid: the lattice growth (fixed neighbour offsets, ~3x faster than
+    # grow_labels' k-d trees; the same rule, equidistant neighbours in a fixed order)
+    labels = grow_lattice_labels(labels, keys, config.growth_radius_m / voxel_size, config.growth_neighbours,
+                                 config.growth_iterations)
     return FrameSegmentation(labels, pairs, present, merged)
 
 

@@ -125,3 +125,136 @@ def vote_labels(voxel: np.ndarray, ids: np.ndarray, n_voxels: int) -> np.ndarray
     one (voxel, id) pair per vote."""
     return _vote(np.ascontiguousarray(voxel, dtype=np.int64), np.ascontiguousarray(ids, dtype=np.int64),
                  int(n_voxels))
+
+
+def ball_offsets(radius_voxels: float) -> np.ndarray:
+    """Integer offsets (O, 3) within ``radius_voxels`` of the origin (origin excluded), nearest first;
+    offsets at equal distance in lexicographic order (the tie order of ``grow_lattice_labels``)."""
+    r = int(np.floor(radius_voxels))
+    span = np.arange(-r, r + 1)
+    grid = np.stack(np.meshgrid(span, span, span, indexing="ij"), axis=-1).reshape(-1, 3)
+    d2 = (grid**2).sum(axis=1)
+    keep = (d2 > 0) & (d2 <= radius_voxels**2)
+    grid, d2 = grid[keep], d2[keep]
+    order = np.lexsort((grid[:, 2], grid[:, 1], grid[:, 0], d2))
+    return grid[order].astype(np.int64)
+
+
+@njit(cache=True, nogil=True)
+def _neighbour_table(sorted_keys: np.ndarray, order: np.ndarray, query_sorted: np.ndarray,
+                     column_deltas: np.ndarray, dz_lo: np.ndarray, dz_hi: np.ndarray, slot: np.ndarray
+                     ) -> np.ndarray:
+    """(Q, O) voxel index of each (sorted) query voxel's neighbour at each offset (-1: none).
+
+    The offsets are grouped by column (dx, dy): a column's neighbours are consecutive in key order (z is
+    the lowest bits), so per column one merge-walk pointer finds the first key >= key + delta(dx, dy,
+    dz_lo) and a short forward scan the rest; ``slot[g, dz - dz_lo[g]]`` is the offset's column in the
+    table (-1 outside the ball). Rows are written in order: one pass over the queries."""
+    n, q, groups = sorted_keys.size, query_sorted.size, column_deltas.size
+    n_offsets = 0
+    for g in range(groups):
+        for k in range(slot.shape[1]):
+            if slot[g, k] >= 0:
+                n_offsets += 1
+    table = np.full((q, n_offsets), -1, dtype=np.int32)
+    pointer = np.zeros(groups, dtype=np.int64)
+    for i in range(q):
+        key = query_sorted[i]
+        for g in range(groups):
+            base = key + column_deltas[g]
+            lo = base + dz_lo[g]
+            j = pointer[g]
+            while j < n and sorted_keys[j] < lo:
+                j += 1
+            pointer[g] = j
+            hi = base + dz_hi[g]
+            while j < n and sorted_keys[j] <= hi:
+                s = slot[g, sorted_keys[j] - lo]
+                if s >= 0:
+                    table[i, s] = order[j]
+                j += 1
+    return table
+
+
+@njit(cache=True, nogil=True)
+def _grow(table: np.ndarray, todo: np.ndarray, labels: np.ndarray, neighbours: int, iterations: int) -> None:
+    n_todo, n_offsets = table.shape
+    frontier = labels != 0
+    votes = np.empty(neighbours, dtype=np.int64)
+    winners = np.zeros(n_todo, dtype=np.int64)
+    for _ in range(iterations):
+        any_changed = False
+        for t in range(n_todo):
+            winners[t] = 0
+            if labels[todo[t]] != 0:
+                continue
+            near = False
+            for o in range(n_offsets):
+                v = table[t, o]
+                if v >= 0 and frontier[v]:
+                    near = True
+                    break
+            if not near:
+                continue
+            found = 0
+            for o in range(n_offsets):  # nearest first: the first `neighbours` labelled ones vote
+                v = table[t, o]
+                if v >= 0 and labels[v] != 0:
+                    votes[found] = labels[v]
+                    found += 1
+                    if found == neighbours:
+                        break
+            best, best_count = 0, 0
+            for a in range(found):  # the most frequent label; on a tie the nearest (seen first)
+                count = 0
+                for b in range(found):
+                    if votes[b] == votes[a]:
+                        count += 1
+                if count > best_count:
+                    best, best_count = votes[a], count
+            winners[t] = best
+            if best != 0:
+                any_changed = True
+        frontier[:] = False
+        if not any_changed:
+            break
+        for t in range(n_todo):
+            if winners[t] != 0:
+                labels[todo[t]] = winners[t]
+                frontier[todo[t]] = True
+
+
+def grow_lattice_labels(labels: np.ndarray, keys: np.ndarray, radius_voxels: float, neighbours: int = 8,
+                        iterations: int = 4) -> np.ndarray:
+    """Label growth (Algorithm 2 step 3.3) on voxels of one grid: integer ``keys`` (V, 3). Each round,
+    every unlabelled voxel with a voxel labelled in the round before within ``radius_voxels`` takes the
+    most frequent label of its ``neighbours`` nearest labelled voxels within the radius (ties: the
+    nearest; voxels at equal distance in ``ball_offsets`` order). On the grid the neighbours are fixed
+    offsets, found once per call by merge walks: no k-d trees rebuilt each round."""
+    labels = np.array(labels, dtype=np.int64, copy=True)
+    todo = np.flatnonzero(labels == 0)
+    if todo.size == 0 or todo.size == labels.size or radius_voxels < 1.0 or iterations < 1 or neighbours < 1:
+        return labels.astype(np.uint32)
+    packed = pack_keys(keys)
+    order = np.argsort(packed, kind="stable")
+    todo = todo[np.argsort(packed[todo], kind="stable")]  # queries in key order: the walks only go forwards
+    column_deltas, dz_lo, dz_hi, slot = _column_groups(ball_offsets(radius_voxels))
+    table = _neighbour_table(np.ascontiguousarray(packed[order]), order.astype(np.int32),
+                             np.ascontiguousarray(packed[todo]), column_deltas, dz_lo, dz_hi, slot)
+    _grow(table, todo, labels, int(neighbours), int(iterations))
+    return labels.astype(np.uint32)
+
+
+def _column_groups(offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Offsets grouped by (dx, dy): packed column delta, dz range and dz -> table column of each group."""
+    columns = sorted({(int(o[0]), int(o[1])) for o in offsets})
+    span = int(np.abs(offsets[:, 2]).max()) * 2 + 1
+    slot = np.full((len(columns), span), -1, dtype=np.int64)
+    dz_lo = np.zeros(len(columns), dtype=np.int64)
+    dz_hi = np.zeros(len(columns), dtype=np.int64)
+    for g, (dx, dy) in enumerate(columns):
+        mine = np.flatnonzero((offsets[:, 0] == dx) & (offsets[:, 1] == dy))
+        dz_lo[g], dz_hi[g] = offsets[mine, 2].min(), offsets[mine, 2].max()
+        slot[g, offsets[mine, 2] - dz_lo[g]] = mine  # the table column is the offset's rank by distance
+    column_deltas = np.array([pack_offset(np.array([dx, dy, 0])) for dx, dy in columns], dtype=np.int64)
+    return column_deltas, dz_lo, dz_hi, slot
