@@ -47,3 +47,19 @@ def test_vote_labels_mode_with_ties_to_the_smaller_id():
     ids = np.array([7, 5, 7, 9, 4, 6, 8, 8, 6])
     np.testing.assert_array_equal(vote_labels(voxel, ids, 5), [7, 0, 4, 6, 0])
     assert vote_labels(np.zeros(0, np.int64), np.zeros(0, np.int64), 3).tolist() == [0, 0, 0]
+
+
+def test_group_extents_is_ufunc_at():
+    from salt_segmentation.voxel_graph import group_extents
+
+    rng = np.random.default_rng(4)
+    group = rng.integers(0, 7, 500)
+    group[group == 3] = 4  # an empty group
+    values = rng.normal(size=(500, 3))
+    lo, hi = group_extents(group, values, 8)
+    ref_lo, ref_hi = np.full((8, 3), np.inf), np.full((8, 3), -np.inf)
+    np.minimum.at(ref_lo, group, values)
+    np.maximum.at(ref_hi, group, values)
+    assert np.array_equal(lo, ref_lo) and np.array_equal(hi, ref_hi)
+    lo1, hi1 = group_extents(group, values[:, 0], 8)
+    assert lo1.shape == (8,) and np.array_equal(lo1, ref_lo[:, 0]) and np.array_equal(hi1, ref_hi[:, 0])

@@ -39,7 +39,13 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from salt_segmentation.segmenters import mask_pixels
-from salt_segmentation.voxel_graph import grow_lattice_labels, label_components, pack_keys, vote_labels
+from salt_segmentation.voxel_graph import (
+    group_extents,
+    grow_lattice_labels,
+    label_components,
+    pack_keys,
+    vote_labels,
+)
 
 EMPTY_INDEX = np.uint32(0xFFFFFFFF)
 
@@ -155,10 +161,7 @@ def label_boxes(labels: np.ndarray, points: np.ndarray, half_extent: float = 0.0
     ids, compact = np.unique(labels[sel], return_inverse=True)
     k = ids.size
     pts = np.asarray(points, dtype=np.float64)[sel]
-    lo = np.full((k, 3), np.inf)
-    hi = np.full((k, 3), -np.inf)
-    np.minimum.at(lo, compact, pts)
-    np.maximum.at(hi, compact, pts)
+    lo, hi = group_extents(compact, pts, k)
     return Boxes(ids.astype(np.uint32), lo - half_extent, hi + half_extent,
                  np.bincount(compact, minlength=k))
 
@@ -248,8 +251,7 @@ def reduce_bleeding(labels: np.ndarray, components: np.ndarray, centres: np.ndar
         pos = np.minimum(np.searchsorted(known, labels[sel].astype(np.int64)), known.size - 1)
         has = known[pos] == labels[sel]
         distance[has] = np.linalg.norm(np.asarray(centres, dtype=np.float64)[sel[has]] - where[pos[has]], axis=1)
-    comp_distance = np.full(n_comp, np.inf)
-    np.minimum.at(comp_distance, comp, distance)
+    comp_distance, _ = group_extents(comp, distance, n_comp)
     big = size >= min_cluster_voxels
     # per label: the big cluster nearest the prompt, then the largest
     candidates = np.flatnonzero(big)

@@ -16,6 +16,9 @@ A node converts messages to ``SuperframeInput`` and back; ``label_space.frame_po
 
 from __future__ import annotations
 
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -112,6 +115,21 @@ class ZeroShotSegmentation:
         self._keyframe: tuple[KeyframePrompts, np.ndarray] | None = None
         self._pending: list[_Pending] = []
         self.stats: dict[str, int] = {"frames": 0, "keyframes": 0, "objects": 0, "prompts": 0}
+        # wall seconds per step over the run (the stage report prints them per frame)
+        self.seconds: dict[str, float] = dict.fromkeys(
+            ("keyframe_prompts", "project", "segmenter", "algorithm2", "leftovers", "temporal"), 0.0)
+
+    @contextmanager
+    def _timed(self, step: str) -> Iterator[None]:
+        started = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[step] += time.perf_counter() - started
+
+    def step_ms_per_frame(self) -> dict[str, float]:
+        frames = max(self.stats["frames"], 1)
+        return {step: round(1e3 * seconds / frames, 1) for step, seconds in self.seconds.items()}
 
     @property
     def keyframe_prompts(self) -> KeyframePrompts | None:
@@ -121,19 +139,23 @@ class ZeroShotSegmentation:
         out: list[FinalFrame] = []
         if frame.is_keyframe:
             out += self._run_pending()  # the previous neighbourhood is complete
-            prompts = make_keyframe_prompts(frame.frame_index, frame.centres, self.allocator, self.config.prompts,
-                                            frame.counts)
+            with self._timed("keyframe_prompts"):
+                prompts = make_keyframe_prompts(frame.frame_index, frame.centres, self.allocator, self.config.prompts,
+                                                frame.counts)
             self._keyframe = (prompts, np.asarray(frame.pose, dtype=np.float64))
             self.stats["keyframes"] += 1
             self.stats["objects"] += len(prompts)
         self.stats["frames"] += 1
-        self._pending.append(_Pending(frame, self._project(frame)))
+        with self._timed("project"):
+            self._pending.append(_Pending(frame, self._project(frame)))
         if self.per_frame:
             out += self._run_pending()
         return out
 
     def flush(self) -> list[FinalFrame]:
-        out = self._run_pending() + self.fusion.flush()
+        out = self._run_pending()
+        with self._timed("temporal"):
+            out += self.fusion.flush()
         if self.pool is not None:
             self.pool.close()
             self.pool = None
@@ -158,23 +180,28 @@ class ZeroShotSegmentation:
             frames = [SegmenterFrame(p.frame.views[c].rgb, p.frame.views[c].depth, p.frame.views[c].voxel_index)
                       for p in pending]
             jobs.append((frames, [p.prompts[c] for p in pending]))
-        if self.pool is not None:
-            masks_per_camera = self.pool.map(jobs)
-        else:
-            masks_per_camera = [self.segmenter.segment(frames, prompts) for frames, prompts in jobs]
+        with self._timed("segmenter"):
+            if self.pool is not None:
+                masks_per_camera = self.pool.map(jobs)
+            else:
+                masks_per_camera = [self.segmenter.segment(frames, prompts) for frames, prompts in jobs]
         out: list[FinalFrame] = []
         for i, p in enumerate(pending):
             frame = p.frame
             camera_masks = [(masks_per_camera[c][i], frame.views[c].voxel_index) for c in range(len(frame.views))]
             prompt_points = prompts_in_frame([self._keyframe], frame.pose) if self._keyframe else {}
-            segmentation: FrameSegmentation = segment_superframe(frame.centres, frame.voxel_size, camera_masks,
-                                                                 prompt_points, self.config.fusion)
+            with self._timed("algorithm2"):
+                segmentation: FrameSegmentation = segment_superframe(frame.centres, frame.voxel_size, camera_masks,
+                                                                     prompt_points, self.config.fusion)
             if self.config.leftover_clusters:
-                segmentation.labels = label_leftover_clusters(segmentation.labels, frame.centres, frame.voxel_size,
-                                                              self.allocator.allocate, self.config.leftover_min_voxels)
-                segmentation.present_ids = np.union1d(segmentation.present_ids,
-                                                      segmentation.labels[segmentation.labels != 0])
-            out += self.fusion.push(frame.frame_index, segmentation, frame.centres, frame.pose, frame.voxel_size,
-                                    frame.meta)
+                with self._timed("leftovers"):
+                    segmentation.labels = label_leftover_clusters(segmentation.labels, frame.centres,
+                                                                  frame.voxel_size, self.allocator.allocate,
+                                                                  self.config.leftover_min_voxels)
+                    segmentation.present_ids = np.union1d(segmentation.present_ids,
+                                                          segmentation.labels[segmentation.labels != 0])
+            with self._timed("temporal"):
+                out += self.fusion.push(frame.frame_index, segmentation, frame.centres, frame.pose, frame.voxel_size,
+                                        frame.meta)
             frame.views = []  # images are not needed any more: keep memory flat
         return out

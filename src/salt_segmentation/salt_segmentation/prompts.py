@@ -28,6 +28,7 @@ from sklearn.cluster import DBSCAN
 
 from salt_segmentation import grid_dbscan
 from salt_segmentation.label_space import IdAllocator
+from salt_segmentation.voxel_graph import group_extents
 
 NOISE = -1
 
@@ -211,10 +212,7 @@ def make_keyframe_prompts(keyframe_index: int, centres: np.ndarray, allocator: I
 
     candidates = positives[:, None, :]
     if config.face_fallbacks:
-        lo = np.full((n_obj, 3), np.inf)
-        hi = np.full((n_obj, 3), -np.inf)
-        np.minimum.at(lo, group, pts)
-        np.maximum.at(hi, group, pts)
+        lo, hi = group_extents(group, pts, n_obj)
         faces = []
         for axis in range(3):
             for bound in (lo, hi):
@@ -247,8 +245,8 @@ def _negatives(centres: np.ndarray, coarse: np.ndarray, positives: np.ndarray, m
     pts = centres[clustered]
     centre = np.stack([np.bincount(labels, pts[:, a], minlength=n_coarse) for a in range(3)], axis=1)
     centre /= np.maximum(count, 1.0)[:, None]
-    reach = np.zeros(n_coarse)
-    np.maximum.at(reach, labels, np.linalg.norm(pts - centre[labels], axis=1))
+    _, reach = group_extents(labels, np.linalg.norm(pts - centre[labels], axis=1), n_coarse)
+    reach = np.maximum(reach, 0.0)  # as np.maximum.at on zeros (a group without voxels reaches 0)
     # lower bound of the distance from each positive to each coarse cluster
     bound = np.linalg.norm(positives[:, None, :] - centre[None], axis=2) - reach[None]
     own = np.flatnonzero(matched >= 0)

@@ -94,6 +94,7 @@ class SegmentationNode(Node):
         self.next_frame = 0  # superframes enter the pipeline in frame order
         self.frames_out = 0
         self.stage_ms: list[float] = []
+        self.io_seconds = {"messages_in": 0.0, "labels_out": 0.0}
         self.pub = self.create_publisher(PointLabels, p["output_topic"], data_qos())
         inputs = ((p["superframe_topic"], Superframe, self.on_superframe),
                   (p["image_topic"], PseudoImage, self.on_image),
@@ -136,8 +137,15 @@ class SegmentationNode(Node):
                     self._publish_fallback(index)
                 continue
             started = time.perf_counter()
-            self._publish(self.pipeline.push(self._input(index)))
-            self.stage_ms.append((time.perf_counter() - started) * 1e3)
+            frame = self._input(index)
+            converted = time.perf_counter()
+            finals = self.pipeline.push(frame)
+            pushed = time.perf_counter()
+            self._publish(finals)
+            done = time.perf_counter()
+            self.io_seconds["messages_in"] += converted - started
+            self.io_seconds["labels_out"] += done - pushed
+            self.stage_ms.append((done - started) * 1e3)
 
     def _any_left(self) -> bool:
         return bool(self.superframes or self.ground) and self.next_frame <= max(
@@ -208,8 +216,12 @@ class SegmentationNode(Node):
     def finish(self) -> StageReport:
         self._advance(final=True)  # frames whose inputs never all arrived get fallback labels
         self._publish(self.pipeline.flush())
+        frames = max(self.frames_out, 1)
+        steps = {**{k: round(1e3 * v / frames, 1) for k, v in self.io_seconds.items()},
+                 **self.pipeline.step_ms_per_frame()}
         return StageReport(self.frames_out, f"end of stream after {self.frames_out} frames; median "
-                           f"{median_ms(self.stage_ms):.1f} ms/frame (pipeline: {self.pipeline.stats})", self.stage_ms)
+                           f"{median_ms(self.stage_ms):.1f} ms/frame (pipeline: {self.pipeline.stats}; mean ms/frame "
+                           f"per step: {steps})", self.stage_ms)
 
 
 def main(argv: list[str] | None = None) -> int:
