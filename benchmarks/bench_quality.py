@@ -37,6 +37,9 @@ VARIANTS = {  # name -> (graph, parameter overrides)
     "3d_nms_only": ("salt", {"segmentation": {"use_4d_nms": False, "use_smoothing": False}}),
     "4d_nms_no_smoothing": ("salt", {"segmentation": {"use_smoothing": False}}),
     "no_4d_nms": ("salt", {"segmentation": {"use_4d_nms": False}}),
+    "images_640x480": ("salt", {"pseudo_camera": {"image_width_px": 640, "image_height_px": 480}}),
+    "images_480x360": ("salt", {"pseudo_camera": {"image_width_px": 480, "image_height_px": 360}}),
+    "images_320x240": ("salt", {"pseudo_camera": {"image_width_px": 320, "image_height_px": 240}}),
 }
 SALT = [sys.executable, "-m", "salt_bringup.cli"]
 

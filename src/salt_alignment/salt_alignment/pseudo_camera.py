@@ -16,7 +16,7 @@ import numpy as np
 from salt_alignment.optimise import Keyframe, OptimiserConfig, StreamingCameraEstimator, default_texture_distance
 from salt_alignment.pseudo_colour import ColourStatistics, PseudoColourConfig, pseudo_colour
 from salt_alignment.render import PinholeCamera, RenderResult, render_voxels
-from salt_alignment.rig import RIG_MODES, PseudoCameraRig, cameras_for_mode, ground_frame
+from salt_alignment.rig import DEFAULT_FOCAL, RIG_MODES, PseudoCameraRig, RigGeometry, cameras_for_mode, ground_frame
 
 
 @dataclass
@@ -28,6 +28,18 @@ class PseudoCameraConfig:
     ground_height_m: float = 0.0  # z of the ground in the base frame (0: base frame on the ground)
     metric_model: str = ""  # texture metric network; "" = the frequency-statistics distance
     optimiser_iterations: int = 2
+    # image size; the focal length scales with it (fx = 421.466 px at 640 columns), so the field of view
+    # and what each camera sees stay the same, only the pixel count changes
+    image_width_px: int = 640
+    image_height_px: int = 480
+
+    def geometry(self) -> RigGeometry:
+        if not (32 <= self.image_width_px <= 8192 and 32 <= self.image_height_px <= 8192):
+            raise ValueError(f"image size {self.image_width_px} x {self.image_height_px} px: each side must be "
+                             "in [32, 8192]")
+        scale_x, scale_y = self.image_width_px / 640.0, self.image_height_px / 480.0
+        return RigGeometry(width=self.image_width_px, height=self.image_height_px, fx=DEFAULT_FOCAL * scale_x,
+                           fy=DEFAULT_FOCAL * scale_y)
 
 
 @dataclass
@@ -41,11 +53,13 @@ class View:
 @dataclass
 class PseudoCameraStage:
     config: PseudoCameraConfig = field(default_factory=PseudoCameraConfig)
-    rig: PseudoCameraRig = field(default_factory=PseudoCameraRig.build)
+    rig: PseudoCameraRig | None = None  # None: the default rig with the config's image size
 
     def __post_init__(self) -> None:
         if self.config.mode not in RIG_MODES:
             raise ValueError(f"mode {self.config.mode!r}: expected one of {RIG_MODES}")
+        if self.rig is None:
+            self.rig = PseudoCameraRig.build(self.config.geometry(), self.config.t_m, np.deg2rad(self.config.alpha_deg))
         self.t = self.config.t_m
         self.alpha = float(np.deg2rad(self.config.alpha_deg))
         self.estimator = None

@@ -29,6 +29,9 @@ PARAMS = [
     ParamSpec("alpha_deg", 20.0, "initial pitch of the primary camera, deg", min_value=0.0, max_value=89.0),
     ParamSpec("ground_height_m", 0.0, "z of the ground in the base frame, m (0: base frame on the ground)",
               min_value=-10.0, max_value=10.0),
+    ParamSpec("image_width_px", 640, "pseudo-image columns (the focal length scales with the size: the same "
+              "field of view)", min_value=32, max_value=8192),
+    ParamSpec("image_height_px", 480, "pseudo-image rows", min_value=32, max_value=8192),
     ParamSpec("metric_model", "", "texture metric network (.pt from `salt train-metric`); empty = the "
               "frequency-statistics distance"),
     ParamSpec("pictures_dir", "", "folder for PNG pictures of the first keyframes' pseudo-images (the "
@@ -47,7 +50,8 @@ class PseudoCameraNode(Node):
         self.stage = PseudoCameraStage(PseudoCameraConfig(
             mode=self.params["view"], optimise=self.params["optimise"], t_m=self.params["t_m"],
             alpha_deg=self.params["alpha_deg"], ground_height_m=self.params["ground_height_m"],
-            metric_model=self.params["metric_model"]))
+            metric_model=self.params["metric_model"], image_width_px=self.params["image_width_px"],
+            image_height_px=self.params["image_height_px"]))
         self.input_topic, self.output_topic = self.params["input_topic"], self.params["output_topic"]
         self.frames_out = 0
         self.images_out = 0

@@ -544,6 +544,7 @@ class _Buffered:
     pose: np.ndarray
     voxel_size: float
     meta: Any
+    ids: list[int]  # distinct ids of ``labels`` (the pruning keeps them alive while buffered)
 
 
 @dataclass
@@ -583,7 +584,8 @@ class TemporalFusion:
         if self._last_pushed is not None and frame_index <= self._last_pushed:
             raise ValueError(f"frame {frame_index} pushed after frame {self._last_pushed}: frames must come in order")
         self._last_pushed = frame_index
-        present = np.union1d(segmentation.present_ids, np.unique(segmentation.labels[segmentation.labels != 0]))
+        labelled = np.unique(segmentation.labels)
+        present = np.union1d(segmentation.present_ids, labelled[labelled != 0])
         for object_id in present.tolist():
             life = self._life.get(object_id)
             if life is None:
@@ -595,7 +597,7 @@ class TemporalFusion:
             self._eq[key] = self._eq.get(key, 0) + 1
         self._buffer.append(_Buffered(frame_index, np.asarray(segmentation.labels, dtype=np.uint32),
                                       np.asarray(centres, dtype=np.float32), np.asarray(pose, dtype=np.float64),
-                                      float(voxel_size), meta))
+                                      float(voxel_size), meta, labelled.tolist()))
         out = []
         while self._buffer and self._buffer[0].frame_index + self.config.window_frames <= frame_index:
             out.append(self._emit())
@@ -662,7 +664,7 @@ class TemporalFusion:
         self._eq = {k: v for k, v in self._eq.items() if k[0] in self._life and k[1] in self._life}
         alive = set(self._life)
         for buffered in self._buffer:
-            alive.update(np.unique(buffered.labels).tolist())
+            alive.update(buffered.ids)
         if self._previous is not None:
             alive.update(self._previous.ids.tolist())
         self.union.keep_only(alive)

@@ -51,6 +51,11 @@ pseudo_camera:
     t_m: 6.0
     alpha_deg: 20.0
     ground_height_m: 0.0
+    # pseudo-image size (the focal length scales with it: same field of view). 480 x 360 gives the
+    # watershed backend the quality of 640 x 480 at ~0.6x the pixels (BENCHMARKS.md); SAM2 resizes to
+    # its own input (1024): give it 640 x 480 or more
+    image_width_px: 480
+    image_height_px: 360
     image_cameras: [0]
     end_timeout_s: 120.0
 segmentation:
