@@ -49,6 +49,23 @@ def test_vote_labels_mode_with_ties_to_the_smaller_id():
     assert vote_labels(np.zeros(0, np.int64), np.zeros(0, np.int64), 3).tolist() == [0, 0, 0]
 
 
+def test_vote_labels_matches_a_numpy_mode_small_and_large_buckets():
+    from salt_segmentation.voxel_graph import vote_labels
+
+    rng = np.random.default_rng(5)
+    voxel = np.concatenate([rng.integers(0, 50, 2000), np.full(300, 50)])  # voxel 50: one bucket of 300 votes
+    ids = rng.integers(1, 6, voxel.size)
+    expected = []
+    for v in range(52):
+        mine = ids[voxel == v]
+        if mine.size == 0:
+            expected.append(0)
+            continue
+        values, counts = np.unique(mine, return_counts=True)
+        expected.append(int(values[np.argmax(counts)]))  # first maximum: the smaller id on a tie
+    np.testing.assert_array_equal(vote_labels(voxel, ids, 52), expected)
+
+
 def test_group_extents_is_ufunc_at():
     from salt_segmentation.voxel_graph import group_extents
 

@@ -110,12 +110,21 @@ def _vote(voxel: np.ndarray, ids: np.ndarray, n_voxels: int) -> np.ndarray:
         a, b = starts[v], starts[v + 1]
         if a == b:
             continue
-        votes = np.sort(bucket[a:b])
-        best, best_count, run = votes[0], 1, 1
-        for k in range(1, votes.size):
-            run = run + 1 if votes[k] == votes[k - 1] else 1
+        if b - a > 64:  # a voxel filling many pixels (close to a camera)
+            bucket[a:b] = np.sort(bucket[a:b])
+        else:  # insertion sort in place: most buckets hold a few dozen votes; no allocation
+            for k in range(a + 1, b):
+                x = bucket[k]
+                m = k - 1
+                while m >= a and bucket[m] > x:
+                    bucket[m + 1] = bucket[m]
+                    m -= 1
+                bucket[m + 1] = x
+        best, best_count, run = bucket[a], 1, 1
+        for k in range(a + 1, b):
+            run = run + 1 if bucket[k] == bucket[k - 1] else 1
             if run > best_count:  # strictly more: on a tie the smaller id (seen first) stays
-                best, best_count = votes[k], run
+                best, best_count = bucket[k], run
         labels[v] = best
     return labels
 
