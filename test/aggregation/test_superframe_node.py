@@ -109,6 +109,8 @@ def test_nodes_end_to_end(ros):
         scan.header.stamp.sec = index
         scan.frame_index = index
         scan.cloud = to_ros_pointcloud2(points, scan.header)
+        scan.source_topics = ["/lidar/top/points"]
+        scan.raw_clouds = [to_ros_pointcloud2(points, scan.header)]  # the writer's; not forwarded by the split
         scan.pose = matrix_to_pose(pose)
         scan.pose_valid = True
         scan_pub.publish(scan)
@@ -125,6 +127,7 @@ def test_nodes_end_to_end(ros):
                                                   received["superframes"], sent, strict=True):
         cloud = pointcloud2_to_array(split.cloud)
         ground = field_as(cloud, "ground", np.uint8)
+        assert list(split.source_topics) == ["/lidar/top/points"] and len(split.raw_clouds) == 0
         np.testing.assert_array_equal(cloud["x"], points["x"])  # the original fields untouched
         truth_ground = points["z"] < -1.72
         # random (not ring-shaped) points: a loose check, the split itself is tested elsewhere

@@ -322,3 +322,14 @@ def test_overlap_smoothing_keeps_ids_when_boxes_change_size():
         frames.append((FrameSegmentation(lab, np.zeros((0, 2), np.uint32), np.unique(lab)), c))
     assert ids_of(run(FusionConfig(window_frames=1), frames)) == [{1000}] * 4
     assert ids_of(run(FusionConfig(window_frames=1, overlap_fraction=0.0), frames))[2] == {1050}
+
+
+def test_a_superframe_no_mask_reaches_stays_unlabelled():
+    # e.g. a frame whose prompts are all hidden: every step must cope with zero labelled voxels
+    centres = box_voxels((0, 0, 0), (2, 1, 1))
+    empty_index = np.full((4, 4), 0xFFFFFFFF, np.uint32)
+    result = segment_superframe(centres, VOXEL, [({}, empty_index)], {})
+    assert result.labels.shape == (len(centres),) and not result.labels.any()
+    assert result.eq_pairs.shape == (0, 2) and result.present_ids.size == 0
+    boxes = label_boxes(result.labels, centres)
+    assert boxes.ids.size == 0 and boxes.lo.shape == (0, 3)

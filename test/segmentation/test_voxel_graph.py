@@ -78,5 +78,8 @@ def test_group_extents_is_ufunc_at():
     np.minimum.at(ref_lo, group, values)
     np.maximum.at(ref_hi, group, values)
     assert np.array_equal(lo, ref_lo) and np.array_equal(hi, ref_hi)
+    empty_lo, empty_hi = group_extents(np.zeros(0, np.int64), np.zeros((0, 3)), 0)  # a frame with no labels
+    assert empty_lo.shape == (0, 3) and empty_hi.shape == (0, 3)
+    assert group_extents(np.zeros(0, np.int64), np.zeros(0), 2)[0].tolist() == [np.inf, np.inf]
     lo1, hi1 = group_extents(group, values[:, 0], 8)
     assert lo1.shape == (8,) and np.array_equal(lo1, ref_lo[:, 0]) and np.array_equal(hi1, ref_hi[:, 0])

@@ -147,19 +147,20 @@ class WriterNode(Node):
             if publisher is None:
                 publisher = self.label_pubs[label_topic] = self.create_publisher(PointLabels, label_topic,
                                                                                  data_qos())
-            publisher.publish(out)
+            serialized_labels = serialize_message(out)
+            publisher.publish(serialized_labels)
             if self.bag:
                 source_ns = stamp_to_ns(stamp)
                 self.bag.write_raw(topic, "sensor_msgs/msg/PointCloud2", source_ns, serialize_message(raw))
-                self.bag.write_raw(label_topic, "salt_msgs/msg/PointLabels", source_ns, serialize_message(out))
+                self.bag.write_raw(label_topic, "salt_msgs/msg/PointLabels", source_ns, serialized_labels)
         labeled = structured(x=points["x"], y=points["y"], z=points["z"], intensity=points["intensity"],
                              label=labels)
-        cloud = to_ros_pointcloud2(labeled, scan.header)
+        # serialised once: the same bytes go on the topic and into the bag
+        cloud = serialize_message(to_ros_pointcloud2(labeled, scan.header))
         self.cloud_pub.publish(cloud)
         pose = pose_msg_to_matrix(scan.pose)
         if self.bag:
-            self.bag.write_raw("/salt/labeled_cloud", "sensor_msgs/msg/PointCloud2", stamp_ns,
-                               serialize_message(cloud))
+            self.bag.write_raw("/salt/labeled_cloud", "sensor_msgs/msg/PointCloud2", stamp_ns, cloud)
         if self.kitti:
             xyzi = np.stack([points["x"], points["y"], points["z"], points["intensity"]], axis=1)
             self.kitti.write_frame(index, xyzi, labels, pose, stamp_ns / 1e9)

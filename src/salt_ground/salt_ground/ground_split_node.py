@@ -44,6 +44,9 @@ PARAMS = [
               min_value=0.0, max_value=10.0),
     ParamSpec("adaptive", False, "keep one Patchwork++ estimator for the stream (its adapted thresholds "
               "carry over); false: every scan starts from the configured thresholds"),
+    ParamSpec("forward_raw_clouds", False, "also forward the Scan's raw_clouds (the stages after this one read "
+              "only the merged cloud; the writer takes the raw clouds from /salt/scan): false saves a copy of "
+              "every cloud per frame and subscriber"),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
 ]
@@ -89,6 +92,8 @@ class GroundSplitNode(Node):
     def on_scan(self, msg: Scan) -> None:
         self.end.count(self.input_topic)
         started = time.perf_counter()
+        if not self.params["forward_raw_clouds"]:
+            msg.raw_clouds = []
         try:
             points = pointcloud2_to_array(msg.cloud, self.input_topic)
         except PointCloudError as error:

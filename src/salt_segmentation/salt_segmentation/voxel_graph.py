@@ -289,6 +289,7 @@ def group_extents(group: np.ndarray, values: np.ndarray, n_groups: int) -> tuple
     -inf for empty groups): ``np.minimum.at`` / ``np.maximum.at`` in one compiled pass (~20x faster)."""
     values = np.asarray(values, dtype=np.float64)
     flat = values.ndim == 1
-    lo, hi = _group_extents(np.ascontiguousarray(group, dtype=np.int64),
-                            np.ascontiguousarray(values.reshape(len(values), -1)), int(n_groups))
+    columns = values.reshape(len(values), 1 if flat else values.shape[1])  # (0, D) too: no -1 to infer
+    lo, hi = _group_extents(np.ascontiguousarray(group, dtype=np.int64), np.ascontiguousarray(columns),
+                            int(n_groups))
     return (lo[:, 0], hi[:, 0]) if flat else (lo, hi)
