@@ -19,7 +19,15 @@ from salt_common.bag import BagWriter
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, structured
 from salt_common.ros_msgs import as_u32, stamp_to_ns, to_ros_pointcloud2, u32_array
-from salt_common.ros_stage import control_qos, data_qos, end_topic, make_stream_end, run_node, stream_end_counts
+from salt_common.ros_stage import (
+    FAILED_FRAMES_KEY,
+    control_qos,
+    data_qos,
+    end_topic,
+    make_stream_end,
+    run_node,
+    stream_end_counts,
+)
 from salt_common.stream import EndOfStream
 from salt_common.transforms import pose_msg_to_matrix
 from salt_msgs.msg import FrameAck, PointLabels, Scan, StreamEnd
@@ -102,6 +110,10 @@ class WriterNode(Node):
 
     def on_labels_end(self, msg: StreamEnd) -> None:
         self.end.announce({self.labels_topic: int(msg.frames_sent)})
+        failed = stream_end_counts(msg).get(FAILED_FRAMES_KEY, 0)
+        if failed:
+            self.problems.append(f"node '{msg.sender}': processing failed on {failed} frames; their labels are "
+                                 f"fallbacks (ground clusters, objects 0); see logs/{msg.sender}.log")
 
     def on_player_end(self, msg: StreamEnd) -> None:
         self.player_counts = stream_end_counts(msg)

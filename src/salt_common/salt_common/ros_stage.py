@@ -88,6 +88,7 @@ class StageReport:
     summary: str  # the info line logged
     stage_ms: list[float]  # per-frame processing times; the StreamEnd carries their median
     frames: int | None = None  # frames sent, where a frame is not one output message
+    extra_counts: dict[str, int] | None = None  # more named counts for the StreamEnd (e.g. FAILED_FRAMES_KEY)
 
 
 class StageEnd:
@@ -133,11 +134,14 @@ class StageEnd:
                 logger.error(f"end of stream: {n} {self.missing_noun} of '{topic}' never arrived")
         report = self.finish()
         frames = report.outputs if report.frames is None else report.frames
-        self.pub.publish(make_stream_end(self.node, {self.output_topic: report.outputs}, frames, "end_of_stream",
-                                         report.stage_ms))
+        counts = {self.output_topic: report.outputs, **(report.extra_counts or {})}
+        self.pub.publish(make_stream_end(self.node, counts, frames, "end_of_stream", report.stage_ms))
         logger.info(report.summary)
         return True
 
+
+# StreamEnd count: frames a stage could not process and sent fallback output for (the writer reports them)
+FAILED_FRAMES_KEY = "failed_frames"
 
 READY_TOPIC = "/salt/ready"
 

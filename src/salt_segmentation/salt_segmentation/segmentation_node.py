@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import sys
 import time
+import traceback
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from rclpy.node import Node
@@ -14,7 +16,15 @@ from rclpy.node import Node
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import as_u32, pose_msg_to_matrix, u32_array
-from salt_common.ros_stage import StageEnd, StageReport, burst_qos, data_qos, median_ms, run_node
+from salt_common.ros_stage import (
+    FAILED_FRAMES_KEY,
+    StageEnd,
+    StageReport,
+    burst_qos,
+    data_qos,
+    median_ms,
+    run_node,
+)
 from salt_msgs.msg import PointLabels, PseudoImage, Superframe
 from salt_segmentation.fusion import FusionConfig
 from salt_segmentation.label_space import fill_frame_voxels, frame_point_labels
@@ -71,8 +81,8 @@ class FrameMeta:
 
 
 class SegmentationNode(Node):
-    def __init__(self) -> None:
-        super().__init__("segmentation")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("segmentation", **node_kwargs)
         p = self.params = declare_parameters(self, PARAMS)
         if p["backend"] == "sam2" and not p["sam2_checkpoint"]:
             raise ValueError("parameter 'segmentation.sam2_checkpoint' is empty: backend 'sam2' needs a "
@@ -95,6 +105,7 @@ class SegmentationNode(Node):
         self.frames_out = 0
         self.stage_ms: list[float] = []
         self.io_seconds = {"messages_in": 0.0, "labels_out": 0.0}
+        self.failed_frames: set[int] = set()  # frames whose segmentation raised: fallback labels sent
         self.pub = self.create_publisher(PointLabels, p["output_topic"], data_qos())
         inputs = ((p["superframe_topic"], Superframe, self.on_superframe),
                   (p["image_topic"], PseudoImage, self.on_image),
@@ -137,9 +148,17 @@ class SegmentationNode(Node):
                     self._publish_fallback(index)
                 continue
             started = time.perf_counter()
-            frame = self._input(index)
-            converted = time.perf_counter()
-            finals = self.pipeline.push(frame)
+            superframe, ground = self.superframes[index], self.ground[index]
+            try:
+                frame = self._input(index)
+                converted = time.perf_counter()
+                finals = self.pipeline.push(frame)
+            except Exception as error:  # one frame's failure must not end a long run
+                self.failed_frames.add(index)
+                self.get_logger().error(f"frame {index}: segmentation failed ({type(error).__name__}: {error}); its "
+                                        f"objects are labelled 0, its ground clusters kept\n{traceback.format_exc()}")
+                self._send(self._fallback_labels(superframe, ground), ground.header, index)
+                continue
             pushed = time.perf_counter()
             self._publish(finals)
             done = time.perf_counter()
@@ -182,6 +201,8 @@ class SegmentationNode(Node):
     # --- output -----------------------------------------------------------------------
     def _publish(self, finals) -> None:
         for final in finals:
+            if final.frame_index in self.failed_frames:
+                continue  # its fallback labels went out when it failed
             meta: FrameMeta = final.meta
             voxel_labels = final.voxel_labels
             if self.params["fill_unlabelled_voxels"]:
@@ -195,11 +216,16 @@ class SegmentationNode(Node):
         self.views.pop(index, None)
         if superframe is None and ground is None:
             return
+        self._send(self._fallback_labels(superframe, ground),
+                   ground.header if ground is not None else superframe.header, index)
+
+    @staticmethod
+    def _fallback_labels(superframe: Superframe | None, ground: PointLabels | None) -> np.ndarray:
         n = len(ground.labels) if ground is not None else len(superframe.point_voxel)
         labels = as_u32(ground.labels).copy() if ground is not None else np.zeros(n, np.uint32)
         if superframe is not None and len(superframe.point_voxel) == n:
             labels[as_u32(superframe.point_voxel) != 0xFFFFFFFF] = 0
-        self._send(labels, ground.header if ground is not None else superframe.header, index)
+        return labels
 
     def _send(self, labels: np.ndarray, header: object, index: int) -> None:
         out = PointLabels()
@@ -219,9 +245,12 @@ class SegmentationNode(Node):
         frames = max(self.frames_out, 1)
         steps = {**{k: round(1e3 * v / frames, 1) for k, v in self.io_seconds.items()},
                  **self.pipeline.step_ms_per_frame()}
-        return StageReport(self.frames_out, f"end of stream after {self.frames_out} frames; median "
+        failed = (f"; segmentation FAILED on {len(self.failed_frames)} frames (objects 0 there): "
+                  f"{sorted(self.failed_frames)[:20]}") if self.failed_frames else ""
+        return StageReport(self.frames_out, f"end of stream after {self.frames_out} frames{failed}; median "
                            f"{median_ms(self.stage_ms):.1f} ms/frame (pipeline: {self.pipeline.stats}; mean ms/frame "
-                           f"per step: {steps})", self.stage_ms)
+                           f"per step: {steps})", self.stage_ms,
+                           extra_counts={FAILED_FRAMES_KEY: len(self.failed_frames)})
 
 
 def main(argv: list[str] | None = None) -> int:
