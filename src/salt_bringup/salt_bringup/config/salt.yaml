@@ -4,7 +4,10 @@ player:
   ros__parameters:
     rate: 0.0                 # 0 = as fast as the graph goes (lockstep keeps it lossless)
     lockstep: true
-    window_frames: 24         # > superframe half-window (3) + segmentation window (10) + in flight
+    # > superframe half-window (3) + segmentation window (10) + frames being processed: 13 frames wait in
+    # those windows, the rest keep the stages busy. With 24 a 1,000-frame urban run waited on the window,
+    # not on the CPU (3.05 frames/s); 36: 4.95 frames/s, peak RSS 3.5 GiB; 48: 5.2, 3.9 GiB (BENCHMARKS.md)
+    window_frames: 36
     ready_timeout_s: 120.0
     ack_timeout_s: 600.0
     start_delay_s: 0.5
@@ -16,7 +19,7 @@ odometry:
     max_pending_frames: 64
     overload_policy: drop_oldest  # live; `salt label` sets block (lockstep) unless --no-lockstep
     max_queued_frames: 8      # drop_oldest: frames waiting here at most, the oldest beyond are dropped
-    in_flight_frames: 24      # drop_oldest: unacknowledged by the writer at most (= player window_frames)
+    in_flight_frames: 36      # drop_oldest: unacknowledged by the writer at most (= player window_frames)
     in_flight_timeout_s: 30.0
     max_range_m: 100.0
     min_range_m: 0.5
