@@ -157,6 +157,8 @@ class SegmentationNode(Node):
                 self.failed_frames.add(index)
                 self.get_logger().error(f"frame {index}: segmentation failed ({type(error).__name__}: {error}); its "
                                         f"objects are labelled 0, its ground clusters kept\n{traceback.format_exc()}")
+                for inputs in (self.superframes, self.ground, self.views):
+                    inputs.pop(index, None)  # whatever _input had not taken yet
                 self._send(self._fallback_labels(superframe, ground), ground.header, index)
                 continue
             pushed = time.perf_counter()
