@@ -35,6 +35,22 @@ def test_ground_stages_and_salt_beat_the_baseline(tmp_path):
     assert pq["salt"] > pq["ground"] + 10, pq
 
 
+def test_writer_compresses_the_output_bag_on_request(tmp_path):
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    params = tmp_path / "zstd.yaml"
+    params.write_text("writer:\n  ros__parameters:\n    mcap_compression: zstd\n")
+    bag = BAGS / "urban64.mcap"
+    summary = salt_label(bag, tmp_path / "zstd", "--graph", "baseline", "--params", str(params))
+    assert summary["frames_out"] == summary["frames_in"] == 20
+    with open(tmp_path / "zstd" / "labels.mcap", "rb") as handle:
+        compressions = {r.compression for r in StreamReader(handle, emit_chunks=True).records if isinstance(r, Chunk)}
+    assert compressions == {"zstd"}
+    data = load(tmp_path / "zstd", bag)  # readable as ever: the evaluator loads the labels from it
+    assert len(set(data.frame.tolist())) == 20 and (data.pred_segment != 0).any()
+
+
 def test_sensor_that_stops_mid_bag(tmp_path):
     bag = tmp_path / "campus_hap_stops.mcap"
     kept = {}

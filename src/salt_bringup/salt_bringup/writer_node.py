@@ -37,6 +37,9 @@ PARAMS = [
     ParamSpec("source_bag", "", "the replayed bag (recorded in run.json; empty for live runs)"),
     ParamSpec("labels_topic", "/salt/labels", "segment ids aligned with the merged /salt/scan cloud"),
     ParamSpec("write_mcap", True, "write RUN/labels.mcap"),
+    ParamSpec("mcap_compression", "none", "RUN/labels.mcap chunk compression: 'none' (fastest) or 'zstd' (about "
+              "half the size on the demo bag; a 1,000-frame full-resolution run writes ~4.7 GB uncompressed)",
+              choices=("none", "zstd")),
     ParamSpec("write_kitti", True, "write RUN/semantic_kitti/sequences/00"),
     ParamSpec("stage_end_topics", [""], "StreamEnd topics of the stages, for the timing table"),
     ParamSpec("end_timeout_s", 120.0, "after the end of stream, how long to wait for frames in flight, s",
@@ -60,7 +63,8 @@ class WriterNode(Node):
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.labels_topic = self.params["labels_topic"]
         self.kitti = SemanticKittiWriter(self.run_dir) if self.params["write_kitti"] else None
-        self.bag = BagWriter(self.run_dir / "labels.mcap").__enter__() if self.params["write_mcap"] else None
+        self.bag = (BagWriter(self.run_dir / "labels.mcap", compression=self.params["mcap_compression"]).__enter__()
+                    if self.params["write_mcap"] else None)
         self.scans: dict[int, Scan] = {}
         self.labels: dict[int, PointLabels] = {}
         self.frames_done = 0
