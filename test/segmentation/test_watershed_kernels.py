@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from salt_segmentation.segmenters import WatershedConfig, _small_unique, prepare_frame
+from salt_segmentation.segmenters import WatershedConfig, _sorted_unique, prepare_frame
 
 
 def lidar_like_frame(seed: int, height: int = 120, width: int = 160) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -48,8 +48,8 @@ def test_no_gaps_and_empty_frames() -> None:
         prepare_frame(rgb, depth, valid, config, backend="cuda")
 
 
-def test_small_unique_is_numpy_unique() -> None:
+def test_sorted_unique_is_numpy_unique() -> None:
     rng = np.random.default_rng(3)
     for size in (0, 1, 2, 7, 50):
         values = rng.integers(0, 5, (size, 1)).astype(np.int32)
-        assert np.array_equal(_small_unique(values), np.unique(values))
+        assert np.array_equal(_sorted_unique(values), np.unique(values))

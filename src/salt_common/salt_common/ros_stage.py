@@ -239,9 +239,10 @@ def run_node(node_factory: Any, argv: list[str] | None = None, until: Any = None
     except (KeyboardInterrupt, ExternalShutdownException):
         status = 0  # a requested stop (Ctrl-C, SIGTERM from `salt`) is a clean exit
     finally:
-        if profiler is not None and node is not None:
+        if profiler is not None:
             profiler.disable()
-            profiler.dump_stats(os.path.join(os.environ["SALT_PROFILE_DIR"], f"{node.get_name()}.prof"))
+            if node is not None:  # a node that failed to start has nothing worth a profile
+                profiler.dump_stats(os.path.join(os.environ["SALT_PROFILE_DIR"], f"{node.get_name()}.prof"))
         if node is not None:
             node.destroy_node()
         if rclpy.ok():

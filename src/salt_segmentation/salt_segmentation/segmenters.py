@@ -148,22 +148,33 @@ def fill_gaps(rgb: np.ndarray, depth: np.ndarray, valid: np.ndarray, close_px: i
     pixels take depth and colour of their nearest valid pixel. The nearest pixel comes from OpenCV's
     labelled distance transform (5x5 chamfer, ~4x faster than scipy's exact one; the gaps are a few
     pixels wide, where the two agree up to ties)."""
-    region = valid.copy()
-    if close_px >= 2 and valid.any():
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px))
-        region |= cv2.morphologyEx(valid.astype(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
+    region = _closed_region(valid, close_px)
     depth_f = np.where(valid, depth, 0.0).astype(np.float32)
     rgb_f = np.where(valid[..., None], rgb, 0).astype(np.uint8)
     gaps = np.flatnonzero(region & ~valid)
     if not valid.any() or not len(gaps):
         return region, depth_f, rgb_f
-    # Zero pixels are the features; DIST_LABEL_PIXEL numbers them 1.. in raster order.
-    _, labels = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
-                                                labelType=cv2.DIST_LABEL_PIXEL)
-    nearest = np.flatnonzero(valid.ravel())[labels.ravel()[gaps] - 1]
+    nearest = np.flatnonzero(valid.ravel())[_nearest_valid_labels(valid).ravel()[gaps] - 1]
     depth_f.ravel()[gaps] = np.asarray(depth, dtype=np.float32).ravel()[nearest]
     rgb_f.reshape(-1, rgb_f.shape[-1])[gaps] = np.asarray(rgb).reshape(-1, rgb.shape[-1])[nearest]
     return region, depth_f, rgb_f
+
+
+def _closed_region(valid: np.ndarray, close_px: int) -> np.ndarray:
+    """The valid mask closed with a ``close_px`` ellipse (LiDAR gaps narrower than that filled)."""
+    region = valid.copy()
+    if close_px >= 2 and valid.any():
+        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px))
+        region |= cv2.morphologyEx(valid.astype(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
+    return region
+
+
+def _nearest_valid_labels(valid: np.ndarray) -> np.ndarray:
+    """Per pixel, the 1-based raster rank of its nearest valid pixel (OpenCV's DIST_LABEL_PIXEL: the
+    zero pixels of the input are the features, numbered 1.. in raster order)."""
+    _, labels = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    return labels
 
 
 def depth_edges(depth: np.ndarray, region: np.ndarray, abs_m: float, rel: float) -> np.ndarray:
@@ -195,24 +206,18 @@ def prepare_frame(rgb: np.ndarray, depth: np.ndarray, valid: np.ndarray, config:
         return region, rgb_f, barrier, (region & ~edge).astype(np.uint8), markers
     if backend != "numba":
         raise ValueError(f"backend={backend!r}: must be 'numba' or 'numpy'")
-    region = valid.copy()
-    if config.close_px >= 2:
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (config.close_px, config.close_px))
-        region |= cv2.morphologyEx(valid.astype(np.uint8), cv2.MORPH_CLOSE, kernel).astype(bool)
-    if (region & ~valid).any():
-        _, nearest_label = cv2.distanceTransformWithLabels((~valid).astype(np.uint8), cv2.DIST_L2, 5,
-                                                           labelType=cv2.DIST_LABEL_PIXEL)
-    else:
-        nearest_label = np.zeros(valid.shape, np.int32)  # no gap pixel reads it
+    region = _closed_region(valid, config.close_px)
+    # no gap pixel reads the labels when there is no gap: skip the distance transform then
+    nearest_label = _nearest_valid_labels(valid) if (region & ~valid).any() else np.zeros(valid.shape, np.int32)
     _, rgb_f, barrier, cut, markers = prepare_watershed(
         np.ascontiguousarray(rgb), np.ascontiguousarray(depth, dtype=np.float32), valid, region, nearest_label,
         config.depth_edge_abs_m, config.depth_edge_rel, BACKGROUND)
     return region, rgb_f, barrier, cut, markers
 
 
-def _small_unique(values: np.ndarray) -> np.ndarray:
-    """``np.unique`` by sort: for the few-element arrays of the per-seed loop, numpy's hash-based unique
-    costs ~50 us a call (~120k calls per 100 frames)."""
+def _sorted_unique(values: np.ndarray) -> np.ndarray:
+    """``np.unique`` by one sort: numpy's hash-based unique costs ~50 us a call on the few-element arrays
+    of the per-seed loop (~120k calls per 100 frames)."""
     values = np.sort(values, axis=None)
     if values.size < 2:
         return values
@@ -314,7 +319,7 @@ class WatershedSegmenter:
         for object_id, rows, cols in seeds:
             # an object's mask: the basins its seeds ended in (a duplicate prompt whose marker another
             # overwrote gets that one's mask: 3D / 4D NMS see the duplicate) ...
-            own_basins = _small_unique(basins[rows, cols])
+            own_basins = _sorted_unique(basins[rows, cols])
             own_basins = own_basins[own_basins > BACKGROUND]
             if own_basins.size == 0:
                 continue
@@ -334,9 +339,10 @@ class WatershedSegmenter:
             if len(pixels) >= cfg.min_mask_px:
                 pixels_of.setdefault(object_id, []).append(pixels)
         # one basin's pixels are in raster order already; several basins (or seeds) need a sort
-        return {object_id: PixelMask.from_pixels((height, width), parts[0] if len(parts) == 1 and _is_sorted(parts[0])
-                                                 else _small_unique(np.concatenate(parts)))
-                for object_id, parts in pixels_of.items()}
+        return {object_id: PixelMask.from_pixels(
+                    (height, width), pieces[0] if len(pieces) == 1 and _is_sorted(pieces[0])
+                    else _sorted_unique(np.concatenate(pieces)))
+                for object_id, pieces in pixels_of.items()}
 
 
 # --------------------------------------------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""Connected components of same-label voxels on the voxel grid, compiled with numba (pure core).
+"""Voxel-grid kernels of Algorithm 2, compiled with numba (pure core): connected components of
+same-label voxels, the per-voxel vote, label growth on the grid and per-group min / max.
 
 Voxel coordinates are packed into one int64 per voxel, linearly: the key of the neighbour at offset
 (dx, dy, dz) is the voxel's key plus a constant. So for one offset, the neighbour keys of the
@@ -151,8 +152,8 @@ def ball_offsets(radius_voxels: float) -> np.ndarray:
 
 @njit(cache=True, nogil=True)
 def _neighbour_table(sorted_keys: np.ndarray, order: np.ndarray, query_sorted: np.ndarray,
-                     column_deltas: np.ndarray, dz_lo: np.ndarray, dz_hi: np.ndarray, slot: np.ndarray
-                     ) -> np.ndarray:
+                     column_deltas: np.ndarray, dz_lo: np.ndarray, dz_hi: np.ndarray, slot: np.ndarray,
+                     n_offsets: int) -> np.ndarray:
     """(Q, O) voxel index of each (sorted) query voxel's neighbour at each offset (-1: none).
 
     The offsets are grouped by column (dx, dy): a column's neighbours are consecutive in key order (z is
@@ -160,11 +161,6 @@ def _neighbour_table(sorted_keys: np.ndarray, order: np.ndarray, query_sorted: n
     dz_lo) and a short forward scan the rest; ``slot[g, dz - dz_lo[g]]`` is the offset's column in the
     table (-1 outside the ball). Rows are written in order: one pass over the queries."""
     n, q, groups = sorted_keys.size, query_sorted.size, column_deltas.size
-    n_offsets = 0
-    for g in range(groups):
-        for k in range(slot.shape[1]):
-            if slot[g, k] >= 0:
-                n_offsets += 1
     table = np.full((q, n_offsets), -1, dtype=np.int32)
     pointer = np.zeros(groups, dtype=np.int64)
     for i in range(q):
@@ -247,9 +243,10 @@ def grow_lattice_labels(labels: np.ndarray, keys: np.ndarray, radius_voxels: flo
     packed = pack_keys(keys)
     order = np.argsort(packed, kind="stable")
     todo = todo[np.argsort(packed[todo], kind="stable")]  # queries in key order: the walks only go forwards
-    column_deltas, dz_lo, dz_hi, slot = _column_groups(ball_offsets(radius_voxels))
+    offsets = ball_offsets(radius_voxels)
+    column_deltas, dz_lo, dz_hi, slot = _column_groups(offsets)
     table = _neighbour_table(np.ascontiguousarray(packed[order]), order.astype(np.int32),
-                             np.ascontiguousarray(packed[todo]), column_deltas, dz_lo, dz_hi, slot)
+                             np.ascontiguousarray(packed[todo]), column_deltas, dz_lo, dz_hi, slot, len(offsets))
     _grow(table, todo, labels, int(neighbours), int(iterations))
     return labels.astype(np.uint32)
 
