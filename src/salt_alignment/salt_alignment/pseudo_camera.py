@@ -32,14 +32,17 @@ class PseudoCameraConfig:
     # and what each camera sees stay the same, only the pixel count changes
     image_width_px: int = 640
     image_height_px: int = 480
+    cameras: int = 8  # co-visible cameras around the pivot, 2 pi / cameras apart (the "pseudo" view)
 
     def geometry(self) -> RigGeometry:
         if not (32 <= self.image_width_px <= 8192 and 32 <= self.image_height_px <= 8192):
             raise ValueError(f"image size {self.image_width_px} x {self.image_height_px} px: each side must be "
                              "in [32, 8192]")
+        if not 1 <= self.cameras <= 64:
+            raise ValueError(f"cameras={self.cameras}: must be in [1, 64]")
         scale_x, scale_y = self.image_width_px / 640.0, self.image_height_px / 480.0
-        return RigGeometry(width=self.image_width_px, height=self.image_height_px, fx=DEFAULT_FOCAL * scale_x,
-                           fy=DEFAULT_FOCAL * scale_y)
+        return RigGeometry(n_cameras=self.cameras, width=self.image_width_px, height=self.image_height_px,
+                           fx=DEFAULT_FOCAL * scale_x, fy=DEFAULT_FOCAL * scale_y)
 
 
 @dataclass

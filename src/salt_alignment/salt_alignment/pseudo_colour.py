@@ -105,33 +105,39 @@ class ColourStatistics:
 
     def colour_table(self, config: PseudoColourConfig) -> np.ndarray:
         """RGB (uint8) of every (intensity bin, depth-edge bin) pair: a pixel's colour depends on these
-        two bins only, so Eq. hsi runs once per batch on bins x bins entries instead of per pixel.
-        Same float32 / float64 steps as the per-pixel formula, so the colours are identical."""
+        two bins only, so Eq. hsi runs once per batch on bins x bins entries instead of per pixel
+        (and its trigonometry once per hue bin: the channels are linear in the intensity). The same
+        steps as ``hsi_to_rgb``, so the colours are identical."""
         tables = self.__dict__.setdefault("_tables", {})  # frozen dataclass: cache outside the fields
         if config not in tables:
             hue = self.intensity.cdf.astype(np.float32) * config.hue_span_deg
             intensity = np.clip(config.beta1 + config.beta2 * self.edges.cdf.astype(np.float32), 0.0, 1.0)
-            hue_grid, intensity_grid = np.meshgrid(hue, intensity, indexing="ij")
-            rgb = hsi_to_rgb(hue_grid, config.saturation, intensity_grid)
+            unit = _hsi_unit_rgb(hue, config.saturation)  # (hue bins, 3)
+            rgb = np.clip(intensity.astype(np.float64)[None, :, None] * unit[:, None, :], 0.0, 1.0)
             tables[config] = np.rint(rgb * 255.0).astype(np.uint8)
         return tables[config]
 
 
 def hsi_to_rgb(hue_deg: np.ndarray, saturation: np.ndarray | float, intensity: np.ndarray) -> np.ndarray:
     """HSI (hue in degrees, S and I in [0, 1]) -> RGB float in [0, 1], shape (..., 3)."""
+    i = np.asarray(intensity, dtype=np.float64)
+    return np.clip(i[..., None] * _hsi_unit_rgb(hue_deg, saturation), 0.0, 1.0)
+
+
+def _hsi_unit_rgb(hue_deg: np.ndarray, saturation: np.ndarray | float) -> np.ndarray:
+    """RGB of (hue, saturation) at intensity 1, before clipping: every channel of Eq. hsi is linear
+    in the intensity, so a colour table needs the trigonometry once per hue, not per entry."""
     h = np.mod(np.asarray(hue_deg, dtype=np.float64), 360.0)
     s = np.broadcast_to(np.asarray(saturation, dtype=np.float64), h.shape)
-    i = np.asarray(intensity, dtype=np.float64)
     sector = np.minimum((h // 120.0).astype(np.int64), 2)
     local = np.deg2rad(h - 120.0 * sector)
-    low = i * (1.0 - s)
-    high = i * (1.0 + s * np.cos(local) / np.cos(np.pi / 3.0 - local))
-    rest = 3.0 * i - (low + high)
+    low = 1.0 - s
+    high = 1.0 + s * np.cos(local) / np.cos(np.pi / 3.0 - local)
+    rest = 3.0 - (low + high)
     # Sector 0: (high, rest, low); 1: (low, high, rest); 2: (rest, low, high).
     channels = np.stack([low, high, rest], axis=-1)
     pick = np.array([[1, 2, 0], [0, 1, 2], [2, 0, 1]])[sector]
-    rgb = np.take_along_axis(channels, pick, axis=-1)
-    return np.clip(rgb, 0.0, 1.0)
+    return np.take_along_axis(channels, pick, axis=-1)
 
 
 def pseudo_colour(render: RenderResult, voxel_intensity: np.ndarray, stats: ColourStatistics,

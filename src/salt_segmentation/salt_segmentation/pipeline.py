@@ -184,7 +184,9 @@ class ZeroShotSegmentation:
             if self.pool is not None:
                 masks_per_camera = self.pool.map(jobs)
             else:
-                masks_per_camera = [self.segmenter.segment(frames, prompts) for frames, prompts in jobs]
+                # masks as pixel lists where the backend can (the watershed): unprojection reads only those
+                segment = getattr(self.segmenter, "segment_sparse", self.segmenter.segment)
+                masks_per_camera = [segment(frames, prompts) for frames, prompts in jobs]
         out: list[FinalFrame] = []
         for i, p in enumerate(pending):
             frame = p.frame

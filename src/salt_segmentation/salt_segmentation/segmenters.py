@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 
 from salt_segmentation.prompts import FramePrompt
-from salt_segmentation.watershed_kernels import prepare_watershed
+from salt_segmentation.watershed_kernels import draw_markers, prepare_watershed, seed_mask_pixels
 
 EMPTY_INDEX = np.uint32(0xFFFFFFFF)
 BACKGROUND = 1  # watershed marker label of empty space and negative clicks; objects are 2..
@@ -80,7 +80,23 @@ class PixelMask(np.ndarray):
         self.pixels = None
 
 
-def mask_pixels(mask: np.ndarray) -> np.ndarray:
+@dataclass(frozen=True)
+class SparseMask:
+    """A mask as its pixels only: ``shape`` (H, W) and sorted flat ``pixels``. ``dense()`` (or
+    ``np.asarray``) gives the boolean image, a ``PixelMask`` that keeps the pixels."""
+
+    shape: tuple[int, int]
+    pixels: np.ndarray
+
+    def dense(self) -> PixelMask:
+        return PixelMask.from_pixels(self.shape, self.pixels)
+
+    def __array__(self, dtype: object = None, copy: object = None) -> np.ndarray:
+        mask = np.asarray(self.dense())
+        return mask if dtype is None else mask.astype(dtype)
+
+
+def mask_pixels(mask: np.ndarray | SparseMask) -> np.ndarray:
     """Flat indices of a mask's pixels in raster order (what ``index[mask]`` visits)."""
     pixels = getattr(mask, "pixels", None)
     return pixels if pixels is not None else np.flatnonzero(np.asarray(mask, dtype=bool))
@@ -246,10 +262,21 @@ class WatershedSegmenter:
         self.config.validate()
 
     def segment(self, frames: Sequence[SegmenterFrame], prompts: Sequence[Sequence[FramePrompt]]) -> list[Masks]:
+        return [{object_id: mask.dense() for object_id, mask in masks.items()}
+                for masks in self.segment_sparse(frames, prompts)]
+
+    def segment_sparse(self, frames: Sequence[SegmenterFrame], prompts: Sequence[Sequence[FramePrompt]]
+                       ) -> list[dict[int, SparseMask]]:
+        """``segment`` with each mask as its pixels (``SparseMask``): what unprojection reads, without
+        a full boolean image per object (~370 per superframe)."""
         _check_inputs(frames, prompts)
-        return [self.segment_frame(frame, frame_prompts) for frame, frame_prompts in zip(frames, prompts, strict=True)]
+        return [self.segment_frame_sparse(frame, frame_prompts)
+                for frame, frame_prompts in zip(frames, prompts, strict=True)]
 
     def segment_frame(self, frame: SegmenterFrame, prompts: Sequence[FramePrompt]) -> Masks:
+        return {object_id: mask.dense() for object_id, mask in self.segment_frame_sparse(frame, prompts).items()}
+
+    def segment_frame_sparse(self, frame: SegmenterFrame, prompts: Sequence[FramePrompt]) -> dict[int, SparseMask]:
         cfg = self.config
         rgb = np.asarray(frame.rgb, dtype=np.uint8)
         depth = np.asarray(frame.depth, dtype=np.float32)
@@ -264,36 +291,14 @@ class WatershedSegmenter:
             rgb_f = cv2.medianBlur(rgb_f, cfg.median_px)
         image = cv2.merge([cv2.cvtColor(rgb_f, cv2.COLOR_RGB2GRAY), barrier, barrier])
         dr, dc = _disc_offsets(cfg.seed_radius_px)
-
-        def disc(pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            rows = (pixels[:, 1:2] + dr[None]).ravel()
-            cols = (pixels[:, 0:1] + dc[None]).ravel()
-            keep = (rows >= 0) & (rows < height) & (cols >= 0) & (cols < width)
-            rows, cols = rows[keep], cols[keep]
-            keep = region[rows, cols]
-            return rows[keep], cols[keep]
-
-        negatives = [p.negative for p in prompts if len(p.negative)]
-        if negatives:
-            rows, cols = disc(np.concatenate(negatives).astype(np.int64))
-            markers[rows, cols] = BACKGROUND
-        seeds: list[tuple[int, np.ndarray, np.ndarray]] = []
-        for label, prompt in enumerate(prompts, start=BACKGROUND + 1):
-            positive = np.asarray(prompt.positive, dtype=np.int64).reshape(-1, 2)
-            inside = (positive[:, 0] >= 0) & (positive[:, 0] < width) & (positive[:, 1] >= 0) & \
-                (positive[:, 1] < height)
-            positive = positive[inside]
-            positive = positive[region[positive[:, 1], positive[:, 0]]]
-            if len(positive) == 0:
-                continue
-            # a prompt clicking a marker already drawn (a duplicate of that object) shares its marker:
-            # two markers would split one surface between them
-            taken = markers[positive[:, 1], positive[:, 0]]
-            taken = taken[taken > BACKGROUND]
-            rows, cols = disc(positive)
-            markers[rows, cols] = int(taken[0]) if taken.size else label
-            seeds.append((int(prompt.object_id), positive[:, 1], positive[:, 0]))
-        if not seeds:
+        negatives = [np.asarray(p.negative, dtype=np.int64).reshape(-1, 2) for p in prompts]
+        positives = [np.asarray(p.positive, dtype=np.int64).reshape(-1, 2) for p in prompts]
+        positive_starts = np.zeros(len(prompts) + 1, dtype=np.int64)
+        np.cumsum([len(p) for p in positives], out=positive_starts[1:])
+        seed_prompt, seed_starts, seed_rows, seed_cols = draw_markers(
+            markers, np.ascontiguousarray(region), np.concatenate(negatives), np.concatenate(positives),
+            positive_starts, dr.astype(np.int64), dc.astype(np.int64), BACKGROUND)
+        if not seed_prompt.size:
             return {}
         basins = cv2.watershed(image, markers)
         # watershed lines (-1) between two basins: give them to a neighbouring basin (3x3 max)
@@ -308,40 +313,20 @@ class WatershedSegmenter:
             n_parts -= 1  # label 0 is the background
         else:
             parts, n_parts = region.astype(np.int32), 1
-        # Pixels grouped by basin once: an object's mask is then built from its own basins' pixels
-        # only (O(pixels) for all objects together, instead of two full-image isin per object).
-        flat_basins, flat_parts = basins.ravel(), parts.ravel()
-        candidates = np.flatnonzero(valid.ravel() & (flat_basins > BACKGROUND))
-        by_basin = candidates[np.argsort(flat_basins[candidates], kind="stable")]
-        sorted_basins = flat_basins[by_basin]
-        own_part = np.zeros(n_parts + 1, dtype=bool)
+        # An object's mask: the basins its seeds ended in (a duplicate prompt whose marker another
+        # overwrote gets that one's mask: 3D / 4D NMS see the duplicate), cut to the depth-connected
+        # parts holding its seeds; all seeds in one compiled pass (watershed_kernels.seed_mask_pixels).
+        pixels, starts = seed_mask_pixels(
+            np.ascontiguousarray(basins, dtype=np.int32), np.ascontiguousarray(parts, dtype=np.int32),
+            np.ascontiguousarray(valid), int(n_parts), seed_starts, seed_rows, seed_cols, int(cfg.min_mask_px),
+            BACKGROUND)
         pixels_of: dict[int, list[np.ndarray]] = {}
-        for object_id, rows, cols in seeds:
-            # an object's mask: the basins its seeds ended in (a duplicate prompt whose marker another
-            # overwrote gets that one's mask: 3D / 4D NMS see the duplicate) ...
-            own_basins = _sorted_unique(basins[rows, cols])
-            own_basins = own_basins[own_basins > BACKGROUND]
-            if own_basins.size == 0:
-                continue
-            # ... cut to the depth-connected parts holding its seeds (a seed on an edge pixel looks around)
-            own_parts = parts[rows, cols]
-            if (own_parts == 0).any():
-                window = parts[max(rows.min() - 2, 0):rows.max() + 3, max(cols.min() - 2, 0):cols.max() + 3]
-                own_parts = np.concatenate([own_parts, window.ravel()])
-            own_parts = own_parts[own_parts > 0]
-            starts = np.searchsorted(sorted_basins, own_basins, side="left")
-            ends = np.searchsorted(sorted_basins, own_basins, side="right")
-            pixels = by_basin[starts[0]:ends[0]] if len(starts) == 1 else \
-                np.concatenate([by_basin[a:b] for a, b in zip(starts, ends, strict=True)])
-            own_part[own_parts] = True
-            pixels = pixels[own_part[flat_parts[pixels]]]
-            own_part[own_parts] = False
-            if len(pixels) >= cfg.min_mask_px:
-                pixels_of.setdefault(object_id, []).append(pixels)
+        for s, p in enumerate(seed_prompt):
+            if starts[s + 1] > starts[s]:
+                pixels_of.setdefault(int(prompts[p].object_id), []).append(pixels[starts[s]:starts[s + 1]])
         # one basin's pixels are in raster order already; several basins (or seeds) need a sort
-        return {object_id: PixelMask.from_pixels(
-                    (height, width), pieces[0] if len(pieces) == 1 and _is_sorted(pieces[0])
-                    else _sorted_unique(np.concatenate(pieces)))
+        return {object_id: SparseMask((height, width), pieces[0] if len(pieces) == 1 and _is_sorted(pieces[0])
+                                      else _sorted_unique(np.concatenate(pieces)))
                 for object_id, pieces in pixels_of.items()}
 
 
