@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 from scipy.spatial import cKDTree
 
 from salt_segmentation.segmenters import mask_pixels
@@ -191,15 +192,21 @@ def unproject_masks(camera_masks: Sequence[tuple[Mapping[int, np.ndarray], np.nd
     votes for the voxel it shows; the id with most votes wins (ties: the smaller id)."""
     voxel_parts, id_parts = [], []
     for masks, voxel_index in camera_masks:
+        if not masks:
+            continue
         shape = np.shape(voxel_index)
         index = np.asarray(voxel_index, dtype=np.uint32).ravel()
         for object_id, mask in masks.items():
             if np.shape(mask) != shape:
                 raise ValueError(f"mask of object {object_id} is {np.shape(mask)}, its voxel index map {shape}")
-            hit = index[mask_pixels(mask)]  # the watershed's masks carry their pixels: no image scan
-            hit = hit[hit != EMPTY_INDEX]
-            voxel_parts.append(hit.astype(np.int64))
-            id_parts.append(np.full(hit.size, int(object_id), dtype=np.int64))
+        # all masks of a camera in one gather (the watershed's masks carry their pixels: no image scan)
+        pixels = [mask_pixels(mask) for mask in masks.values()]
+        hit = index[np.concatenate(pixels)]
+        object_ids = np.repeat(np.fromiter(masks.keys(), dtype=np.int64, count=len(masks)),
+                               [len(p) for p in pixels])
+        on_voxel = hit != EMPTY_INDEX
+        voxel_parts.append(hit[on_voxel].astype(np.int64))
+        id_parts.append(object_ids[on_voxel])
     labels = np.zeros(n_voxels, dtype=np.uint32)
     if not voxel_parts:
         return labels
@@ -474,21 +481,57 @@ def matched_by_smoothing(current: Boxes, previous: Boxes, distance_m: float, siz
     gone = np.flatnonzero(~np.isin(previous.ids, current.ids))
     if new.size == 0 or gone.size == 0:
         return []
-    dist = np.linalg.norm(current.centre[new][:, None] - previous.centre[gone][None], axis=2)
-    sa, sb = current.size[new][:, None], previous.size[gone][None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(np.maximum(sa, sb) > 0, np.minimum(sa, sb) / np.maximum(sa, sb), 1.0)
-    ok = (dist < distance_m) & (ratio > size_ratio).all(axis=2)
-    rows, cols = np.nonzero(ok)
-    order = np.argsort(dist[rows, cols], kind="stable")
-    used_r, used_c, out = set(), set(), []
-    for r, c in zip(rows[order], cols[order], strict=True):
-        if r in used_r or c in used_c:
+    rows, cols = _smoothing_pairs(np.ascontiguousarray(current.centre[new]), np.ascontiguousarray(current.size[new]),
+                                  np.ascontiguousarray(previous.centre[gone]),
+                                  np.ascontiguousarray(previous.size[gone]), float(distance_m), float(size_ratio))
+    return [(int(current.ids[new[r]]), int(previous.ids[gone[c]])) for r, c in zip(rows, cols, strict=True)]
+
+
+@njit(cache=True, nogil=True)
+def _smoothing_pairs(centre_a: np.ndarray, size_a: np.ndarray, centre_b: np.ndarray, size_b: np.ndarray,
+                     distance_m: float, size_ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """Greedy one-to-one matching of boxes a to boxes b: the pairs meeting the smoothing condition, taken
+    nearest first (equal distances in row-major order), each box once. One pass over the pairs, no
+    (A, B, 3) arrays (~300 x 300 boxes per frame)."""
+    n_a, n_b = centre_a.shape[0], centre_b.shape[0]
+    pair_a = np.empty(n_a * n_b, dtype=np.int64)
+    pair_b = np.empty(n_a * n_b, dtype=np.int64)
+    pair_d = np.empty(n_a * n_b, dtype=np.float64)
+    n = 0
+    for i in range(n_a):
+        for j in range(n_b):
+            dx = centre_a[i, 0] - centre_b[j, 0]
+            dy = centre_a[i, 1] - centre_b[j, 1]
+            dz = centre_a[i, 2] - centre_b[j, 2]
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if not d < distance_m:
+                continue
+            similar = True
+            for axis in range(3):
+                sa, sb = size_a[i, axis], size_b[j, axis]
+                big = max(sa, sb)
+                ratio = min(sa, sb) / big if big > 0 else 1.0
+                if not ratio > size_ratio:
+                    similar = False
+                    break
+            if similar:
+                pair_a[n], pair_b[n], pair_d[n] = i, j, d
+                n += 1
+    order = np.argsort(pair_d[:n], kind="mergesort")
+    used_a = np.zeros(n_a, dtype=np.bool_)
+    used_b = np.zeros(n_b, dtype=np.bool_)
+    rows = np.empty(min(n_a, n_b), dtype=np.int64)
+    cols = np.empty(min(n_a, n_b), dtype=np.int64)
+    m = 0
+    for k in order:
+        i, j = pair_a[k], pair_b[k]
+        if used_a[i] or used_b[j]:
             continue
-        used_r.add(r)
-        used_c.add(c)
-        out.append((int(current.ids[new[r]]), int(previous.ids[gone[c]])))
-    return out
+        used_a[i] = True
+        used_b[j] = True
+        rows[m], cols[m] = i, j
+        m += 1
+    return rows[:m], cols[:m]
 
 
 def matched_by_overlap(current_ids: np.ndarray, current_keys: np.ndarray, previous_ids: np.ndarray,

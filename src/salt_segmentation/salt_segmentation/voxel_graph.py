@@ -95,7 +95,9 @@ def label_components(keys: np.ndarray, labels: np.ndarray, offsets: np.ndarray) 
 
 @njit(cache=True, nogil=True)
 def _vote(voxel: np.ndarray, ids: np.ndarray, n_voxels: int) -> np.ndarray:
-    # counting sort of the votes by voxel (O(votes)), then the mode of each voxel's few ids
+    # counting sort of the votes by voxel (O(votes)), then the mode of each voxel's votes: a voxel sees
+    # one to a few distinct ids (the masks of the objects around it), so each vote is counted against a
+    # short list of the ids seen so far; a voxel with many distinct ids falls back to a sort
     starts = np.zeros(n_voxels + 1, dtype=np.int64)
     for v in voxel:
         starts[v + 1] += 1
@@ -107,25 +109,43 @@ def _vote(voxel: np.ndarray, ids: np.ndarray, n_voxels: int) -> np.ndarray:
         bucket[fill[voxel[k]]] = ids[k]
         fill[voxel[k]] += 1
     labels = np.zeros(n_voxels, dtype=np.int64)
+    max_distinct = 16
+    seen = np.empty(max_distinct, dtype=np.int64)
+    counts = np.empty(max_distinct, dtype=np.int64)
     for v in range(n_voxels):
         a, b = starts[v], starts[v + 1]
         if a == b:
             continue
-        if b - a > 64:  # a voxel filling many pixels (close to a camera)
-            bucket[a:b] = np.sort(bucket[a:b])
-        else:  # insertion sort in place: most buckets hold a few dozen votes; no allocation
-            for k in range(a + 1, b):
-                x = bucket[k]
-                m = k - 1
-                while m >= a and bucket[m] > x:
-                    bucket[m + 1] = bucket[m]
-                    m -= 1
-                bucket[m + 1] = x
-        best, best_count, run = bucket[a], 1, 1
-        for k in range(a + 1, b):
-            run = run + 1 if bucket[k] == bucket[k - 1] else 1
+        n_seen = 0
+        overflow = False
+        for k in range(a, b):
+            x = bucket[k]
+            found = False
+            for m in range(n_seen):
+                if seen[m] == x:
+                    counts[m] += 1
+                    found = True
+                    break
+            if not found:
+                if n_seen == max_distinct:
+                    overflow = True
+                    break
+                seen[n_seen] = x
+                counts[n_seen] = 1
+                n_seen += 1
+        if not overflow:
+            best, best_count = seen[0], counts[0]
+            for m in range(1, n_seen):  # most votes; on a tie the smaller id
+                if counts[m] > best_count or (counts[m] == best_count and seen[m] < best):
+                    best, best_count = seen[m], counts[m]
+            labels[v] = best
+            continue
+        votes = np.sort(bucket[a:b])
+        best, best_count, run = votes[0], 1, 1
+        for k in range(1, votes.size):
+            run = run + 1 if votes[k] == votes[k - 1] else 1
             if run > best_count:  # strictly more: on a tie the smaller id (seen first) stays
-                best, best_count = bucket[k], run
+                best, best_count = votes[k], run
         labels[v] = best
     return labels
 
