@@ -55,6 +55,7 @@ def test_vote_labels_matches_a_numpy_mode_small_and_large_buckets():
     rng = np.random.default_rng(5)
     voxel = np.concatenate([rng.integers(0, 50, 2000), np.full(300, 50)])  # voxel 50: one bucket of 300 votes
     ids = rng.integers(1, 6, voxel.size)
+    ids[voxel == 50] = rng.integers(1, 40, 300)  # more distinct ids than the short list holds: the sort path
     expected = []
     for v in range(52):
         mine = ids[voxel == v]
