@@ -42,6 +42,7 @@ VARIANTS = {  # name -> (graph, parameter overrides)
     "images_320x240": ("salt", {"pseudo_camera": {"image_width_px": 320, "image_height_px": 240}}),
     "cameras_4": ("salt", {"pseudo_camera": {"cameras": 4}, "segmentation": {"cameras": 4}}),
     "cameras_6": ("salt", {"pseudo_camera": {"cameras": 6}, "segmentation": {"cameras": 6}}),
+    "search_5x5": ("salt", {"pseudo_camera": {"t_candidates": 5, "alpha_candidates": 5}}),
     # lockstep window (frames in flight; the default is 48): speed against memory
     "window_24": ("salt", {"player": {"window_frames": 24}, "odometry": {"in_flight_frames": 24}}),
     "window_36": ("salt", {"player": {"window_frames": 36}, "odometry": {"in_flight_frames": 36}}),

@@ -28,6 +28,9 @@ class PseudoCameraConfig:
     ground_height_m: float = 0.0  # z of the ground in the base frame (0: base frame on the ground)
     metric_model: str = ""  # texture metric network; "" = the frequency-statistics distance
     optimiser_iterations: int = 2
+    # search grids of Eq. t / Eq. r per keyframe (renders per keyframe ~ iterations x (t + alpha candidates))
+    t_candidates: int = 9
+    alpha_candidates: int = 9
     # image size; the focal length scales with it (fx = 421.466 px at 640 columns), so the field of view
     # and what each camera sees stay the same, only the pixel count changes
     image_width_px: int = 640
@@ -69,7 +72,8 @@ class PseudoCameraStage:
         if self.config.mode == "pseudo" and self.config.optimise:
             self.estimator = StreamingCameraEstimator(
                 self.rig, default_texture_distance(self.config.metric_model or None), self.t, self.alpha,
-                OptimiserConfig(max_iterations=self.config.optimiser_iterations))
+                OptimiserConfig(max_iterations=self.config.optimiser_iterations, t_candidates=self.config.t_candidates,
+                                alpha_candidates=self.config.alpha_candidates))
         self.stats: ColourStatistics | None = None
         self.colour = PseudoColourConfig()
         self._previous_pose: np.ndarray | None = None

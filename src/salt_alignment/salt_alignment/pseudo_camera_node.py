@@ -34,6 +34,10 @@ PARAMS = [
     ParamSpec("image_height_px", 480, "pseudo-image rows", min_value=32, max_value=8192),
     ParamSpec("cameras", 8, "co-visible pseudo-cameras of the 'pseudo' view, 360 / cameras deg apart around the "
               "pivot (bev / origin: 1); segmentation.cameras must match", min_value=1, max_value=64),
+    ParamSpec("t_candidates", 9, "Eq. t search: heights t tried per keyframe and iteration (each one render, "
+              "pseudo-colouring and texture distance)", min_value=2, max_value=101),
+    ParamSpec("alpha_candidates", 9, "Eq. r search: pitches alpha tried per keyframe and iteration (each one "
+              "render)", min_value=2, max_value=101),
     ParamSpec("metric_model", "", "texture metric network (.pt from `salt train-metric`); empty = the "
               "frequency-statistics distance"),
     ParamSpec("pictures_dir", "", "folder for PNG pictures of the first keyframes' pseudo-images (the "
@@ -53,7 +57,8 @@ class PseudoCameraNode(Node):
             mode=self.params["view"], optimise=self.params["optimise"], t_m=self.params["t_m"],
             alpha_deg=self.params["alpha_deg"], ground_height_m=self.params["ground_height_m"],
             metric_model=self.params["metric_model"], image_width_px=self.params["image_width_px"],
-            image_height_px=self.params["image_height_px"], cameras=self.params["cameras"]))
+            image_height_px=self.params["image_height_px"], cameras=self.params["cameras"],
+            t_candidates=self.params["t_candidates"], alpha_candidates=self.params["alpha_candidates"]))
         self.input_topic, self.output_topic = self.params["input_topic"], self.params["output_topic"]
         self.frames_out = 0
         self.images_out = 0
