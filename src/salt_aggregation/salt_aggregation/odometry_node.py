@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections import deque
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -128,8 +129,8 @@ class OdometryNode(Node):
         self.end_pub = self.create_publisher(StreamEnd, end_topic("/salt/scan"), control_qos())
         self.odom_pub = self.create_publisher(OdometryMsg, "/salt/odometry", data_qos())
         self.path_pub = self.create_publisher(Path, "/salt/path", data_qos(4))
-        self.path = Path()
-        self.path.header.frame_id = self.params["odom_frame"]
+        # the recent track (RViz needs no more); turned into a Path message only while someone listens
+        self.track: deque[PoseStamped] = deque(maxlen=2000)
         for topic in topics:
             self.create_subscription(PointCloud2, topic, lambda msg, t=topic: self.on_cloud(t, msg),
                                      sensor_qos(self.params["sensor_reliability"]))
@@ -343,14 +344,19 @@ class OdometryNode(Node):
         odom.header.frame_id = scan.odom_frame_id
         odom.child_frame_id = scan.header.frame_id
         odom.pose.pose = scan.pose
-        self.odom_pub.publish(odom)
+        if self.odom_pub.get_subscription_count():
+            self.odom_pub.publish(odom)
         stamped = PoseStamped()
         stamped.header = odom.header
         stamped.pose = scan.pose
-        self.path.poses.append(stamped)
-        self.path.poses = self.path.poses[-2000:]  # bounded: RViz needs the recent track only
-        self.path.header.stamp = scan.header.stamp
-        self.path_pub.publish(self.path)
+        self.track.append(stamped)
+        # a Path of up to 2,000 poses costs ~10 ms a frame to convert: only for a listener (RViz)
+        if self.path_pub.get_subscription_count():
+            path = Path()
+            path.header.frame_id = self.params["odom_frame"]
+            path.header.stamp = scan.header.stamp
+            path.poses = list(self.track)
+            self.path_pub.publish(path)
 
 
 def main(argv: list[str] | None = None) -> int:

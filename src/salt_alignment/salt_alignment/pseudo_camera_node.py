@@ -95,8 +95,9 @@ class PseudoCameraNode(Node):
             msg.camera_pose = matrix_to_pose(view.camera.pose)
             self.pub.publish(msg)
             self.images_out += 1
-            if view.camera_index in self.image_pubs:
-                self.image_pubs[view.camera_index].publish(msg.rgb)
+            image_pub = self.image_pubs.get(view.camera_index)
+            if image_pub is not None and image_pub.get_subscription_count():  # for a viewer only
+                image_pub.publish(msg.rgb)
         self.frames_out += 1
         self.stage_ms.append((time.perf_counter() - started) * 1e3)
         if superframe.is_keyframe and self.params["pictures_dir"] and self.pictures < self.params["pictures_keyframes"]:

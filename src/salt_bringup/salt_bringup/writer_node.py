@@ -164,7 +164,8 @@ class WriterNode(Node):
                 publisher = self.label_pubs[label_topic] = self.create_publisher(PointLabels, label_topic,
                                                                                  data_qos())
             serialized_labels = serialize_message(out)
-            publisher.publish(serialized_labels)
+            if publisher.get_subscription_count():
+                publisher.publish(serialized_labels)
             if self.bag:
                 source_ns = stamp_to_ns(stamp)
                 self.bag.write_raw(topic, "sensor_msgs/msg/PointCloud2", source_ns, serialize_message(raw))
@@ -173,7 +174,8 @@ class WriterNode(Node):
                              label=labels)
         # serialised once: the same bytes go on the topic and into the bag
         cloud = serialize_message(to_ros_pointcloud2(labeled, scan.header))
-        self.cloud_pub.publish(cloud)
+        if self.cloud_pub.get_subscription_count():  # RViz / Foxglove; the bag gets it regardless
+            self.cloud_pub.publish(cloud)
         pose = pose_msg_to_matrix(scan.pose)
         if self.bag:
             self.bag.write_raw("/salt/labeled_cloud", "sensor_msgs/msg/PointCloud2", stamp_ns, cloud)
