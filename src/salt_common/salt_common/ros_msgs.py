@@ -15,23 +15,26 @@ from salt_common.pointcloud import pointcloud2_layout
 from salt_common.transforms import matrix_to_quaternion, pose_msg_to_matrix
 
 
+def _typed_array(typecode: str, values: np.ndarray) -> array.array:
+    """array(typecode) holding a copy of the bytes of ``values`` (one copy: frombytes reads the numpy
+    buffer itself; ``tobytes`` first would copy twice, ~27 MB a frame over the graph's messages)."""
+    out = array.array(typecode)
+    if values.size:
+        out.frombytes(memoryview(values).cast("B"))
+    return out
+
+
 def u8_array(data: np.ndarray) -> array.array:
     """array('B') over the bytes of ``data``: the fast path for uint8[] message fields."""
-    out = array.array("B")
-    out.frombytes(np.ascontiguousarray(data).tobytes())
-    return out
+    return _typed_array("B", np.ascontiguousarray(data))
 
 
 def u32_array(values: np.ndarray) -> array.array:
-    out = array.array("I")
-    out.frombytes(np.ascontiguousarray(values, dtype=np.uint32).tobytes())
-    return out
+    return _typed_array("I", np.ascontiguousarray(values, dtype=np.uint32))
 
 
 def f32_array(values: np.ndarray) -> array.array:
-    out = array.array("f")
-    out.frombytes(np.ascontiguousarray(values, dtype=np.float32).tobytes())
-    return out
+    return _typed_array("f", np.ascontiguousarray(values, dtype=np.float32))
 
 
 def as_u32(values: Any) -> np.ndarray:
