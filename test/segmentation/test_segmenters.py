@@ -157,10 +157,9 @@ def test_sam2_wrong_checkpoint_file_is_a_clear_error(tmp_path):
         Sam2Segmenter(Sam2Config(checkpoint=str(wrong), device="cpu"))
 
 
-@pytest.mark.slow
 def test_sam2_tiny_random_model_runs_the_video_path_on_cpu(tmp_path):
     """Real code path (JPEG folder, init_state, add_new_points_or_box, propagate forward and reverse)
-    with a randomly initialised sam2.1 tiny model on CPU: 20-60 s on the 2-core machine, hence slow."""
+    with a randomly initialised sam2.1 tiny model on CPU, at 256 px: ~5 s on the 2-core machine."""
     h, w = 48, 64
     rng = np.random.default_rng(0)
     frames = [SegmenterFrame(rng.integers(0, 255, (h, w, 3), dtype=np.uint8), np.ones((h, w), np.float32))

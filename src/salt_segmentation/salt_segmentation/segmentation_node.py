@@ -44,6 +44,18 @@ PARAMS = [
     ParamSpec("sam2_checkpoint", "", "SAM2 checkpoint (.pt) for backend 'sam2'"),
     ParamSpec("sam2_model_config", "configs/sam2.1/sam2.1_hiera_t.yaml", "SAM2 model config"),
     ParamSpec("sam2_device", "cuda", "torch device for SAM2: cuda, cuda:N or cpu"),
+    ParamSpec("sam2_bf16", True, "SAM2: bfloat16 autocast where the device supports it"),
+    ParamSpec("sam2_chunk_frames", 0, "SAM2: frames per video state (0 = all frames of a batch at once); bounds "
+              "memory on long batches", min_value=0, max_value=100000),
+    ParamSpec("sam2_offload_video_to_cpu", False, "SAM2: keep the video frames in host memory (long videos)"),
+    ParamSpec("sam2_offload_state_to_cpu", False, "SAM2: keep the inference state in host memory (long videos)"),
+    ParamSpec("sam2_reverse", False, "SAM2: also propagate backwards from each prompt"),
+    ParamSpec("sam2_image_size_px", 0, "SAM2 model input size (multiple of 16; 0 = the model's, 1024)",
+              min_value=0, max_value=4096),
+    ParamSpec("sam2_mask_threshold", 0.0, "SAM2: mask logits above this are the mask", min_value=-1e12,
+              max_value=1e12),
+    ParamSpec("sam2_random_weights", False, "SAM2 without a checkpoint, randomly initialised: plumbing tests "
+              "only, the masks mean nothing"),
     ParamSpec("workers", 1, "segmenter worker processes (cameras in parallel)", min_value=1, max_value=64),
     ParamSpec("fine_eps_m", 0.6, "fine DBSCAN eps, m", min_value=0.05, max_value=10.0),
     ParamSpec("fine_min_samples", 30, "fine DBSCAN min_samples (points)", min_value=1, max_value=100000),
@@ -84,11 +96,19 @@ class SegmentationNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("segmentation", **node_kwargs)
         p = self.params = declare_parameters(self, PARAMS)
-        if p["backend"] == "sam2" and not p["sam2_checkpoint"]:
+        if p["backend"] == "sam2" and not p["sam2_checkpoint"] and not p["sam2_random_weights"]:
             raise ValueError("parameter 'segmentation.sam2_checkpoint' is empty: backend 'sam2' needs a "
                              "checkpoint (no weights ship or download here); use backend 'watershed' without one")
-        segmenter = (Sam2Config(checkpoint=p["sam2_checkpoint"], model_config=p["sam2_model_config"],
-                                device=p["sam2_device"]) if p["backend"] == "sam2" else WatershedConfig())
+        if p["sam2_image_size_px"] and (p["sam2_image_size_px"] < 64 or p["sam2_image_size_px"] % 16):
+            raise ValueError(f"parameter 'segmentation.sam2_image_size_px' = {p['sam2_image_size_px']}: must be 0 "
+                             "or a multiple of 16, >= 64")
+        segmenter = (Sam2Config(
+            checkpoint=p["sam2_checkpoint"] or None, model_config=p["sam2_model_config"], device=p["sam2_device"],
+            bf16=p["sam2_bf16"], chunk_frames=p["sam2_chunk_frames"],
+            offload_video_to_cpu=p["sam2_offload_video_to_cpu"], offload_state_to_cpu=p["sam2_offload_state_to_cpu"],
+            reverse=p["sam2_reverse"], image_size=p["sam2_image_size_px"] or None,
+            mask_threshold=p["sam2_mask_threshold"], allow_random_weights=p["sam2_random_weights"])
+            if p["backend"] == "sam2" else WatershedConfig())
         self.pipeline = ZeroShotSegmentation(PipelineConfig(
             prompts=PromptConfig(fine_eps_m=p["fine_eps_m"], fine_min_samples=p["fine_min_samples"],
                                  coarse_eps_m=p["coarse_eps_m"], coarse_min_samples=p["coarse_min_samples"],
