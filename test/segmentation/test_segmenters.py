@@ -201,3 +201,20 @@ def test_watershed_masks_carry_their_pixels_and_unproject_like_dense_masks():
                                   unproject_masks([(dense, frame.voxel_index)], n_voxels))
     with pytest.raises(ValueError, match="mask of object"):
         unproject_masks([({1: np.zeros((2, 2), bool)}, frame.voxel_index)], n_voxels)
+
+
+def test_sam2_workers_take_the_devices_round_robin_and_keep_the_ids():
+    """Two SAM2 worker processes (random tiny model, CPU), one camera video each: the same ids and mask
+    shapes as one process would give."""
+    h, w = 32, 48
+    rng = np.random.default_rng(1)
+    frames = [SegmenterFrame(rng.integers(0, 255, (h, w, 3), dtype=np.uint8), np.ones((h, w), np.float32))
+              for _ in range(2)]
+    jobs = [(frames, [[FramePrompt(1001 + camera, np.array([[10, 10]]), np.zeros((0, 2)))], []])
+            for camera in range(2)]
+    config = Sam2Config(checkpoint=None, allow_random_weights=True, device="cuda", image_size=64,
+                        fill_hole_area=0, mask_threshold=-1e9)
+    out = segment_parallel(config, jobs, workers=2, devices=["cpu", "cpu"])  # "cuda" replaced per worker
+    for camera, masks_per_frame in enumerate(out):
+        assert [set(m) for m in masks_per_frame] == [{1001 + camera}] * 2
+        assert all(m.shape == (h, w) and m.all() for masks in masks_per_frame for m in masks.values())

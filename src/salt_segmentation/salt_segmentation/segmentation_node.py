@@ -44,6 +44,8 @@ PARAMS = [
     ParamSpec("sam2_checkpoint", "", "SAM2 checkpoint (.pt) for backend 'sam2'"),
     ParamSpec("sam2_model_config", "configs/sam2.1/sam2.1_hiera_t.yaml", "SAM2 model config"),
     ParamSpec("sam2_device", "cuda", "torch device for SAM2: cuda, cuda:N or cpu"),
+    ParamSpec("sam2_devices", "", "SAM2 workers' devices, comma-separated and taken round-robin (e.g. "
+              "'cuda:0,cuda:1' with workers 4); empty = sam2_device for every worker"),
     ParamSpec("sam2_bf16", True, "SAM2: bfloat16 autocast where the device supports it"),
     ParamSpec("sam2_chunk_frames", 0, "SAM2: frames per video state (0 = all frames of a batch at once); bounds "
               "memory on long batches", min_value=0, max_value=100000),
@@ -117,7 +119,8 @@ class SegmentationNode(Node):
                                 psi_threshold=p["psi_threshold"], use_smoothing=p["use_smoothing"],
                                 smoothing_distance_m=p["smoothing_distance_m"],
                                 smoothing_size_ratio=p["smoothing_size_ratio"], window_frames=p["window_frames"]),
-            segmenter=segmenter, workers=p["workers"]))
+            segmenter=segmenter, workers=p["workers"],
+            devices=tuple(d.strip() for d in p["sam2_devices"].split(",") if d.strip())))
         self.superframes: dict[int, Superframe] = {}
         self.views: dict[int, dict[int, PseudoImage]] = {}
         self.ground: dict[int, PointLabels] = {}
