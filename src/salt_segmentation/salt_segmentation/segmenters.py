@@ -232,8 +232,8 @@ def prepare_frame(rgb: np.ndarray, depth: np.ndarray, valid: np.ndarray, config:
 
 
 def _sorted_unique(values: np.ndarray) -> np.ndarray:
-    """``np.unique`` by one sort: numpy's hash-based unique costs ~50 us a call on the few-element arrays
-    of the per-seed loop (~120k calls per 100 frames)."""
+    """``np.unique`` by one sort (the union of an object's mask pieces): numpy's hash-based unique
+    costs ~50 us a call more on small arrays."""
     values = np.sort(values, axis=None)
     if values.size < 2:
         return values
