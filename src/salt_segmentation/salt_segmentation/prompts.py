@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
-from sklearn.cluster import DBSCAN
 
 from salt_segmentation import grid_dbscan
 from salt_segmentation.label_space import IdAllocator
@@ -130,6 +129,8 @@ def _dbscan(centres: np.ndarray, eps: float, min_samples: int, weights: np.ndarr
         return np.zeros(0, dtype=np.int64)
     if backend == "grid":  # same core points and noise as scikit-learn's, ~5x faster (grid_dbscan)
         return grid_dbscan.dbscan(centres, eps, min_samples, weights)
+    from sklearn.cluster import DBSCAN  # only this backend needs scikit-learn (~0.8 s to import)
+
     model = DBSCAN(eps=eps, min_samples=min_samples, n_jobs=n_jobs)
     return model.fit_predict(centres, sample_weight=weights).astype(np.int64)
 
