@@ -63,7 +63,11 @@ def peak_rss_of_tree(process: subprocess.Popen, stop: threading.Event, out: dict
             samples.append((time.monotonic() - started, total / 2**20))
             for child in children:
                 with contextlib.suppress(psutil.Error):
-                    name = next((a for a in child.cmdline() if a.endswith("_node")), child.name())
+                    cmdline = child.cmdline()
+                    name = next((a for a in cmdline if a.endswith("_node")), child.name())
+                    if "salt_bringup.container" in cmdline:  # several nodes in one process
+                        name = "+".join(a.split(":")[0].rsplit(".", 1)[-1] for a in cmdline
+                                        if a.endswith("Node") and ":" in a)
                     times = child.cpu_times()
                     cpu_s[name.rsplit(".", 1)[-1]] = times.user + times.system
         except psutil.Error:

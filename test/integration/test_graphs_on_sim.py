@@ -92,3 +92,27 @@ def test_imu_gives_the_rotation_prior_and_an_imu_that_stops_is_survived(tmp_path
     log = _odometry_log(tmp_path / "stops")
     assert "rotation prior in 10 frames, 9 frames without IMU coverage" in log, log[-2000:]
     assert "frame 11: topic '/imu': no sample up to the frame's stamp after 10.0 s" in log
+
+
+def test_process_groups_change_nothing_but_the_processes(tmp_path):
+    """The salt graph's default container (ground_split + ground_cluster + superframe in one process) and
+    one process per node give the same labels, bit for bit; each node's log name still exists. Without
+    the IMU: the gyro prior makes the odometry depend on when IMU samples arrive, run to run."""
+    bag = tmp_path / "urban_no_imu.mcap"
+    with BagWriter(bag) as writer:
+        for topic, msgtype, stamp, raw in read_messages(BAGS / "urban64.mcap", raw=True):
+            if topic != "/imu":
+                writer.write_raw(topic, msgtype, stamp, raw)
+    grouped = salt_label(bag, tmp_path / "grouped")
+    alone = salt_label(bag, tmp_path / "alone", "--group", "none")
+    assert grouped["frames_out"] == alone["frames_out"] == 20
+    assert set(grouped["stage_ms_median"]) == set(alone["stage_ms_median"])
+
+    def labels(run: Path) -> dict:  # the ids (the serialised bytes' CDR padding is not defined)
+        return {(topic, stamp): bytes(msg.labels) for topic, _, stamp, msg in read_messages(run / "labels.mcap")
+                if topic.startswith("/salt/labels/")}
+
+    assert labels(tmp_path / "grouped") == labels(tmp_path / "alone") and labels(tmp_path / "alone")
+    logs = tmp_path / "grouped" / "logs"
+    assert (logs / "ground_split.log").is_symlink() and "end of stream" in (logs / "superframe.log").read_text()
+    assert not (tmp_path / "alone" / "logs" / "ground_split.log").is_symlink()

@@ -50,6 +50,9 @@ def _graph_options(parser: argparse.ArgumentParser) -> None:
                         "baseline")
     parser.add_argument("--single-process", action="store_true", help="all nodes in one process "
                         "(multi-threaded executor) instead of one process per node")
+    parser.add_argument("--group", action="append", metavar="NODES", help="nodes that share one process, "
+                        "comma-separated, repeatable (replaces the graph's default groups; salt: "
+                        "ground_split,ground_cluster,superframe); 'none': one process per node")
     parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID to use (default: a free one)")
     parser.add_argument("--remote", action="append", metavar="NODE", help="a node of the graph that runs on "
                         "another host (e.g. segmentation on a GPU machine); repeatable")

@@ -27,6 +27,8 @@ class GraphSpec:
     nodes: tuple[NodeSpec, ...]
     default_params: Path
     notes: list[str] = field(default_factory=list)
+    # nodes that share one process by default (salt_bringup.container); `salt label --group` overrides
+    groups: tuple[tuple[str, ...], ...] = ()
 
     def ready_topics(self) -> list[str]:
         """'topic=N' for each data topic with N subscribing nodes (the player waits for them)."""
@@ -72,6 +74,10 @@ GRAPHS = {
     "baseline_ground": GraphSpec("baseline_ground", (ODOMETRY, GROUND_SPLIT, GROUND_CLUSTER, BASELINE_ON_GROUND,
                                                      WRITER), CONFIG_DIR / "baseline_ground.yaml"),
     # SALT: superframes -> pseudo-cameras -> prompts + segmenter + 3D/4D NMS, ground clusters.
+    # The three light stages between the odometry and the pseudo-cameras share a process: ~100 ms of CPU
+    # a frame together, and each process of its own cost the 2-core machine ~10-15 ms a frame more
+    # (start-up, DDS threads, executor): 3.0 against 2.5 frames/s side by side (BENCHMARKS.md).
     "salt": GraphSpec("salt", (ODOMETRY, GROUND_SPLIT, GROUND_CLUSTER, SUPERFRAME, PSEUDO_CAMERA, SEGMENTATION,
-                               WRITER), CONFIG_DIR / "salt.yaml"),
+                               WRITER), CONFIG_DIR / "salt.yaml",
+                      groups=(("ground_split", "ground_cluster", "superframe"),)),
 }

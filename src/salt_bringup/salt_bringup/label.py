@@ -14,7 +14,7 @@ from salt_bringup.domain import DomainLease, ros_environment
 from salt_bringup.graph import GRAPHS, PLAYER, GraphSpec
 from salt_bringup.params_file import dump_params, load_params, resolve_label_params
 from salt_bringup.progress import ProgressBar
-from salt_bringup.runner import ProcessGraph, describe_exit, nodes_to_start
+from salt_bringup.runner import ProcessGraph, describe_exit, nodes_to_start, process_groups
 
 RUN_OUTPUTS = ("labels.mcap", "semantic_kitti", "run.json", "params.yaml", "logs", "labels.mcap.partial")
 
@@ -114,7 +114,7 @@ def _run(graph: GraphSpec, params_file: Path, out: Path, args: argparse.Namespac
                   f"ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_STATIC_PEERS=<this host's address> python -m "
                   f"{modules.get(name, '<node module>')} --ros-args --params-file {params_file.name}", file=sys.stderr)
     print(f"salt: graph '{graph.name}', ROS_DOMAIN_ID {lease.domain_id}, "
-          f"{'one process' if args.single_process else 'one process per node'}; logs in {out / 'logs'}",
+          f"{'one process' if args.single_process else 'a process per node or group'}; logs in {out / 'logs'}",
           file=sys.stderr)
     try:
         if args.single_process:
@@ -133,8 +133,11 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
     progress = ProgressBar(total)
     status = 1
     try:
-        for spec in nodes_to_start(graph, with_player, tuple(args.remote or ())):
-            processes.start(spec)
+        specs = nodes_to_start(graph, with_player, tuple(args.remote or ()))
+        groups = process_groups(graph, specs, getattr(args, "group", None))
+        print("salt: processes: " + " | ".join("+".join(spec.name for spec in g) for g in groups), file=sys.stderr)
+        for group in groups:
+            processes.start_group(group)
         last_progress, last_done, interrupted, flush_deadline = time.monotonic(), 0, False, float("inf")
         player_failed = False
         while True:

@@ -52,6 +52,31 @@ class ProcessGraph:
         self.processes[spec.name] = node
         return node
 
+    def start_group(self, specs: list[NodeSpec]) -> NodeProcess:
+        """Several nodes in one process (``salt_bringup.container``); its log is shared, and each node's
+        usual ``logs/<node>.log`` name links to it."""
+        if len(specs) == 1:
+            return self.start(specs[0])
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        name = "+".join(spec.name for spec in specs)
+        log_path = self.log_dir / f"{name}.log"
+        log = open(log_path, "w")  # noqa: SIM115 - the child owns it
+        command = [sys.executable, "-m", "salt_bringup.container",
+                   *[f"{spec.module}:{spec.node_class}" for spec in specs],
+                   "--ros-args", "--params-file", str(self.params_file)]
+        process = subprocess.Popen(command, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                   stdin=subprocess.DEVNULL, start_new_session=True,
+                                   preexec_fn=_die_with_parent)
+        log.close()
+        for spec in specs:
+            link = self.log_dir / f"{spec.name}.log"
+            with contextlib.suppress(OSError):
+                link.unlink(missing_ok=True)
+                link.symlink_to(log_path.name)
+        node = NodeProcess(NodeSpec(name, "salt_bringup.container", ""), process, log_path)
+        self.processes[name] = node
+        return node
+
     def exited(self) -> list[NodeProcess]:
         return [p for p in self.processes.values() if p.process.poll() is not None]
 
@@ -82,6 +107,36 @@ def describe_exit(node: NodeProcess) -> str:
     code = node.process.returncode
     how = f"killed by signal {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
     return f"node '{node.spec.name}' ({node.spec.module}) stopped: {how}; log {node.log_path}"
+
+
+def process_groups(graph: GraphSpec, specs: list[NodeSpec], requested: list[str] | None = None
+                   ) -> list[list[NodeSpec]]:
+    """The processes to start: lists of the nodes each runs (in graph order). ``requested``: the
+    `--group` values ('a,b,c' each; 'none' = one process per node); None = the graph's own groups.
+    The player and the writer always run alone (``salt`` watches them by name); a node not started on
+    this host (``--remote``) leaves its group."""
+    if requested is None:
+        groups = [list(g) for g in graph.groups]
+    else:
+        groups = [[n.strip() for n in g.split(",") if n.strip()] for g in requested if g.strip().lower() != "none"]
+    names = [n.name for n in graph.nodes]
+    seen: set[str] = set()
+    for group in groups:
+        for name in group:
+            if name not in names:
+                raise ValueError(f"--group {','.join(group)}: '{name}' is not a node of graph '{graph.name}' ({names})")
+            if name in ("writer", PLAYER.name):
+                raise ValueError(f"--group {','.join(group)}: the {name} runs in a process of its own")
+            if name in seen:
+                raise ValueError(f"--group: '{name}' is in two groups")
+            seen.add(name)
+    starting = {spec.name for spec in specs}
+    out: list[list[NodeSpec]] = []
+    for group in groups:
+        members = [spec for spec in specs if spec.name in group]
+        if members:
+            out.append(members)
+    return out + [[spec] for spec in specs if spec.name not in seen and spec.name in starting]
 
 
 def nodes_to_start(graph: GraphSpec, with_player: bool, remote: tuple[str, ...] = ()) -> list[NodeSpec]:
