@@ -28,7 +28,7 @@ SCENARIOS = {  # scenario -> (salt sim arguments, salt label arguments)
     "indoor": (["--scenario", "indoor", "--lidar", "vlp16"], ["--indoor"]),
     "campus": (["--scenario", "campus", "--lidar", "campus_rig"], []),
 }
-VARIANTS = {  # name -> (graph, parameter overrides)
+VARIANTS = {  # name -> (graph, parameter overrides[, extra `salt label` options])
     "baseline": ("baseline", {}),
     "baseline_ground": ("baseline_ground", {}),
     "salt": ("salt", {}),
@@ -43,6 +43,8 @@ VARIANTS = {  # name -> (graph, parameter overrides)
     "cameras_4": ("salt", {"pseudo_camera": {"cameras": 4}, "segmentation": {"cameras": 4}}),
     "cameras_6": ("salt", {"pseudo_camera": {"cameras": 6}, "segmentation": {"cameras": 6}}),
     "search_5x5": ("salt", {"pseudo_camera": {"t_candidates": 5, "alpha_candidates": 5}}),
+    # processes: the salt graph's default runs ground_split + ground_cluster + superframe in one container
+    "one_process_per_node": ("salt", {}, ["--group", "none"]),
     # lockstep window (frames in flight; the default is 48): speed against memory
     "window_24": ("salt", {"player": {"window_frames": 24}, "odometry": {"in_flight_frames": 24}}),
     "window_36": ("salt", {"player": {"window_frames": 36}, "odometry": {"in_flight_frames": 36}}),
@@ -125,8 +127,9 @@ def main() -> None:
             subprocess.run([*SALT, "sim", *sim_args, "--frames", str(args.frames), "--seed", str(args.seed),
                             "--density", str(args.density), "--out", str(bag)], check=True, capture_output=True)
         for variant in args.variants:
-            graph, overrides = VARIANTS[variant]
-            result = run_variant(bag, work / f"{scenario}_{variant}", graph, overrides, label_args)
+            graph, overrides, *options = VARIANTS[variant]
+            result = run_variant(bag, work / f"{scenario}_{variant}", graph, overrides,
+                                 [*label_args, *(options[0] if options else [])])
             results.setdefault(scenario, {})[variant] = result
             s = result["scores"]
             print(f"{scenario:7s} {variant:20s} PQ {s['PQ']:5.1f} RQ {s['RQ']:5.1f} SQ {s['SQ']:5.1f} "
