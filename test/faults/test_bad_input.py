@@ -298,3 +298,17 @@ def test_two_million_point_cloud(tmp_path):
     assert result.returncode == 0, result.stderr[-3000:]
     labels = [m for t, _, _, m in read_messages(tmp_path / "run" / "labels.mcap") if t == "/salt/labels/velodyne"]
     assert sorted(len(m.labels) for m in labels)[-1] == n
+
+
+def test_a_bad_parameter_in_a_process_group_names_the_nodes_and_the_parameter(tmp_path):
+    """ground_cluster shares its process with ground_split and superframe (the salt graph's default)."""
+    bag = tmp_path / "one.mcap"
+    with BagWriter(bag) as writer:
+        writer.write(TOPIC, "sensor_msgs/msg/PointCloud2", START, cloud(good_points(2000), START))
+    params = tmp_path / "bad.yaml"
+    params.write_text(json.dumps({"ground_cluster": {"ros__parameters": {"clusters": 0}}}))
+    result = salt_label(bag, tmp_path / "run", "--params", str(params))
+    assert result.returncode == 3, result.stderr[-3000:]
+    assert "nodes 'ground_split', 'ground_cluster', 'superframe' (one process) stopped: exit code 2" in result.stderr
+    assert "ground_cluster.clusters" in result.stderr
+    assert "ground_cluster.clusters" in (tmp_path / "run" / "logs" / "ground_cluster.log").read_text()

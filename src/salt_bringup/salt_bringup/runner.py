@@ -106,7 +106,10 @@ def _die_with_parent() -> None:
 def describe_exit(node: NodeProcess) -> str:
     code = node.process.returncode
     how = f"killed by signal {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
-    return f"node '{node.spec.name}' ({node.spec.module}) stopped: {how}; log {node.log_path}"
+    members = node.spec.name.split("+")
+    what = (f"node '{members[0]}' ({node.spec.module})" if len(members) == 1
+            else "nodes " + ", ".join(f"'{m}'" for m in members) + " (one process)")
+    return f"{what} stopped: {how}; log {node.log_path}"
 
 
 def process_groups(graph: GraphSpec, specs: list[NodeSpec], requested: list[str] | None = None
