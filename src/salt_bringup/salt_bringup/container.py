@@ -12,10 +12,9 @@ imports and start-up instead of several, and fewer processes sharing the cores.
 from __future__ import annotations
 
 import importlib
-import os
 import sys
 
-from salt_common.ros_stage import ReadinessReporter, _profiler_from_env
+from salt_common.ros_stage import run_nodes
 
 
 def load(target: str) -> type:
@@ -27,44 +26,18 @@ def load(target: str) -> type:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-
     argv = list(sys.argv if argv is None else argv)
     split = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     targets, ros_args = argv[1:split], argv[split:]
     if not targets:
         print("usage: python -m salt_bringup.container module:NodeClass [...] --ros-args ...", file=sys.stderr)
         return 2
-    rclpy.init(args=[argv[0], *ros_args])
-    nodes, readiness = [], []
-    status = 0
-    profiler = _profiler_from_env()
     try:
-        executor = SingleThreadedExecutor()
-        for target in targets:
-            node = load(target)()
-            nodes.append(node)
-            readiness.append(ReadinessReporter(node))
-            executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (TimeoutError, ValueError) as error:
+        factories = [load(target) for target in targets]
+    except (ImportError, AttributeError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr, flush=True)
-        status = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        status = 0  # a requested stop (Ctrl-C, SIGTERM from `salt`) is a clean exit
-    finally:
-        if profiler is not None:
-            profiler.disable()
-            if nodes:
-                names = "+".join(node.get_name() for node in nodes)
-                profiler.dump_stats(os.path.join(os.environ["SALT_PROFILE_DIR"], f"{names}.prof"))
-        for node in nodes:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return status
+        return 2
+    return run_nodes(factories, [argv[0], *ros_args])
 
 
 if __name__ == "__main__":

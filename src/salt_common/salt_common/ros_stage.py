@@ -216,23 +216,34 @@ def run_node(node_factory: Any, argv: list[str] | None = None, until: Any = None
     A bad parameter (or any ValueError at construction) exits 2 with a message that
     names it; ``exit_code(node)`` gives the status of a node that finished by itself.
     """
+    return run_nodes([node_factory], argv,
+                     until=(lambda nodes: until(nodes[0])) if until else None,
+                     exit_code=(lambda nodes: exit_code(nodes[0])) if exit_code else None)
+
+
+def run_nodes(node_factories: list[Any], argv: list[str] | None = None, until: Any = None,
+              exit_code: Any = None) -> int:
+    """``run_node`` for several nodes in one process (``salt_bringup.container``): one executor, each
+    node with its readiness report; ``until`` / ``exit_code`` get the list of nodes."""
     import sys
 
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     rclpy.init(args=argv if argv is not None else sys.argv)
-    node = None
+    nodes: list[Any] = []
     status = 0
     profiler = _profiler_from_env()
     try:
-        node = node_factory()
-        readiness = ReadinessReporter(node)  # noqa: F841 - lives as long as the node
         executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while rclpy.ok() and not (until and until(node)):
+        readiness = []  # the reporters live as long as their nodes
+        for factory in node_factories:
+            nodes.append(factory())
+            readiness.append(ReadinessReporter(nodes[-1]))
+            executor.add_node(nodes[-1])
+        while rclpy.ok() and not (until and until(nodes)):
             executor.spin_once(timeout_sec=0.1)
-        status = exit_code(node) if exit_code else 0
+        status = exit_code(nodes) if exit_code else 0
     except (TimeoutError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr, flush=True)
         status = 2
@@ -241,9 +252,10 @@ def run_node(node_factory: Any, argv: list[str] | None = None, until: Any = None
     finally:
         if profiler is not None:
             profiler.disable()
-            if node is not None:  # a node that failed to start has nothing worth a profile
-                profiler.dump_stats(os.path.join(os.environ["SALT_PROFILE_DIR"], f"{node.get_name()}.prof"))
-        if node is not None:
+            if nodes:  # a node that failed to start has nothing worth a profile
+                name = "+".join(node.get_name() for node in nodes)
+                profiler.dump_stats(os.path.join(os.environ["SALT_PROFILE_DIR"], f"{name}.prof"))
+        for node in nodes:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
