@@ -40,41 +40,34 @@ class ProcessGraph:
     processes: dict[str, NodeProcess] = field(default_factory=dict)
 
     def start(self, spec: NodeSpec) -> NodeProcess:
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        log_path = self.log_dir / f"{spec.name}.log"
-        log = open(log_path, "w")  # noqa: SIM115 - the child owns it
-        command = [sys.executable, "-m", spec.module, "--ros-args", "--params-file", str(self.params_file)]
-        process = subprocess.Popen(command, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                   stdin=subprocess.DEVNULL, start_new_session=True,
-                                   preexec_fn=_die_with_parent)
-        log.close()
-        node = NodeProcess(spec, process, log_path)
-        self.processes[spec.name] = node
-        return node
+        return self._spawn(spec, [spec.module])
 
     def start_group(self, specs: list[NodeSpec]) -> NodeProcess:
         """Several nodes in one process (``salt_bringup.container``); its log is shared, and each node's
         usual ``logs/<node>.log`` name links to it."""
         if len(specs) == 1:
             return self.start(specs[0])
-        self.log_dir.mkdir(parents=True, exist_ok=True)
-        name = "+".join(spec.name for spec in specs)
-        log_path = self.log_dir / f"{name}.log"
-        log = open(log_path, "w")  # noqa: SIM115 - the child owns it
-        command = [sys.executable, "-m", "salt_bringup.container",
-                   *[f"{spec.module}:{spec.node_class}" for spec in specs],
-                   "--ros-args", "--params-file", str(self.params_file)]
-        process = subprocess.Popen(command, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                   stdin=subprocess.DEVNULL, start_new_session=True,
-                                   preexec_fn=_die_with_parent)
-        log.close()
+        group = NodeSpec("+".join(spec.name for spec in specs), "salt_bringup.container", "")
+        node = self._spawn(group, [group.module, *[f"{spec.module}:{spec.node_class}" for spec in specs]])
         for spec in specs:
             link = self.log_dir / f"{spec.name}.log"
             with contextlib.suppress(OSError):
                 link.unlink(missing_ok=True)
-                link.symlink_to(log_path.name)
-        node = NodeProcess(NodeSpec(name, "salt_bringup.container", ""), process, log_path)
-        self.processes[name] = node
+                link.symlink_to(node.log_path.name)
+        return node
+
+    def _spawn(self, spec: NodeSpec, module_args: list[str]) -> NodeProcess:
+        """`python -m <module_args> --ros-args --params-file F`, logging to ``logs/<spec.name>.log``."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        log_path = self.log_dir / f"{spec.name}.log"
+        log = open(log_path, "w")  # noqa: SIM115 - the child owns it
+        command = [sys.executable, "-m", *module_args, "--ros-args", "--params-file", str(self.params_file)]
+        process = subprocess.Popen(command, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                   stdin=subprocess.DEVNULL, start_new_session=True,
+                                   preexec_fn=_die_with_parent)
+        log.close()
+        node = NodeProcess(spec, process, log_path)
+        self.processes[spec.name] = node
         return node
 
     def exited(self) -> list[NodeProcess]:
@@ -114,7 +107,8 @@ def describe_exit(node: NodeProcess) -> str:
 
 def process_groups(graph: GraphSpec, specs: list[NodeSpec], requested: list[str] | None = None
                    ) -> list[list[NodeSpec]]:
-    """The processes to start: lists of the nodes each runs (in graph order). ``requested``: the
+    """The processes to start: the groups first, then every other node alone, each list in ``specs``
+    order. ``requested``: the
     `--group` values ('a,b,c' each; 'none' = one process per node); None = the graph's own groups.
     The player and the writer always run alone (``salt`` watches them by name); a node not started on
     this host (``--remote``) leaves its group."""
@@ -133,13 +127,8 @@ def process_groups(graph: GraphSpec, specs: list[NodeSpec], requested: list[str]
             if name in seen:
                 raise ValueError(f"--group: '{name}' is in two groups")
             seen.add(name)
-    starting = {spec.name for spec in specs}
-    out: list[list[NodeSpec]] = []
-    for group in groups:
-        members = [spec for spec in specs if spec.name in group]
-        if members:
-            out.append(members)
-    return out + [[spec] for spec in specs if spec.name not in seen and spec.name in starting]
+    out = [members for group in groups if (members := [spec for spec in specs if spec.name in group])]
+    return out + [[spec] for spec in specs if spec.name not in seen]
 
 
 def nodes_to_start(graph: GraphSpec, with_player: bool, remote: tuple[str, ...] = ()) -> list[NodeSpec]:
