@@ -171,3 +171,14 @@ def test_gyro_is_complete_only_once_a_sample_at_the_end_has_arrived():
     gyro.add(100_000_000, [0.0, 0.0, 5.0])  # the sample at the end does not enter the integral
     assert gyro.complete_until(100_000_000)
     np.testing.assert_allclose(gyro.rotation_between(0, 100_000_000), early)
+
+
+def test_deskew_to_float64_gives_the_float32_values() -> None:
+    rng = np.random.default_rng(1)
+    points = (rng.normal(size=(500, 3)) * 30.0).astype(np.float32)
+    fraction = rng.random(500)
+    for delta in (_motion([0.01, -0.02, 0.12], [0.7, 0.1, -0.05]), _motion([0.0, 0.0, 0.0], [0.4, 0.0, 0.0])):
+        single = deskew_points(points, fraction, delta)
+        double = deskew_points(points, fraction, delta, out_dtype=np.float64)
+        assert double.dtype == np.float64
+        np.testing.assert_array_equal(double, single.astype(np.float64))

@@ -46,3 +46,19 @@ def test_same_field_of_view_at_every_size() -> None:
 def test_image_size_is_validated() -> None:
     with pytest.raises(ValueError, match="image size"):
         PseudoCameraStage(PseudoCameraConfig(image_width_px=8, image_height_px=480))
+
+
+def test_cameras_rendered_on_threads_give_the_same_images() -> None:
+    centres, intensity = street()
+    views = {}
+    for threads in (1, 2):
+        stage = PseudoCameraStage(PseudoCameraConfig(optimise=False, image_width_px=320, image_height_px=240,
+                                                     threads=threads))
+        views[threads] = [stage.process(centres + [0.5 * t, 0.0, 0.0], intensity, 0.2, np.eye(4), t == 0)
+                          for t in range(3)]
+    for frame_one, frame_two in zip(views[1], views[2], strict=True):
+        for one, two in zip(frame_one, frame_two, strict=True):
+            assert one.camera_index == two.camera_index
+            np.testing.assert_array_equal(one.rgb, two.rgb)
+            np.testing.assert_array_equal(one.render.voxel_index, two.render.voxel_index)
+            np.testing.assert_array_equal(one.render.depth, two.render.depth)

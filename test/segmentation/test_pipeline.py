@@ -29,14 +29,14 @@ def street() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return centres, truth, intensity
 
 
-def test_pipeline_labels_objects_consistently_over_frames():
+def run_street(threads: int = 1) -> tuple[list, ZeroShotSegmentation]:
     world, truth, intensity = street()
     geometry = RigGeometry(n_cameras=4, width=320, height=240, fx=210.0, fy=210.0, distance=12.0)
     rig = PseudoCameraRig.build(geometry, t=6.0, alpha=np.deg2rad(25.0))
     cameras = rig.cameras(ground_frame(np.array([1.0, 0, 0]), np.array([0, 0, 1.0]), 0.0, np.array([8.0, 0, 0])),
                           6.0, np.deg2rad(25.0))
     grey = np.repeat((intensity * 255).astype(np.uint8)[:, None], 3, axis=1)
-    config = PipelineConfig(fusion=FusionConfig(window_frames=2))
+    config = PipelineConfig(fusion=FusionConfig(window_frames=2), threads=threads)
     pipeline = ZeroShotSegmentation(config)
     finals = []
     n_frames = 8
@@ -50,6 +50,13 @@ def test_pipeline_labels_objects_consistently_over_frames():
         frame = SuperframeInput(t, t % 4 == 0, centres, VOXEL, frame_pose, views, counts=np.full(len(centres), 5))
         finals += pipeline.push(frame)
     finals += pipeline.flush()
+    return finals, pipeline
+
+
+def test_pipeline_labels_objects_consistently_over_frames():
+    world, truth, _ = street()
+    n_frames = 8
+    finals, pipeline = run_street()
     assert [f.frame_index for f in finals] == list(range(n_frames))
     assert pipeline.stats["keyframes"] == 2 and pipeline.stats["objects"] == 10
 
@@ -76,3 +83,12 @@ def test_pipeline_labels_objects_consistently_over_frames():
     labels = frame_point_labels(point_voxel, last.voxel_labels, ground)
     assert (labels != 0).all()
     assert (labels[len(world):] == 4).all()
+
+
+def test_cameras_segmented_on_threads_give_the_same_labels():
+    one, _ = run_street(threads=1)
+    two, pipeline = run_street(threads=2)
+    assert pipeline.threads.threads == 2
+    assert [f.frame_index for f in two] == [f.frame_index for f in one]
+    for a, b in zip(one, two, strict=True):
+        np.testing.assert_array_equal(a.voxel_labels, b.voxel_labels)

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from salt_aggregation.merge_kernels import any_non_finite, copy_finite, merge_dense
 from salt_common.pointcloud import PointCloudError, field_as, xyz_of
 from salt_common.transforms import transform_points
 
@@ -35,13 +36,18 @@ class IntensityNormaliser:
     fixed_scales: dict[str, float] = field(default_factory=dict)
     scales: dict[str, float] = field(default_factory=dict)
 
-    def normalise(self, topic: str, intensity: np.ndarray) -> np.ndarray:
+    def scale_for(self, topic: str, intensity: np.ndarray) -> float:
+        """The topic's scale, taken from this cloud if it is the first non-empty one."""
         scale = self.fixed_scales.get(topic) or self.scales.get(topic)
-        finite = intensity[np.isfinite(intensity)]
-        if not scale and finite.size:
-            scale = float(np.percentile(finite, 99)) or float(finite.max()) or 1.0
-            self.scales[topic] = scale
-        out = intensity / (scale or 1.0)
+        if not scale:
+            finite = intensity[np.isfinite(intensity)]
+            if finite.size:
+                scale = float(np.percentile(finite, 99)) or float(finite.max()) or 1.0
+                self.scales[topic] = scale
+        return scale or 1.0
+
+    def normalise(self, topic: str, intensity: np.ndarray) -> np.ndarray:
+        out = intensity / self.scale_for(topic, intensity)
         np.clip(out, 0.0, 1.0, out=out)
         return np.nan_to_num(out, nan=0.0, posinf=1.0, neginf=0.0).astype(np.float32, copy=False)
 
@@ -50,6 +56,7 @@ class IntensityNormaliser:
 class MergeResult:
     points: np.ndarray  # MERGED_DTYPE, in the base frame
     warnings: list[str]
+    xyz: np.ndarray  # (N, 3) float32, the same coordinates contiguous (what the registration takes)
 
 
 def merge_clouds(sources: list[SourceCloud], extrinsics: dict[str, np.ndarray],
@@ -59,10 +66,10 @@ def merge_clouds(sources: list[SourceCloud], extrinsics: dict[str, np.ndarray],
     A source that cannot be read (missing x/y/z, wrong type) contributes no points
     and a warning that names the topic, frame and field; the others go on.
     """
-    parts, warnings = [], []
+    parts, coordinates, warnings = [], [], []
     for lidar_id, source in enumerate(sources):
         try:
-            xyz = xyz_of(source.points, source.topic)
+            columns = [field_as(source.points, name, np.float32, source.topic, kinds="f") for name in "xyz"]
         except PointCloudError as error:
             warnings.append(f"frame {frame_index}: {error}")
             continue
@@ -72,29 +79,54 @@ def merge_clouds(sources: list[SourceCloud], extrinsics: dict[str, np.ndarray],
                 intensity = field_as(source.points, "intensity", np.float32, source.topic)
             except PointCloudError as error:
                 warnings.append(f"frame {frame_index}: {error}; intensity set to 0")
-                intensity = np.zeros(len(xyz), np.float32)
+                intensity = np.zeros(len(columns[0]), np.float32)
         else:
             warnings.append(f"frame {frame_index}: topic '{source.topic}', field 'intensity': missing; set to 0")
-            intensity = np.zeros(len(xyz), np.float32)
-        finite = np.isfinite(xyz).all(axis=1)
-        dropped = int(len(finite) - finite.sum())
-        if dropped:
-            warnings.append(f"frame {frame_index}: topic '{source.topic}': {dropped} of {len(finite)} points "
-                            "have non-finite coordinates and are left out")
-        index = np.arange(len(finite), dtype=np.uint32) if not dropped else np.flatnonzero(finite).astype(np.uint32)
-        kept = slice(None) if not dropped else index  # dense clouds (the usual case) skip the gathers
-        part = np.empty(len(index), dtype=MERGED_DTYPE)
+            intensity = np.zeros(len(columns[0]), np.float32)
         transform = extrinsics.get(source.topic)
-        xyz_base = xyz[kept] if transform is None else transform_points(transform, xyz[kept])
-        part["x"], part["y"], part["z"] = xyz_base[:, 0], xyz_base[:, 1], xyz_base[:, 2]
-        part["intensity"] = normaliser.normalise(source.topic, intensity[kept])
+        if any_non_finite(*columns):
+            part, xyz_base = _merge_with_gaps(source, lidar_id, intensity, transform, normaliser, frame_index,
+                                              warnings)
+        else:  # dense clouds (the usual case): one compiled pass, no gathers
+            part = np.empty(len(intensity), dtype=MERGED_DTYPE)
+            xyz_base = np.empty((len(intensity), 3), dtype=np.float32)
+            matrix = np.eye(4, dtype=np.float32) if transform is None else np.asarray(transform, np.float32)
+            merge_dense(*columns, intensity, np.float32(normaliser.scale_for(source.topic, intensity)),
+                        np.ascontiguousarray(matrix[:3, :3]), np.ascontiguousarray(matrix[:3, 3]),
+                        transform is None, part["x"], part["y"], part["z"], part["intensity"], xyz_base)
+            part["point_index"] = np.arange(len(part), dtype=np.uint32)
+            part["ring"] = _optional(source.points, "ring", np.uint16, slice(None))
+            if "time" in names and source.points.dtype["time"].kind == "f":
+                copy_finite(source.points["time"], part["time"])
+            else:
+                part["time"] = _optional(source.points, "time", np.float32, slice(None))
         part["lidar_id"] = lidar_id
-        part["point_index"] = index
-        part["ring"] = _optional(source.points, "ring", np.uint16, kept)
-        part["time"] = _optional(source.points, "time", np.float32, kept)
         parts.append(part)
-    points = np.concatenate(parts) if parts else np.zeros(0, dtype=MERGED_DTYPE)
-    return MergeResult(points, warnings)
+        coordinates.append(xyz_base)
+    if not parts:
+        return MergeResult(np.zeros(0, dtype=MERGED_DTYPE), warnings, np.zeros((0, 3), np.float32))
+    if len(parts) == 1:
+        return MergeResult(parts[0], warnings, coordinates[0])
+    return MergeResult(np.concatenate(parts), warnings, np.concatenate(coordinates))
+
+
+def _merge_with_gaps(source: SourceCloud, lidar_id: int, intensity: np.ndarray, transform: np.ndarray | None,
+                     normaliser: IntensityNormaliser, frame_index: int,
+                     warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """A cloud with non-finite coordinates: its finite points only, with a warning."""
+    xyz = xyz_of(source.points, source.topic)
+    finite = np.isfinite(xyz).all(axis=1)
+    warnings.append(f"frame {frame_index}: topic '{source.topic}': {int(len(finite) - finite.sum())} of "
+                    f"{len(finite)} points have non-finite coordinates and are left out")
+    index = np.flatnonzero(finite).astype(np.uint32)
+    part = np.empty(len(index), dtype=MERGED_DTYPE)
+    xyz_base = xyz[index] if transform is None else transform_points(transform, xyz[index])
+    part["x"], part["y"], part["z"] = xyz_base[:, 0], xyz_base[:, 1], xyz_base[:, 2]
+    part["intensity"] = normaliser.normalise(source.topic, intensity[index])
+    part["point_index"] = index
+    part["ring"] = _optional(source.points, "ring", np.uint16, index)
+    part["time"] = _optional(source.points, "time", np.float32, index)
+    return part, np.ascontiguousarray(xyz_base, dtype=np.float32)
 
 
 def _optional(points: np.ndarray, name: str, dtype: type, index: np.ndarray | slice) -> np.ndarray | int:

@@ -79,9 +79,10 @@ class Odometry:
             prediction[:3, :3] = rotation_prior
             self._pipeline.last_delta = prediction  # KISS-ICP's guess is last_pose @ last_delta
             self.prior_frames += 1
-        points = np.asarray(xyz, dtype=np.float64)
         if self._deskew:  # with the last frame's motion, as KISS-ICP's constant-velocity model does
-            points = deskew_points(points, stamps, np.asarray(self._pipeline.last_delta)).astype(np.float64)
+            points = deskew_points(xyz, stamps, np.asarray(self._pipeline.last_delta), out_dtype=np.float64)
+        else:
+            points = np.asarray(xyz, dtype=np.float64)
         self._pipeline.register_frame(points, stamps)
         self._last_pose = np.asarray(self._pipeline.last_pose, dtype=np.float64).copy()
         self.frames_registered += 1
@@ -95,7 +96,8 @@ class Odometry:
         return deskew_points(xyz, self.last_sweep_fraction, np.asarray(self._pipeline.last_delta))
 
 
-def deskew_points(xyz: np.ndarray, sweep_fraction: np.ndarray, delta: np.ndarray) -> np.ndarray:
+def deskew_points(xyz: np.ndarray, sweep_fraction: np.ndarray, delta: np.ndarray,
+                  out_dtype: type = np.float32) -> np.ndarray:
     """Move each point of a sweep to where it was at mid-sweep, the instant KISS-ICP's pose
     stands for, given the motion ``delta`` (4x4) over one frame: a point taken at fraction s
     of the sweep is moved by (s - 0.5) of that motion (rotation by the scaled rotation vector,
@@ -103,24 +105,22 @@ def deskew_points(xyz: np.ndarray, sweep_fraction: np.ndarray, delta: np.ndarray
     accumulate without the smear.
 
     The rotation axis is the same for every point, only the angle changes, so Rodrigues'
-    formula runs as a few float32 array operations (~5x faster than one rotation per point)."""
+    formula runs in float32 in one compiled pass (merge_kernels.deskew_into); ``out_dtype``
+    float64 hands KISS-ICP its input without another copy."""
     from scipy.spatial.transform import Rotation
 
-    points = np.asarray(xyz, dtype=np.float32)
+    from salt_aggregation.merge_kernels import deskew_into, shift_into
+
+    points = np.ascontiguousarray(xyz, dtype=np.float32).reshape(-1, 3)
     offset = np.asarray(sweep_fraction, dtype=np.float32) - np.float32(0.5)
+    translation = np.ascontiguousarray(delta[:3, 3], dtype=np.float32)
+    out = np.empty(points.shape, dtype=out_dtype)
     rotvec = Rotation.from_matrix(delta[:3, :3]).as_rotvec()
     angle = float(np.linalg.norm(rotvec))
     if angle < 1e-12:
-        return points + offset[:, None] * delta[:3, 3].astype(np.float32)
+        shift_into(points, offset, translation, out)
+        return out
     axis = (rotvec / angle).astype(np.float32)
     theta = offset * np.float32(angle)
-    cos, sin = np.cos(theta), np.sin(theta)
-    # Column by column: numpy's matmul with a 3-wide inner dimension is several times slower.
-    x, y, z = (np.ascontiguousarray(points[:, i]) for i in range(3))
-    along = (x * axis[0] + y * axis[1] + z * axis[2]) * (np.float32(1.0) - cos)
-    translation = delta[:3, 3].astype(np.float32)
-    out = np.empty_like(points)
-    out[:, 0] = x * cos + (axis[1] * z - axis[2] * y) * sin + along * axis[0] + offset * translation[0]
-    out[:, 1] = y * cos + (axis[2] * x - axis[0] * z) * sin + along * axis[1] + offset * translation[1]
-    out[:, 2] = z * cos + (axis[0] * y - axis[1] * x) * sin + along * axis[2] + offset * translation[2]
+    deskew_into(points, offset, np.cos(theta), np.sin(theta), axis, translation, out)
     return out

@@ -308,7 +308,7 @@ class OdometryNode(Node):
             scan.raw_clouds.append(msg)
         merged = merge_clouds(sources, self.extrinsics, self.normaliser, index)
         warnings.extend(merged.warnings)
-        xyz = np.stack([merged.points["x"], merged.points["y"], merged.points["z"]], axis=1)
+        xyz = merged.xyz
         prior = None
         if self.gyro is not None and self.previous_stamp_ns is not None:
             prior = self.gyro.rotation_between(self.previous_stamp_ns, frame.stamp_ns)

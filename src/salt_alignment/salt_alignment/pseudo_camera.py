@@ -17,6 +17,7 @@ from salt_alignment.optimise import Keyframe, OptimiserConfig, StreamingCameraEs
 from salt_alignment.pseudo_colour import ColourStatistics, PseudoColourConfig, pseudo_colour
 from salt_alignment.render import PinholeCamera, RenderResult, render_voxels
 from salt_alignment.rig import DEFAULT_FOCAL, RIG_MODES, PseudoCameraRig, RigGeometry, cameras_for_mode, ground_frame
+from salt_common.thread_map import ThreadMap
 
 
 @dataclass
@@ -36,6 +37,7 @@ class PseudoCameraConfig:
     image_width_px: int = 640
     image_height_px: int = 480
     cameras: int = 8  # co-visible cameras around the pivot, 2 pi / cameras apart (the "pseudo" view)
+    threads: int = 1  # cameras rendered and coloured on threads (numba kernels release the GIL); same images
 
     def geometry(self) -> RigGeometry:
         if not (32 <= self.image_width_px <= 8192 and 32 <= self.image_height_px <= 8192):
@@ -76,6 +78,7 @@ class PseudoCameraStage:
                                 alpha_candidates=self.config.alpha_candidates))
         self.stats: ColourStatistics | None = None
         self.colour = PseudoColourConfig()
+        self.thread_map = ThreadMap(self.config.threads)
         self._previous_pose: np.ndarray | None = None
         self._direction = np.array([1.0, 0.0, 0.0])
 
@@ -94,8 +97,9 @@ class PseudoCameraStage:
         if is_keyframe and self.estimator is not None and len(centres):
             self.t, self.alpha = self.estimator.update([Keyframe(centres, intensity, voxel_size_m, ground)])
         cameras = cameras_for_mode(self.config.mode, self.rig, ground, self.t, self.alpha)
-        renders = [render_voxels(centres, voxel_size_m, camera) for camera in cameras]
+        renders = self.thread_map.map(lambda camera: render_voxels(centres, voxel_size_m, camera), cameras)
         if is_keyframe or self.stats is None:
             self.stats = ColourStatistics.fit([intensity], renders, self.colour)
-        return [View(i, camera, render, pseudo_colour(render, intensity, self.stats, self.colour))
-                for i, (camera, render) in enumerate(zip(cameras, renders, strict=True))]
+        images = self.thread_map.map(lambda render: pseudo_colour(render, intensity, self.stats, self.colour), renders)
+        return [View(i, camera, render, image)
+                for i, (camera, render, image) in enumerate(zip(cameras, renders, images, strict=True))]

@@ -38,6 +38,8 @@ PARAMS = [
               "pseudo-colouring and texture distance)", min_value=2, max_value=101),
     ParamSpec("alpha_candidates", 9, "Eq. r search: pitches alpha tried per keyframe and iteration (each one "
               "render)", min_value=2, max_value=101),
+    ParamSpec("threads", 2, "threads rendering and colouring the cameras in parallel (the compiled kernels "
+              "release the GIL; same images)", min_value=1, max_value=64),
     ParamSpec("metric_model", "", "texture metric network (.pt from `salt train-metric`); empty = the "
               "frequency-statistics distance"),
     ParamSpec("pictures_dir", "", "folder for PNG pictures of the first keyframes' pseudo-images (the "
@@ -58,7 +60,8 @@ class PseudoCameraNode(Node):
             alpha_deg=self.params["alpha_deg"], ground_height_m=self.params["ground_height_m"],
             metric_model=self.params["metric_model"], image_width_px=self.params["image_width_px"],
             image_height_px=self.params["image_height_px"], cameras=self.params["cameras"],
-            t_candidates=self.params["t_candidates"], alpha_candidates=self.params["alpha_candidates"]))
+            t_candidates=self.params["t_candidates"], alpha_candidates=self.params["alpha_candidates"],
+            threads=self.params["threads"]))
         self.input_topic, self.output_topic = self.params["input_topic"], self.params["output_topic"]
         self.frames_out = 0
         self.images_out = 0

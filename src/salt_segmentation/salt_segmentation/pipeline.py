@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from salt_common.thread_map import ThreadMap
 from salt_segmentation.fusion import (
     FinalFrame,
     FrameSegmentation,
@@ -87,6 +88,9 @@ class PipelineConfig:
     # cameras segmented in parallel worker processes (SegmenterPool; worth it for SAM2 on several GPUs)
     workers: int = 1
     devices: tuple[str, ...] = ()
+    # cameras segmented on threads of this process when the backend's work releases the GIL (the
+    # watershed: OpenCV and numba nogil kernels); the same masks, sooner when a core is free
+    threads: int = 1
 
 
 @dataclass
@@ -111,6 +115,7 @@ class ZeroShotSegmentation:
         else:
             self.segmenter = segmenter if segmenter is not None else make_segmenter(self.config.segmenter)
             self.per_frame = isinstance(self.segmenter, WatershedSegmenter)
+        self.threads = ThreadMap(self.config.threads if self.per_frame and self.pool is None else 1)
         self.fusion = TemporalFusion(self.config.fusion)
         self._keyframe: tuple[KeyframePrompts, np.ndarray] | None = None
         self._pending: list[_Pending] = []
@@ -159,6 +164,7 @@ class ZeroShotSegmentation:
         if self.pool is not None:
             self.pool.close()
             self.pool = None
+        self.threads.close()
         return out
 
     def _project(self, frame: SuperframeInput) -> list[list[FramePrompt]]:
@@ -186,7 +192,7 @@ class ZeroShotSegmentation:
             else:
                 # masks as pixel lists where the backend can (the watershed): unprojection reads only those
                 segment = getattr(self.segmenter, "segment_sparse", self.segmenter.segment)
-                masks_per_camera = [segment(frames, prompts) for frames, prompts in jobs]
+                masks_per_camera = self.threads.map(lambda job: segment(*job), jobs)
         out: list[FinalFrame] = []
         for i, p in enumerate(pending):
             frame = p.frame

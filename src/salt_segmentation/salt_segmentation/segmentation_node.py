@@ -59,6 +59,8 @@ PARAMS = [
     ParamSpec("sam2_random_weights", False, "SAM2 without a checkpoint, randomly initialised: plumbing tests "
               "only, the masks mean nothing"),
     ParamSpec("workers", 1, "segmenter worker processes (cameras in parallel)", min_value=1, max_value=64),
+    ParamSpec("segmenter_threads", 2, "watershed: threads segmenting the cameras' images in parallel in this "
+              "process (OpenCV and the compiled kernels release the GIL; same masks)", min_value=1, max_value=64),
     ParamSpec("fine_eps_m", 0.6, "fine DBSCAN eps, m", min_value=0.05, max_value=10.0),
     ParamSpec("fine_min_samples", 30, "fine DBSCAN min_samples (points)", min_value=1, max_value=100000),
     ParamSpec("coarse_eps_m", 1.2, "coarse DBSCAN eps, m", min_value=0.05, max_value=20.0),
@@ -119,7 +121,7 @@ class SegmentationNode(Node):
                                 psi_threshold=p["psi_threshold"], use_smoothing=p["use_smoothing"],
                                 smoothing_distance_m=p["smoothing_distance_m"],
                                 smoothing_size_ratio=p["smoothing_size_ratio"], window_frames=p["window_frames"]),
-            segmenter=segmenter, workers=p["workers"],
+            segmenter=segmenter, workers=p["workers"], threads=p["segmenter_threads"],
             devices=tuple(d.strip() for d in p["sam2_devices"].split(",") if d.strip())))
         self.superframes: dict[int, Superframe] = {}
         self.views: dict[int, dict[int, PseudoImage]] = {}

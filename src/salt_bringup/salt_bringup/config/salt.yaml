@@ -60,11 +60,13 @@ pseudo_camera:
     image_width_px: 480
     image_height_px: 360
     image_cameras: [0]
+    threads: 2                # cameras rendered in parallel: uses a core the other stages leave free
     end_timeout_s: 120.0
 segmentation:
   ros__parameters:
     cameras: 8                # 1 for the bev / origin views
     backend: watershed        # watershed (weights-free) | sam2 (give sam2_checkpoint)
+    segmenter_threads: 2      # watershed images of the cameras in parallel (same masks)
     fine_eps_m: 0.6
     fine_min_samples: 30
     coarse_eps_m: 1.2
