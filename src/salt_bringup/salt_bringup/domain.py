@@ -38,6 +38,9 @@ class DomainLease:
         self._handle.close()
 
 
+FASTDDS_PROFILE = Path(__file__).parent / "config" / "fastdds.xml"
+
+
 def ros_environment(domain_id: int, static_peers: str | None = None) -> dict[str, str]:
     """Environment of every process `salt` starts: loopback-only automatic discovery, own
     domain; ``static_peers`` ('hostB;10.0.0.7') adds unicast discovery of nodes on other
@@ -48,6 +51,10 @@ def ros_environment(domain_id: int, static_peers: str | None = None) -> dict[str
         env["ROS_STATIC_PEERS"] = static_peers
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
+    # Frequent participant announcements (config/fastdds.xml says why); a profile the user gives wins.
+    if env["RMW_IMPLEMENTATION"] == "rmw_fastrtps_cpp" and not any(
+            env.get(name) for name in ("FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")):
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(FASTDDS_PROFILE)
     env["PYTHONUNBUFFERED"] = "1"
     # One BLAS / OpenMP thread per node: the graph is one process per node already, and every
     # process's own thread pool on top oversubscribes the cores (a (N, 3) @ (3, 3) point transform

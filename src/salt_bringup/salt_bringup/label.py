@@ -104,8 +104,8 @@ def _run(graph: GraphSpec, params_file: Path, out: Path, args: argparse.Namespac
          with_player: bool) -> int:
     lease = DomainLease(args.domain_id)
     env = ros_environment(lease.domain_id, args.static_peers)
-    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_STATIC_PEERS")
-                       if k in env})
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_STATIC_PEERS",
+                                           "FASTRTPS_DEFAULT_PROFILES_FILE") if k in env})
     if args.remote:
         modules = {node.name: node.module for node in graph.nodes}
         for name in args.remote:
