@@ -45,6 +45,8 @@ VARIANTS = {  # name -> (graph, parameter overrides[, extra `salt label` options
     "search_5x5": ("salt", {"pseudo_camera": {"t_candidates": 5, "alpha_candidates": 5}}),
     # processes: the salt graph's default runs ground_split + ground_cluster + superframe in one container
     "one_process_per_node": ("salt", {}, ["--group", "none"]),
+    # the cameras on 2 threads in pseudo_camera and segmentation (the default: one after another)
+    "threads_2": ("salt", {"pseudo_camera": {"threads": 2}, "segmentation": {"segmenter_threads": 2}}),
     # lockstep window (frames in flight; the default is 48): speed against memory
     "window_24": ("salt", {"player": {"window_frames": 24}, "odometry": {"in_flight_frames": 24}}),
     "window_36": ("salt", {"player": {"window_frames": 36}, "odometry": {"in_flight_frames": 36}}),

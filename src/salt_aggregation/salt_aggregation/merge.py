@@ -85,8 +85,7 @@ def merge_clouds(sources: list[SourceCloud], extrinsics: dict[str, np.ndarray],
             intensity = np.zeros(len(columns[0]), np.float32)
         transform = extrinsics.get(source.topic)
         if any_non_finite(*columns):
-            part, xyz_base = _merge_with_gaps(source, lidar_id, intensity, transform, normaliser, frame_index,
-                                              warnings)
+            part, xyz_base = _merge_with_gaps(source, intensity, transform, normaliser, frame_index, warnings)
         else:  # dense clouds (the usual case): one compiled pass, no gathers
             part = np.empty(len(intensity), dtype=MERGED_DTYPE)
             xyz_base = np.empty((len(intensity), 3), dtype=np.float32)
@@ -110,7 +109,7 @@ def merge_clouds(sources: list[SourceCloud], extrinsics: dict[str, np.ndarray],
     return MergeResult(np.concatenate(parts), warnings, np.concatenate(coordinates))
 
 
-def _merge_with_gaps(source: SourceCloud, lidar_id: int, intensity: np.ndarray, transform: np.ndarray | None,
+def _merge_with_gaps(source: SourceCloud, intensity: np.ndarray, transform: np.ndarray | None,
                      normaliser: IntensityNormaliser, frame_index: int,
                      warnings: list[str]) -> tuple[np.ndarray, np.ndarray]:
     """A cloud with non-finite coordinates: its finite points only, with a warning."""

@@ -38,8 +38,8 @@ PARAMS = [
               "pseudo-colouring and texture distance)", min_value=2, max_value=101),
     ParamSpec("alpha_candidates", 9, "Eq. r search: pitches alpha tried per keyframe and iteration (each one "
               "render)", min_value=2, max_value=101),
-    ParamSpec("threads", 2, "threads rendering and colouring the cameras in parallel (the compiled kernels "
-              "release the GIL; same images)", min_value=1, max_value=64),
+    ParamSpec("threads", 1, "threads rendering and colouring the cameras in parallel (the compiled kernels "
+              "release the GIL; same images): for a machine with cores to spare", min_value=1, max_value=64),
     ParamSpec("metric_model", "", "texture metric network (.pt from `salt train-metric`); empty = the "
               "frequency-statistics distance"),
     ParamSpec("pictures_dir", "", "folder for PNG pictures of the first keyframes' pseudo-images (the "

@@ -59,8 +59,9 @@ PARAMS = [
     ParamSpec("sam2_random_weights", False, "SAM2 without a checkpoint, randomly initialised: plumbing tests "
               "only, the masks mean nothing"),
     ParamSpec("workers", 1, "segmenter worker processes (cameras in parallel)", min_value=1, max_value=64),
-    ParamSpec("segmenter_threads", 2, "watershed: threads segmenting the cameras' images in parallel in this "
-              "process (OpenCV and the compiled kernels release the GIL; same masks)", min_value=1, max_value=64),
+    ParamSpec("segmenter_threads", 1, "watershed: threads segmenting the cameras' images in parallel in this "
+              "process (OpenCV and the compiled kernels release the GIL; same masks): for a machine with cores to "
+              "spare", min_value=1, max_value=64),
     ParamSpec("fine_eps_m", 0.6, "fine DBSCAN eps, m", min_value=0.05, max_value=10.0),
     ParamSpec("fine_min_samples", 30, "fine DBSCAN min_samples (points)", min_value=1, max_value=100000),
     ParamSpec("coarse_eps_m", 1.2, "coarse DBSCAN eps, m", min_value=0.05, max_value=20.0),

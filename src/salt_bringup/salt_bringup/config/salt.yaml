@@ -60,13 +60,15 @@ pseudo_camera:
     image_width_px: 480
     image_height_px: 360
     image_cameras: [0]
-    threads: 2                # cameras rendered in parallel: uses a core the other stages leave free
+    threads: 1                # cameras rendered on N threads: for a machine with cores to spare (on 2 busy
+                              # cores 2 threads cost ~10 % more CPU here and gain nothing, BENCHMARKS.md)
     end_timeout_s: 120.0
 segmentation:
   ros__parameters:
     cameras: 8                # 1 for the bev / origin views
     backend: watershed        # watershed (weights-free) | sam2 (give sam2_checkpoint)
-    segmenter_threads: 2      # watershed images of the cameras in parallel (same masks)
+    segmenter_threads: 1      # watershed images of the cameras on N threads (same masks): 2 on a machine
+                              # with cores to spare (the node's own wall time 141 -> 128 ms/frame here)
     fine_eps_m: 0.6
     fine_min_samples: 30
     coarse_eps_m: 1.2
