@@ -41,7 +41,7 @@ def test_writer_publishes_labels_and_labeled_cloud_to_a_listener(tmp_path):
 
     lease = DomainLease()
     rclpy.init(args=["salt", "--ros-args", "-p", f"out_dir:={tmp_path / 'run'}", "-p", "write_kitti:=false",
-                     "-p", "end_timeout_s:=0.0"], domain_id=lease.domain_id)
+                     "-p", "end_timeout_s:=0.0", "-p", f"lidar_topics:=['{topic}']"], domain_id=lease.domain_id)
     try:
         writer = WriterNode()
         probe = Node("probe")
@@ -58,10 +58,12 @@ def test_writer_publishes_labels_and_labeled_cloud_to_a_listener(tmp_path):
                 executor.spin_once(timeout_sec=0.05)
             assert condition()
 
-        spin_until(lambda: writer.cloud_pub.get_subscription_count() >= 1)
+        # the labels publisher of a LiDAR named in lidar_topics exists before the first frame
+        spin_until(lambda: writer.cloud_pub.get_subscription_count() >= 1
+                   and writer.label_pubs["/salt/labels/hdl64"].get_subscription_count() >= 1)
         writer.on_scan(scan(0))
-        writer.on_labels(labels(0))  # creates the /salt/labels/hdl64 publisher
-        spin_until(lambda: writer.label_pubs["/salt/labels/hdl64"].get_subscription_count() >= 1)
+        writer.on_labels(labels(0))
+        spin_until(lambda: any(m.frame_index == 0 for m in label_msgs))
         writer.on_scan(scan(1))
         writer.on_labels(labels(1))
         spin_until(lambda: len(clouds) == 2 and any(m.frame_index == 1 for m in label_msgs))

@@ -95,6 +95,7 @@ def run_live(args: argparse.Namespace) -> int:
     params = resolve_label_params(graph, user, None, None, out, None)
     if not params.get("odometry", {}).get("lidar_topics"):
         raise ValueError("salt live: give odometry.lidar_topics in --params")
+    params["writer"].setdefault("lidar_topics", params["odometry"]["lidar_topics"])
     params_file = out / "params.yaml"
     dump_params(params, params_file)
     return _run(graph, params_file, out, args, total=0, with_player=False)

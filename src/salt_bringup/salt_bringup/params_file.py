@@ -92,7 +92,7 @@ def resolve_label_params(graph: GraphSpec, user: dict, summary: BagSummary | Non
     facts["writer"].update({"out_dir": str(out_dir), "stage_end_topics": graph.stage_end_topics() or [""]})
     if summary is not None and bag is not None:
         topics = lidar_topics or summary.lidar_topics
-        facts["writer"]["source_bag"] = str(bag)
+        facts["writer"].update({"source_bag": str(bag), "lidar_topics": topics})
         facts["player"] = {"bag_path": str(bag), "lidar_topics": topics, "ready_nodes": [n.name for n in graph.nodes]}
         # Replay: all clouds of a frame are sent back to back, so a LiDAR is declared stalled only
         # after a long wait (a loaded machine may take seconds between them); live keeps 1 s.

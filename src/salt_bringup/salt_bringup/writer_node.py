@@ -41,6 +41,9 @@ PARAMS = [
               "half the size on the demo bag; a 1,000-frame full-resolution run writes ~4.7 GB uncompressed)",
               choices=("none", "zstd")),
     ParamSpec("write_kitti", True, "write RUN/semantic_kitti/sequences/00"),
+    ParamSpec("lidar_topics", [""], "LiDAR topics whose live /salt/labels/<lidar> publishers start with the node, "
+              "so a listener that subscribes before the first frame gets it (`salt label` / `salt live` fill it); "
+              "another LiDAR's publisher starts at its first frame"),
     ParamSpec("stage_end_topics", [""], "StreamEnd topics of the stages, for the timing table"),
     ParamSpec("end_timeout_s", 120.0, "after the end of stream, how long to wait for frames in flight, s",
               min_value=0.0, max_value=86400.0),
@@ -81,6 +84,8 @@ class WriterNode(Node):
         self.finished = False
         self.started = time.monotonic()
         self.label_pubs: dict[str, object] = {}
+        for topic in [t for t in self.params["lidar_topics"] if t]:
+            self._label_publisher(f"/salt/labels/{lidar_name(topic)}")
         self.ack_pub = self.create_publisher(FrameAck, "/salt/ack", data_qos())
         self.cloud_pub = self.create_publisher(PointCloud2, "/salt/labeled_cloud", data_qos(8))
         self.end_pub = self.create_publisher(StreamEnd, "/salt/writer/end", control_qos())
@@ -126,6 +131,11 @@ class WriterNode(Node):
         self.stage_times[msg.sender] = float(msg.stage_ms_median)
 
     # --- output -------------------------------------------------------------------------
+    def _label_publisher(self, label_topic: str) -> object:
+        if label_topic not in self.label_pubs:
+            self.label_pubs[label_topic] = self.create_publisher(PointLabels, label_topic, data_qos())
+        return self.label_pubs[label_topic]
+
     def _try_write(self, index: int) -> None:
         if index in self.scans and index in self.labels:
             self._write_frame(self.scans.pop(index), self.labels.pop(index))
@@ -159,10 +169,7 @@ class WriterNode(Node):
             out.encoding = "segment_id"
             out.labels = u32_array(cloud_labels)
             label_topic = f"/salt/labels/{lidar_name(topic)}"
-            publisher = self.label_pubs.get(label_topic)
-            if publisher is None:
-                publisher = self.label_pubs[label_topic] = self.create_publisher(PointLabels, label_topic,
-                                                                                 data_qos())
+            publisher = self._label_publisher(label_topic)
             serialized_labels = serialize_message(out)
             if publisher.get_subscription_count():
                 publisher.publish(serialized_labels)
