@@ -1,10 +1,10 @@
 """Superframe node parameters, and the split -> cluster / superframe nodes end to end in one process."""
 
 import os
-import time
 
 import numpy as np
 import pytest
+from ros_helpers import spin_until
 
 from salt_aggregation import superframe_node
 from salt_common.params import ParameterValueError
@@ -92,13 +92,7 @@ def test_nodes_end_to_end(ros):
     for node in [*stages, probe]:
         executor.add_node(node)
 
-    def spin_until(condition, timeout_s: float = 20.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not condition() and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        assert condition()
-
-    spin_until(lambda: scan_pub.get_subscription_count() >= 1 and end_pub.get_subscription_count() >= 1)
+    spin_until(executor, lambda: scan_pub.get_subscription_count() >= 1 and end_pub.get_subscription_count() >= 1)
     sent = []
     for index in range(n_frames):
         points = synthetic_scan(index)
@@ -117,7 +111,7 @@ def test_nodes_end_to_end(ros):
         sent.append(points)
     end = StreamEnd(sender="probe", frames_sent=n_frames, topics=["/salt/scan"], counts=[n_frames])
     end_pub.publish(end)
-    spin_until(lambda: len(received["ends"]) == 2)
+    spin_until(executor, lambda: len(received["ends"]) == 2)
 
     assert [m.frame_index for m in received["split"]] == list(range(n_frames))
     assert [m.frame_index for m in received["labels"]] == list(range(n_frames))

@@ -1,9 +1,9 @@
 """The writer's live topics (/salt/labeled_cloud, /salt/labels/<lidar>) reach a listener; the bag has
 them whether anyone listens or not."""
 
-import time
 
 import numpy as np
+from ros_helpers import spin_until
 
 
 def test_writer_publishes_labels_and_labeled_cloud_to_a_listener(tmp_path):
@@ -52,26 +52,20 @@ def test_writer_publishes_labels_and_labeled_cloud_to_a_listener(tmp_path):
         executor.add_node(writer)
         executor.add_node(probe)
 
-        def spin_until(condition, timeout_s: float = 20.0) -> None:
-            deadline = time.monotonic() + timeout_s
-            while not condition() and time.monotonic() < deadline:
-                executor.spin_once(timeout_sec=0.05)
-            assert condition()
-
         # the labels publisher of a LiDAR named in lidar_topics exists before the first frame
-        spin_until(lambda: writer.cloud_pub.get_subscription_count() >= 1
+        spin_until(executor, lambda: writer.cloud_pub.get_subscription_count() >= 1
                    and writer.label_pubs["/salt/labels/hdl64"].get_subscription_count() >= 1)
         writer.on_scan(scan(0))
         writer.on_labels(labels(0))
-        spin_until(lambda: any(m.frame_index == 0 for m in label_msgs))
+        spin_until(executor, lambda: any(m.frame_index == 0 for m in label_msgs))
         writer.on_scan(scan(1))
         writer.on_labels(labels(1))
-        spin_until(lambda: len(clouds) == 2 and any(m.frame_index == 1 for m in label_msgs))
+        spin_until(executor, lambda: len(clouds) == 2 and any(m.frame_index == 1 for m in label_msgs))
         assert pointcloud2_to_array(clouds[1], "/salt/labeled_cloud")["label"].tolist() == [8] * 50
         frame_1 = next(m for m in label_msgs if m.frame_index == 1)
         assert list(frame_1.labels) == [8] * 50 and frame_1.source_topic == topic
         probe.destroy_node()
-        spin_until(lambda: writer.cloud_pub.get_subscription_count() == 0)
+        spin_until(executor, lambda: writer.cloud_pub.get_subscription_count() == 0)
         writer.on_scan(scan(2))  # nobody listens: written to the bag only
         writer.on_labels(labels(2))
         writer.destroy_node()
