@@ -57,9 +57,7 @@ def _numpy_merge(points: np.ndarray, transform: np.ndarray | None, scale: float)
     """The merge of a dense cloud written with numpy passes (what merge_kernels.merge_dense replaces)."""
     xyz = np.stack([points["x"], points["y"], points["z"]], axis=1).astype(np.float32)
     if transform is not None:
-        rotation, translation = transform[:3, :3].astype(np.float32), transform[:3, 3].astype(np.float32)
-        xyz = ((xyz[:, :1] * rotation[:, 0] + xyz[:, 1:2] * rotation[:, 1]) + xyz[:, 2:] * rotation[:, 2]
-               + translation)
+        xyz = xyz @ transform[:3, :3].T.astype(np.float32) + transform[:3, 3].astype(np.float32)
     intensity = np.nan_to_num(np.clip(points["intensity"] / np.float32(scale), 0, 1), nan=0.0)
     return {"xyz": xyz.astype(np.float32), "intensity": intensity.astype(np.float32),
             "time": np.nan_to_num(points["time"]).astype(np.float32)}
@@ -83,10 +81,7 @@ def test_dense_merge_pass_matches_the_numpy_passes() -> None:
         assert not merged.warnings and len(merged.points) == n
         got = np.stack([merged.points["x"], merged.points["y"], merged.points["z"]], axis=1)
         np.testing.assert_array_equal(got, merged.xyz)
-        if transform is None:
-            np.testing.assert_array_equal(got, expected["xyz"])
-        else:  # float32 products in another order than the reference: an ulp or two
-            np.testing.assert_allclose(got, expected["xyz"], rtol=1e-6, atol=1e-5)
+        np.testing.assert_array_equal(got, expected["xyz"])
         np.testing.assert_array_equal(merged.points["intensity"], expected["intensity"])
         np.testing.assert_array_equal(merged.points["time"], expected["time"])
         np.testing.assert_array_equal(merged.points["ring"], cloud["ring"])

@@ -89,10 +89,11 @@ def merge_clouds(sources: list[SourceCloud], extrinsics: dict[str, np.ndarray],
         else:  # dense clouds (the usual case): one compiled pass, no gathers
             part = np.empty(len(intensity), dtype=MERGED_DTYPE)
             xyz_base = np.empty((len(intensity), 3), dtype=np.float32)
-            matrix = np.eye(4, dtype=np.float32) if transform is None else np.asarray(transform, np.float32)
+            if transform is not None:  # a LiDAR mounted off the base frame
+                moved = transform_points(transform, np.stack(columns, axis=1))
+                columns = [moved[:, 0], moved[:, 1], moved[:, 2]]
             merge_dense(*columns, intensity, np.float32(normaliser.scale_for(source.topic, intensity)),
-                        np.ascontiguousarray(matrix[:3, :3]), np.ascontiguousarray(matrix[:3, 3]),
-                        transform is None, part["x"], part["y"], part["z"], part["intensity"], xyz_base)
+                        part["x"], part["y"], part["z"], part["intensity"], xyz_base)
             part["point_index"] = np.arange(len(part), dtype=np.uint32)
             part["ring"] = _optional(source.points, "ring", np.uint16, slice(None))
             if "time" in names and source.points.dtype["time"].kind == "f":

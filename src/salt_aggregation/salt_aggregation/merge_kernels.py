@@ -1,8 +1,9 @@
 """Compiled per-point passes of the odometry stage (pure core, numba).
 
-A 126k-point frame went through ~12 numpy passes in the merge (strided field reads, the extrinsic
-transform, the structured-array writes, the intensity clip and NaN fill) and four in each deskew; these
-kernels do each in one pass with the same float32 arithmetic, in the same order."""
+A 126k-point frame went through ~12 numpy passes in the merge (strided field reads, the structured-array
+writes, the intensity clip and NaN fill) and four in each deskew; these kernels do each in one pass with
+the same float32 arithmetic, in the same order (the extrinsic transform stays a BLAS product: its
+rounding is the one the labels were measured with)."""
 
 from __future__ import annotations
 
@@ -20,19 +21,13 @@ def any_non_finite(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> bool:
 
 @njit(cache=True, nogil=True)
 def merge_dense(x: np.ndarray, y: np.ndarray, z: np.ndarray, intensity: np.ndarray, scale: np.float32,
-                rotation: np.ndarray, translation: np.ndarray, identity: bool,
                 out_x: np.ndarray, out_y: np.ndarray, out_z: np.ndarray, out_intensity: np.ndarray,
                 xyz: np.ndarray) -> None:
-    """Coordinates moved into the base frame (float32: r00 x + r01 y + r02 z + t0) into the merged
-    cloud's fields and the (N, 3) array the registration takes; intensity / scale clipped to [0, 1]
-    (NaN -> 0), as IntensityNormaliser.normalise does. Every coordinate must be finite."""
+    """Base-frame coordinates into the merged cloud's fields and the (N, 3) array the registration
+    takes; intensity / scale clipped to [0, 1] (NaN -> 0), as IntensityNormaliser.normalise does.
+    Every coordinate must be finite."""
     for i in range(x.shape[0]):
         px, py, pz = np.float32(x[i]), np.float32(y[i]), np.float32(z[i])
-        if not identity:
-            qx = px * rotation[0, 0] + py * rotation[0, 1] + pz * rotation[0, 2] + translation[0]
-            qy = px * rotation[1, 0] + py * rotation[1, 1] + pz * rotation[1, 2] + translation[1]
-            qz = px * rotation[2, 0] + py * rotation[2, 1] + pz * rotation[2, 2] + translation[2]
-            px, py, pz = qx, qy, qz
         out_x[i] = px
         out_y[i] = py
         out_z[i] = pz
