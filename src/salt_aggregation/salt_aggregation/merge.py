@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from salt_aggregation.merge_kernels import any_non_finite, copy_finite, merge_dense
+from salt_aggregation.merge_kernels import any_non_finite, merge_dense
 from salt_common.pointcloud import PointCloudError, field_as, xyz_of
 from salt_common.transforms import transform_points
 
@@ -96,10 +96,7 @@ def merge_clouds(sources: list[SourceCloud], extrinsics: dict[str, np.ndarray],
                         part["x"], part["y"], part["z"], part["intensity"], xyz_base)
             part["point_index"] = np.arange(len(part), dtype=np.uint32)
             part["ring"] = _optional(source.points, "ring", np.uint16, slice(None))
-            if "time" in names and source.points.dtype["time"].kind == "f":
-                copy_finite(source.points["time"], part["time"])
-            else:
-                part["time"] = _optional(source.points, "time", np.float32, slice(None))
+            part["time"] = _optional(source.points, "time", np.float32, slice(None))
         part["lidar_id"] = lidar_id
         parts.append(part)
         coordinates.append(xyz_base)

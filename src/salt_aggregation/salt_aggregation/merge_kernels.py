@@ -43,21 +43,6 @@ def merge_dense(x: np.ndarray, y: np.ndarray, z: np.ndarray, intensity: np.ndarr
 
 
 @njit(cache=True, nogil=True)
-def copy_finite(values: np.ndarray, out: np.ndarray) -> None:
-    """out[i] = values[i], NaN -> 0 and +-inf -> the largest finite float32 (np.nan_to_num)."""
-    big = np.float32(3.4028234663852886e38)
-    for i in range(values.shape[0]):
-        v = np.float32(values[i])
-        if v != v:
-            v = np.float32(0.0)
-        elif v == np.inf:
-            v = big
-        elif v == -np.inf:
-            v = -big
-        out[i] = v
-
-
-@njit(cache=True, nogil=True)
 def deskew_into(xyz: np.ndarray, offset: np.ndarray, cos: np.ndarray, sin: np.ndarray, axis: np.ndarray,
                 translation: np.ndarray, out: np.ndarray) -> None:
     """Rodrigues' rotation of each point by its own angle about one axis, plus offset * translation:

@@ -76,7 +76,7 @@ GRAPHS = {
     # SALT: superframes -> pseudo-cameras -> prompts + segmenter + 3D/4D NMS, ground clusters.
     # The three light stages between the odometry and the pseudo-cameras share a process: ~100 ms of CPU
     # a frame together, and each process of its own cost the 2-core machine ~10-15 ms a frame more
-    # (start-up, DDS threads, executor): 3.0 against 2.5 frames/s side by side (BENCHMARKS.md).
+    # (start-up, DDS threads, executor): +13-15 % frames/s side by side (BENCHMARKS.md).
     "salt": GraphSpec("salt", (ODOMETRY, GROUND_SPLIT, GROUND_CLUSTER, SUPERFRAME, PSEUDO_CAMERA, SEGMENTATION,
                                WRITER), CONFIG_DIR / "salt.yaml",
                       groups=(("ground_split", "ground_cluster", "superframe"),)),

@@ -108,8 +108,8 @@ def describe_exit(node: NodeProcess) -> str:
 def process_groups(graph: GraphSpec, specs: list[NodeSpec], requested: list[str] | None = None
                    ) -> list[list[NodeSpec]]:
     """The processes to start: the groups first, then every other node alone, each list in ``specs``
-    order. ``requested``: the
-    `--group` values ('a,b,c' each; 'none' = one process per node); None = the graph's own groups.
+    order. ``requested``: the `--group` values ('a,b,c' each; 'none' = one process per node); None = the
+    graph's own groups.
     The player and the writer always run alone (``salt`` watches them by name); a node not started on
     this host (``--remote``) leaves its group."""
     if requested is None:

@@ -1,9 +1,9 @@
 """An ordered map over a few independent jobs on threads (pure core).
 
 For per-camera work whose time is spent in code that releases the GIL (numba ``nogil`` kernels, OpenCV,
-large numpy operations): the pseudo-cameras' renders and the watershed's images. On a machine whose other
-cores are busy it costs nothing extra (the same work, interleaved); when a core is free (the graph's
-start and end, a stage waiting on its input) the stage finishes sooner."""
+large numpy operations): the pseudo-cameras' renders and the watershed's images. With a core to spare the
+stage finishes sooner; on cores the other stages keep busy it gains nothing and costs a little CPU (the
+Python between the kernels fights for the GIL: ~10 % more in pseudo_camera on 2 cores, BENCHMARKS.md)."""
 
 from __future__ import annotations
 

@@ -32,6 +32,9 @@ from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeI
 from salt_segmentation.prompts import PromptConfig
 from salt_segmentation.segmenters import Sam2Config, WatershedConfig
 
+# Sam2Config fields -> the node's parameters (for the messages of Sam2Config.validate)
+SAM2_PARAMS = {"image_size": "sam2_image_size_px", "chunk_frames": "sam2_chunk_frames"}
+
 PARAMS = [
     ParamSpec("superframe_topic", "/salt/superframe", "superframes (voxels + point -> voxel map)"),
     ParamSpec("image_topic", "/salt/pseudo_image", "pseudo-images of the superframes"),
@@ -104,9 +107,6 @@ class SegmentationNode(Node):
         if p["backend"] == "sam2" and not p["sam2_checkpoint"] and not p["sam2_random_weights"]:
             raise ValueError("parameter 'segmentation.sam2_checkpoint' is empty: backend 'sam2' needs a "
                              "checkpoint (no weights ship or download here); use backend 'watershed' without one")
-        if p["sam2_image_size_px"] and (p["sam2_image_size_px"] < 64 or p["sam2_image_size_px"] % 16):
-            raise ValueError(f"parameter 'segmentation.sam2_image_size_px' = {p['sam2_image_size_px']}: must be 0 "
-                             "or a multiple of 16, >= 64")
         segmenter = (Sam2Config(
             checkpoint=p["sam2_checkpoint"] or None, model_config=p["sam2_model_config"], device=p["sam2_device"],
             bf16=p["sam2_bf16"], chunk_frames=p["sam2_chunk_frames"],
@@ -114,6 +114,12 @@ class SegmentationNode(Node):
             reverse=p["sam2_reverse"], image_size=p["sam2_image_size_px"] or None,
             mask_threshold=p["sam2_mask_threshold"], allow_random_weights=p["sam2_random_weights"])
             if p["backend"] == "sam2" else WatershedConfig())
+        if isinstance(segmenter, Sam2Config):
+            try:
+                segmenter.validate()  # the config's own checks, reported with the ROS parameter's name
+            except ValueError as error:
+                name = SAM2_PARAMS.get(str(error).split("=", 1)[0], "sam2_*")
+                raise ValueError(f"parameter 'segmentation.{name}': {error}") from None
         self.pipeline = ZeroShotSegmentation(PipelineConfig(
             prompts=PromptConfig(fine_eps_m=p["fine_eps_m"], fine_min_samples=p["fine_min_samples"],
                                  coarse_eps_m=p["coarse_eps_m"], coarse_min_samples=p["coarse_min_samples"],
