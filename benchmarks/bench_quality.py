@@ -45,6 +45,7 @@ VARIANTS = {  # name -> (graph, parameter overrides[, extra `salt label` options
     "search_5x5": ("salt", {"pseudo_camera": {"t_candidates": 5, "alpha_candidates": 5}}),
     # processes: the salt graph's default runs ground_split + ground_cluster + superframe in one container
     "one_process_per_node": ("salt", {}, ["--group", "none"]),
+    "no_fork": ("salt", {}, ["--no-fork"]),  # every node process its own interpreter (no fork server)
     # the cameras on 2 threads in pseudo_camera and segmentation (the default: one after another)
     "threads_2": ("salt", {"pseudo_camera": {"threads": 2}, "segmentation": {"segmenter_threads": 2}}),
     # lockstep window (frames in flight; the default is 48): speed against memory
@@ -55,15 +56,22 @@ SALT = [sys.executable, "-m", "salt_bringup.cli"]
 
 
 def peak_rss_of_tree(process: subprocess.Popen, stop: threading.Event, out: dict) -> None:
-    """Sum of RSS over `salt` and every node process it started, sampled every 0.5 s."""
+    """Sum of RSS over `salt` and every node process it started, sampled every 0.5 s; and the sum of
+    their PSS (proportional set size): the node processes are forked from one server and share its
+    imported libraries, which the RSS sum counts once per process."""
     root = psutil.Process(process.pid)
-    peak, samples, started = 0, [], time.monotonic()
+    peak, peak_pss, samples, started = 0, 0, [], time.monotonic()
     cpu_s: dict[str, float] = {}  # node module -> its last CPU time (user + system), start-up included
     while not stop.is_set():
         try:
             children = root.children(recursive=True)
             total = root.memory_info().rss + sum(c.memory_info().rss for c in children)
             peak = max(peak, total)
+            pss = 0
+            for member in (root, *children):
+                with contextlib.suppress(psutil.Error):
+                    pss += member.memory_full_info().pss
+            peak_pss = max(peak_pss, pss)
             samples.append((time.monotonic() - started, total / 2**20))
             for child in children:
                 with contextlib.suppress(psutil.Error):
@@ -78,6 +86,7 @@ def peak_rss_of_tree(process: subprocess.Popen, stop: threading.Event, out: dict
             pass
         time.sleep(0.5)
     out["peak_rss_mb"] = peak / 2**20
+    out["peak_pss_mb"] = peak_pss / 2**20
     out["cpu_s"] = cpu_s
     # RSS at tenths of the run (does memory grow with the bag's length?)
     if samples:
@@ -136,7 +145,8 @@ def main() -> None:
             s = result["scores"]
             print(f"{scenario:7s} {variant:20s} PQ {s['PQ']:5.1f} RQ {s['RQ']:5.1f} SQ {s['SQ']:5.1f} "
                   f"PQ_th {s['PQ_th']:5.1f} PQ_st {s['PQ_st']:5.1f} mIoU {s['mIoU']:5.1f} LSTQ {s['LSTQ']:5.1f} | "
-                  f"{result['frames'] / result['graph_s']:4.2f} fr/s, peak RSS {result.get('peak_rss_mb', 0):6.0f} MB",
+                  f"{result['frames'] / result['graph_s']:4.2f} fr/s, peak RSS {result.get('peak_rss_mb', 0):6.0f} MB "
+                  f"(PSS {result.get('peak_pss_mb', 0):6.0f} MB)",
                   flush=True)
             if "rss_mb_by_tenth" in result:
                 tenths = " ".join(map(str, result["rss_mb_by_tenth"]))

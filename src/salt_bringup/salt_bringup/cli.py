@@ -53,6 +53,9 @@ def _graph_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--group", action="append", metavar="NODES", help="nodes that share one process, "
                         "comma-separated, repeatable (replaces the graph's default groups; salt: "
                         "ground_split,ground_cluster,superframe); 'none': one process per node")
+    parser.add_argument("--no-fork", action="store_true", help="start every node process as an interpreter of "
+                        "its own instead of forking it from the fork server that has imported the heavy "
+                        "libraries once (~1 s of CPU more per process)")
     parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID to use (default: a free one)")
     parser.add_argument("--remote", action="append", metavar="NODE", help="a node of the graph that runs on "
                         "another host (e.g. segmentation on a GPU machine); repeatable")

@@ -129,7 +129,7 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
                    with_player: bool, env: dict[str, str]) -> int:
     from salt_bringup.monitor import Monitor
 
-    processes = ProcessGraph(params_file, env, out / "logs")
+    processes = ProcessGraph(params_file, env, out / "logs", fork=not getattr(args, "no_fork", False))
     monitor = Monitor()
     progress = ProgressBar(total)
     status = 1

@@ -12,13 +12,14 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from salt_bringup.fork_server import ForkedProcess, ForkServer, ForkServerError, die_with_parent
 from salt_bringup.graph import PLAYER, GraphSpec, NodeSpec
 
 
 @dataclass
 class NodeProcess:
     spec: NodeSpec
-    process: subprocess.Popen
+    process: subprocess.Popen | ForkedProcess
     log_path: Path
 
     def tail(self, lines: int = 15) -> str:
@@ -32,12 +33,19 @@ class NodeProcess:
 @dataclass
 class ProcessGraph:
     """Starts each node as `python -m module --ros-args --params-file F` in its own session,
-    so Ctrl-C at the terminal reaches only `salt`, which then stops the nodes in order."""
+    so Ctrl-C at the terminal reaches only `salt`, which then stops the nodes in order.
+
+    ``fork``: the processes are forked from a fork server that has imported the heavy libraries once
+    (salt_bringup.fork_server: ~1 s of CPU less per process); if it cannot start, each node starts as
+    its own interpreter, as with ``fork=False``."""
 
     params_file: Path
     env: dict[str, str]
     log_dir: Path
     processes: dict[str, NodeProcess] = field(default_factory=dict)
+    fork: bool = True
+    _server: ForkServer | None = None
+    _server_failed: str = ""
 
     def start(self, spec: NodeSpec) -> NodeProcess:
         return self._spawn(spec, [spec.module])
@@ -60,15 +68,40 @@ class ProcessGraph:
         """`python -m <module_args> --ros-args --params-file F`, logging to ``logs/<spec.name>.log``."""
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log_path = self.log_dir / f"{spec.name}.log"
+        ros_args = ["--ros-args", "--params-file", str(self.params_file)]
+        server = self._fork_server()
+        if server is not None:
+            try:
+                node = NodeProcess(spec, server.spawn([*module_args, *ros_args], log_path), log_path)
+                self.processes[spec.name] = node
+                return node
+            except ForkServerError as error:
+                self._stop_server(f"{error}")
         log = open(log_path, "w")  # noqa: SIM115 - the child owns it
-        command = [sys.executable, "-m", *module_args, "--ros-args", "--params-file", str(self.params_file)]
-        process = subprocess.Popen(command, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                   stdin=subprocess.DEVNULL, start_new_session=True,
-                                   preexec_fn=_die_with_parent)
+        process = subprocess.Popen([sys.executable, "-m", *module_args, *ros_args], env=self.env, stdout=log,
+                                   stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
+                                   preexec_fn=die_with_parent)
         log.close()
         node = NodeProcess(spec, process, log_path)
         self.processes[spec.name] = node
         return node
+
+    def _fork_server(self) -> ForkServer | None:
+        if not self.fork or self._server_failed:
+            return None
+        if self._server is None:
+            try:
+                self._server = ForkServer(self.env, self.log_dir / "fork_server.log")
+            except (ForkServerError, OSError) as error:
+                self._stop_server(f"{error}")
+        return self._server
+
+    def _stop_server(self, why: str) -> None:
+        self._server_failed = why
+        print(f"salt: node processes start as their own interpreters ({why})", file=sys.stderr)
+        if self._server is not None:
+            self._server.close()
+            self._server = None
 
     def exited(self) -> list[NodeProcess]:
         return [p for p in self.processes.values() if p.process.poll() is not None]
@@ -78,22 +111,16 @@ class ProcessGraph:
         for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
             alive = [p for p in self.processes.values() if p.process.poll() is None]
             if not alive:
-                return
+                break
             for p in alive:
                 with contextlib.suppress(ProcessLookupError):
                     os.killpg(p.process.pid, sig)
             deadline = time.monotonic() + wait
             while time.monotonic() < deadline and any(p.process.poll() is None for p in alive):
                 time.sleep(0.05)
-
-
-def _die_with_parent() -> None:
-    """In the child: SIGTERM when `salt` dies, however it dies (even SIGKILL), so a node
-    never outlives its run and never talks into the next run that takes its domain."""
-    import ctypes
-
-    pr_set_pdeathsig = 1
-    ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+        if self._server is not None:
+            self._server.close()
+            self._server = None
 
 
 def describe_exit(node: NodeProcess) -> str:
