@@ -48,7 +48,7 @@ VARIANTS = {  # name -> (graph, parameter overrides[, extra `salt label` options
     "no_fork": ("salt", {}, ["--no-fork"]),  # every node process its own interpreter (no fork server)
     # the cameras on 2 threads in pseudo_camera and segmentation (the default: one after another)
     "threads_2": ("salt", {"pseudo_camera": {"threads": 2}, "segmentation": {"segmenter_threads": 2}}),
-    # lockstep window (frames in flight; the default is 48): speed against memory
+    # lockstep window (frames in flight; the default is 36): speed against memory
     "window_24": ("salt", {"player": {"window_frames": 24}, "odometry": {"in_flight_frames": 24}}),
     "window_36": ("salt", {"player": {"window_frames": 36}, "odometry": {"in_flight_frames": 36}}),
 }
@@ -145,7 +145,8 @@ def main() -> None:
             s = result["scores"]
             print(f"{scenario:7s} {variant:20s} PQ {s['PQ']:5.1f} RQ {s['RQ']:5.1f} SQ {s['SQ']:5.1f} "
                   f"PQ_th {s['PQ_th']:5.1f} PQ_st {s['PQ_st']:5.1f} mIoU {s['mIoU']:5.1f} LSTQ {s['LSTQ']:5.1f} | "
-                  f"{result['frames'] / result['graph_s']:4.2f} fr/s, peak RSS {result.get('peak_rss_mb', 0):6.0f} MB "
+                  f"{result['frames'] / result['graph_s']:4.2f} fr/s (whole command {result['wall_s']:.1f} s), "
+                  f"peak RSS {result.get('peak_rss_mb', 0):6.0f} MB "
                   f"(PSS {result.get('peak_pss_mb', 0):6.0f} MB)",
                   flush=True)
             if "rss_mb_by_tenth" in result:
@@ -153,8 +154,8 @@ def main() -> None:
                 print(f"        peak RSS up to each tenth of the run, MB: {tenths}", flush=True)
             if result.get("cpu_s"):
                 cpu = result["cpu_s"]
-                print(f"        CPU ms/frame per node (start-up included; {sum(cpu.values()) / result['wall_s']:.2f} "
-                      "cores busy on average): " + ", ".join(
+                print(f"        CPU ms/frame per node (start-up included; {sum(cpu.values()):.1f} s in all, "
+                      f"{sum(cpu.values()) / result['wall_s']:.2f} cores busy on average): " + ", ".join(
                           f"{k} {1e3 * v / max(result['frames'], 1):.0f}" for k, v in sorted(cpu.items(),
                                                                                         key=lambda kv: -kv[1])),
                       flush=True)
