@@ -27,6 +27,10 @@ if mode == "raise":
     raise RuntimeError("probe failed on purpose")
 if mode == "sleep":
     time.sleep(float(sys.argv[2]))
+if mode == "thread":  # a non-daemon thread still running when the module ends: the exit waits for it
+    import atexit, threading
+    atexit.register(lambda: print("atexit ran", flush=True))
+    threading.Thread(target=lambda: (time.sleep(0.3), print("thread finished", flush=True))).start()
 '''
 
 
@@ -59,6 +63,9 @@ def test_a_forked_child_runs_its_module_as_main_with_its_arguments_and_log(env, 
         failing = server.spawn(["fork_probe", "raise"], tmp_path / "raise.log")
         assert wait_exit(failing) == 1
         assert "RuntimeError: probe failed on purpose" in (tmp_path / "raise.log").read_text()
+        threaded = server.spawn(["fork_probe", "thread"], tmp_path / "thread.log")
+        assert wait_exit(threaded) == 0
+        assert (tmp_path / "thread.log").read_text().endswith("thread finished\natexit ran\n")  # as at exit
         missing = server.spawn(["no_such_module_here"], tmp_path / "missing.log")
         assert wait_exit(missing) == 1
         assert "No module named no_such_module_here" in (tmp_path / "missing.log").read_text()

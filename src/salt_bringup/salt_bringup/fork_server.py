@@ -103,10 +103,16 @@ def _run_child(argv: list[str], log: str) -> None:
         traceback.print_exc()
         code = 1
     finally:
+        # what a normal interpreter exit runs: wait for non-daemon threads, then the atexit handlers
+        # (logging, rclpy, ...)
+        with contextlib.suppress(BaseException):
+            import threading
+
+            threading._shutdown()
         with contextlib.suppress(BaseException):
             import atexit
 
-            atexit._run_exitfuncs()  # what a normal interpreter exit runs (logging, rclpy, ...)
+            atexit._run_exitfuncs()
         with contextlib.suppress(BaseException):
             sys.stdout.flush()
             sys.stderr.flush()
