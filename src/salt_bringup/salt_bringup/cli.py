@@ -55,7 +55,7 @@ def _graph_options(parser: argparse.ArgumentParser) -> None:
                         "ground_split,ground_cluster,superframe); 'none': one process per node")
     parser.add_argument("--no-fork", action="store_true", help="start every node process as an interpreter of "
                         "its own instead of forking it from the fork server that has imported the heavy "
-                        "libraries once (~1 s of CPU more per process)")
+                        "libraries once (~0.5 s of CPU more per process)")
     parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID to use (default: a free one)")
     parser.add_argument("--remote", action="append", metavar="NODE", help="a node of the graph that runs on "
                         "another host (e.g. segmentation on a GPU machine); repeatable")

@@ -1,7 +1,7 @@
 """A fork server for the node processes: one interpreter imports the heavy libraries once, and each
 node process is forked from it instead of starting a fresh ``python -m module``.
 
-Why: every node process spent ~1-1.5 s of CPU importing numpy, scipy, numba, OpenCV and rosbags
+Why: every node process spent ~0.5-1.5 s of CPU importing numpy, scipy, numba, OpenCV and rosbags
 before its first frame, seven times a run on a 2-core machine (BENCHMARKS.md, session 6). A forked
 child shares those already-imported modules copy-on-write and imports only what is its own.
 
@@ -223,7 +223,11 @@ class ForkServer:
         self._children: dict[int, ForkedProcess] = {}
         self._exits: dict[int, int] = {}
         self._replies: list[dict] = []
-        ready = self._next_reply(ready_timeout_s)
+        try:
+            ready = self._next_reply(ready_timeout_s)
+        except ForkServerError:
+            self.close(timeout_s=0.0)
+            raise
         if not ready.get("ready"):
             self.close()
             raise ForkServerError(f"fork server not usable: {ready}")

@@ -36,7 +36,7 @@ class ProcessGraph:
     so Ctrl-C at the terminal reaches only `salt`, which then stops the nodes in order.
 
     ``fork``: the processes are forked from a fork server that has imported the heavy libraries once
-    (salt_bringup.fork_server: ~1 s of CPU less per process); if it cannot start, each node starts as
+    (salt_bringup.fork_server: ~0.5 s of CPU less per process); if it cannot start, each node starts as
     its own interpreter, as with ``fork=False``."""
 
     params_file: Path
@@ -75,8 +75,8 @@ class ProcessGraph:
                 node = NodeProcess(spec, server.spawn([*module_args, *ros_args], log_path), log_path)
                 self.processes[spec.name] = node
                 return node
-            except ForkServerError as error:
-                self._stop_server(f"{error}")
+            except ForkServerError as error:  # the nodes it forked already keep running under it
+                self._give_up_forking(f"{error}")
         log = open(log_path, "w")  # noqa: SIM115 - the child owns it
         process = subprocess.Popen([sys.executable, "-m", *module_args, *ros_args], env=self.env, stdout=log,
                                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
@@ -93,15 +93,12 @@ class ProcessGraph:
             try:
                 self._server = ForkServer(self.env, self.log_dir / "fork_server.log")
             except (ForkServerError, OSError) as error:
-                self._stop_server(f"{error}")
-        return self._server
+                self._give_up_forking(f"{error}")
+        return None if self._server_failed else self._server
 
-    def _stop_server(self, why: str) -> None:
+    def _give_up_forking(self, why: str) -> None:
         self._server_failed = why
         print(f"salt: node processes start as their own interpreters ({why})", file=sys.stderr)
-        if self._server is not None:
-            self._server.close()
-            self._server = None
 
     def exited(self) -> list[NodeProcess]:
         return [p for p in self.processes.values() if p.process.poll() is not None]
