@@ -55,10 +55,12 @@ VARIANTS = {  # name -> (graph, parameter overrides[, extra `salt label` options
 SALT = [sys.executable, "-m", "salt_bringup.cli"]
 
 
-def peak_rss_of_tree(process: subprocess.Popen, stop: threading.Event, out: dict) -> None:
+def peak_rss_of_tree(process: subprocess.Popen, stop: threading.Event, out: dict, interval_s: float = 0.5,
+                     count_root: bool = False) -> None:
     """Sum of RSS over `salt` and every node process it started, sampled every 0.5 s; and the sum of
     their PSS (proportional set size): the node processes are forked from one server and share its
-    imported libraries, which the RSS sum counts once per process."""
+    imported libraries, which the RSS sum counts once per process. ``count_root``: the CPU of `salt`
+    itself too (as 'salt')."""
     root = psutil.Process(process.pid)
     peak, peak_pss, samples, started = 0, 0, [], time.monotonic()
     cpu_s: dict[str, float] = {}  # node module -> its last CPU time (user + system), start-up included
@@ -82,9 +84,12 @@ def peak_rss_of_tree(process: subprocess.Popen, stop: threading.Event, out: dict
                                         if a.endswith("Node") and ":" in a)
                     times = child.cpu_times()
                     cpu_s[name.rsplit(".", 1)[-1]] = times.user + times.system
+            if count_root:
+                times = root.cpu_times()
+                cpu_s["salt"] = times.user + times.system
         except psutil.Error:
             pass
-        time.sleep(0.5)
+        time.sleep(interval_s)
     out["peak_rss_mb"] = peak / 2**20
     out["peak_pss_mb"] = peak_pss / 2**20
     out["cpu_s"] = cpu_s

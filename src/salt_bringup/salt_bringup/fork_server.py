@@ -145,7 +145,7 @@ def serve() -> int:
     reply = sys.stdout
     print(json.dumps({"ready": thread_count() == 1, "threads": thread_count(), "skipped": failed}),
           file=reply, flush=True)
-    requests = sys.stdin.buffer.raw if hasattr(sys.stdin.buffer, "raw") else sys.stdin.buffer
+    requests = sys.stdin.fileno()
     pending = b""
     children: set[int] = set()
     stdin_open = True
@@ -153,7 +153,7 @@ def serve() -> int:
         if stdin_open:
             readable, _, _ = select.select([requests], [], [], 0.05)
             if readable:
-                chunk = os.read(requests.fileno(), 65536)
+                chunk = os.read(requests, 65536)
                 if not chunk:
                     stdin_open = False
                 pending += chunk
@@ -189,7 +189,7 @@ class ForkServerError(RuntimeError):
 
 
 class ForkedProcess:
-    """What ProcessGraph needs of a ``subprocess.Popen``: ``pid``, ``poll()``, ``returncode``, ``wait()``."""
+    """What ProcessGraph needs of a ``subprocess.Popen``: ``pid``, ``poll()``, ``returncode``."""
 
     def __init__(self, server: ForkServer, pid: int) -> None:
         self.server = server
@@ -199,14 +199,6 @@ class ForkedProcess:
     def poll(self) -> int | None:
         if self.returncode is None:
             self.server.pump()
-        return self.returncode
-
-    def wait(self, timeout: float | None = None) -> int:
-        deadline = None if timeout is None else time.monotonic() + timeout
-        while self.poll() is None:
-            if deadline is not None and time.monotonic() > deadline:
-                raise subprocess.TimeoutExpired(f"pid {self.pid}", timeout)
-            time.sleep(0.02)
         return self.returncode
 
 

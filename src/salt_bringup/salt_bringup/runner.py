@@ -69,19 +69,18 @@ class ProcessGraph:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         log_path = self.log_dir / f"{spec.name}.log"
         ros_args = ["--ros-args", "--params-file", str(self.params_file)]
+        process = None
         server = self._fork_server()
         if server is not None:
             try:
-                node = NodeProcess(spec, server.spawn([*module_args, *ros_args], log_path), log_path)
-                self.processes[spec.name] = node
-                return node
+                process = server.spawn([*module_args, *ros_args], log_path)
             except ForkServerError as error:  # the nodes it forked already keep running under it
                 self._give_up_forking(f"{error}")
-        log = open(log_path, "w")  # noqa: SIM115 - the child owns it
-        process = subprocess.Popen([sys.executable, "-m", *module_args, *ros_args], env=self.env, stdout=log,
-                                   stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
-                                   preexec_fn=die_with_parent)
-        log.close()
+        if process is None:
+            with open(log_path, "w") as log:  # the child has its own copy of the descriptor
+                process = subprocess.Popen([sys.executable, "-m", *module_args, *ros_args], env=self.env,
+                                           stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                           start_new_session=True, preexec_fn=die_with_parent)
         node = NodeProcess(spec, process, log_path)
         self.processes[spec.name] = node
         return node
