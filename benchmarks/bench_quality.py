@@ -1,11 +1,16 @@
-"""Label quality, speed and memory of the graphs on simulated scenarios (issue 6 items 6-7).
+"""Label quality, annotator effort, speed and memory of the graphs on simulated and real scans.
 
-For each scenario: `salt sim` makes a bag (seeds other than the demo bags'), then for each
-variant `salt label` + `salt eval`; prints a table like the paper's ablation table, the
-end-to-end frames/s, the per-stage median ms/frame and the peak RSS of the whole graph.
+For each scenario: `salt sim` makes a bag (seeds other than the demo bags'), or, for the real
+scans of ../shared/data/real-labelled/ (`kitti-scan`, `rellis3d-offroad`), `salt convert-kitti`
+turns the scan into a bag; then for each variant `salt label` + `salt eval` (real scans: the
+strict semantic-kitti classes); prints a table like the paper's ablation table with the
+annotator's effort (points to fix, clicks, things split), the end-to-end frames/s, the
+per-stage median ms/frame and the peak RSS of the whole graph.
 
     .venv/bin/python benchmarks/bench_quality.py --frames 100 --scenarios urban indoor campus
     .venv/bin/python benchmarks/bench_quality.py --frames 40 --scenarios urban --variants baseline salt
+    .venv/bin/python benchmarks/bench_quality.py --scenarios kitti-scan rellis3d-offroad \
+        --variants salt ground_cmeans ground_no_beam ground_no_roughness ground_no_steps
 """
 
 from __future__ import annotations
@@ -28,6 +33,16 @@ SCENARIOS = {  # scenario -> (salt sim arguments, salt label arguments)
     "indoor": (["--scenario", "indoor", "--lidar", "vlp16"], ["--indoor"]),
     "campus": (["--scenario", "campus", "--lidar", "campus_rig"], []),
 }
+REAL_DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real-labelled"
+REAL_SCANS = ("kitti-scan", "rellis3d-offroad")  # folders of REAL_DATA: velodyne/*.bin + labels/*.label
+for _scan in REAL_SCANS:
+    SCENARIOS[_scan] = ([], [])
+
+
+def _ground(**regions: object) -> dict:
+    return {"ground_cluster": {"regions": regions}}
+
+
 VARIANTS = {  # name -> (graph, parameter overrides[, extra `salt label` options])
     "baseline": ("baseline", {}),
     "baseline_ground": ("baseline_ground", {}),
@@ -43,6 +58,15 @@ VARIANTS = {  # name -> (graph, parameter overrides[, extra `salt label` options
     "cameras_4": ("salt", {"pseudo_camera": {"cameras": 4}, "segmentation": {"cameras": 4}}),
     "cameras_6": ("salt", {"pseudo_camera": {"cameras": 6}, "segmentation": {"cameras": 6}}),
     "search_5x5": ("salt", {"pseudo_camera": {"t_candidates": 5, "alpha_candidates": 5}}),
+    # ground: the paper's fuzzy c-means instead of the regions, and the regions without one cue each
+    "ground_cmeans": ("salt", {"ground_cluster": {"method": "cmeans"}}),
+    "ground_no_beam": ("salt", _ground(beam_normalise=False)),
+    "ground_no_intensity": ("salt", _ground(intensity_weight=0.0)),
+    "ground_no_roughness": ("salt", _ground(roughness_weight=0.0)),
+    "ground_no_steps": ("salt", _ground(step_weight=0.0)),
+    "ground_no_region_merge": ("salt", _ground(region_merge_rounds=0)),
+    "ground_min_200": ("salt", _ground(min_region_points=200)),
+    "ground_min_500": ("salt", _ground(min_region_points=500)),
     # processes: the salt graph's default runs ground_split + ground_cluster + superframe in one container
     "one_process_per_node": ("salt", {}, ["--group", "none"]),
     "no_fork": ("salt", {}, ["--no-fork"]),  # every node process its own interpreter (no fork server)
@@ -100,7 +124,8 @@ def peak_rss_of_tree(process: subprocess.Popen, stop: threading.Event, out: dict
                                   for k in range(1, 11)]
 
 
-def run_variant(bag: Path, out: Path, graph: str, overrides: dict, extra: list[str]) -> dict:
+def run_variant(bag: Path, out: Path, graph: str, overrides: dict, extra: list[str],
+                gt: Path | None = None, classes: str | None = None) -> dict:
     command = [*SALT, "label", str(bag), "--out", str(out), "--force", "--graph", graph, *extra]
     if overrides:
         params = out.with_suffix(".params.yaml")
@@ -117,11 +142,18 @@ def run_variant(bag: Path, out: Path, graph: str, overrides: dict, extra: list[s
     sampler.join()
     if process.returncode != 0:
         raise RuntimeError(f"salt label failed ({process.returncode}): {stderr[-2000:]}")
-    subprocess.run([*SALT, "eval", "--run", str(out), "--gt", str(bag)], check=True, capture_output=True)
+    scoring = ["--classes", classes] if classes else []
+    subprocess.run([*SALT, "eval", "--run", str(out), "--gt", str(gt or bag), *scoring], check=True,
+                   capture_output=True)
     scores = json.loads((out / "eval.json").read_text())["summary"]
     run = json.loads((out / "run.json").read_text())
     return {"scores": scores, "frames": run["frames_out"], "wall_s": wall, "graph_s": run["wall_s"],
             "stage_ms": run["stage_ms_median"], **memory}
+
+
+def _f(value: float | None) -> str:
+    """A score, or '-' where it is undefined (no thing class in a real scan's ground truth, ...)."""
+    return "    -" if value is None else f"{value:5.1f}"
 
 
 def main() -> None:
@@ -138,18 +170,27 @@ def main() -> None:
     results: dict[str, dict[str, dict]] = {}
     for scenario in args.scenarios:
         sim_args, label_args = SCENARIOS[scenario]
-        bag = work / f"{scenario}_{args.frames}_s{args.seed}.mcap"
+        gt, classes = None, None
+        if scenario in REAL_SCANS:
+            gt, classes = REAL_DATA / scenario, "semantic-kitti"
+            bag = work / f"{scenario}.mcap"
+            if not bag.exists():
+                subprocess.run([*SALT, "convert-kitti", str(gt / "velodyne"), "--out", str(bag)], check=True,
+                               capture_output=True)
+        else:
+            bag = work / f"{scenario}_{args.frames}_s{args.seed}.mcap"
         if not bag.exists():
             subprocess.run([*SALT, "sim", *sim_args, "--frames", str(args.frames), "--seed", str(args.seed),
                             "--density", str(args.density), "--out", str(bag)], check=True, capture_output=True)
         for variant in args.variants:
             graph, overrides, *options = VARIANTS[variant]
             result = run_variant(bag, work / f"{scenario}_{variant}", graph, overrides,
-                                 [*label_args, *(options[0] if options else [])])
+                                 [*label_args, *(options[0] if options else [])], gt, classes)
             results.setdefault(scenario, {})[variant] = result
             s = result["scores"]
             print(f"{scenario:7s} {variant:20s} PQ {s['PQ']:5.1f} RQ {s['RQ']:5.1f} SQ {s['SQ']:5.1f} "
-                  f"PQ_th {s['PQ_th']:5.1f} PQ_st {s['PQ_st']:5.1f} mIoU {s['mIoU']:5.1f} LSTQ {s['LSTQ']:5.1f} | "
+                  f"PQ_th {_f(s['PQ_th'])} PQ_st {_f(s['PQ_st'])} mIoU {s['mIoU']:5.1f} LSTQ {_f(s['LSTQ'])} | "
+                  f"to fix {s['points_to_fix']:4.1f} % clicks {s['clicks']:4d} split {s['things_split']:3d} | "
                   f"{result['frames'] / result['graph_s']:4.2f} fr/s (whole command {result['wall_s']:.1f} s), "
                   f"peak RSS {result.get('peak_rss_mb', 0):6.0f} MB "
                   f"(PSS {result.get('peak_pss_mb', 0):6.0f} MB)",

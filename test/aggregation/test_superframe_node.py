@@ -76,7 +76,7 @@ def test_nodes_end_to_end(ros):
     n_frames = 5
     stages = [
         GroundSplitNode(context=ros, parameter_overrides=[Parameter("sensor_height_m", value=1.73)]),
-        GroundClusterNode(context=ros, parameter_overrides=[Parameter("clusters", value=4)]),
+        GroundClusterNode(context=ros, parameter_overrides=[Parameter("regions.max_regions", value=4)]),
         superframe_node.SuperframeNode(context=ros, parameter_overrides=[Parameter("window_frames", value=3)]),
     ]
     probe = Node("probe", context=ros)

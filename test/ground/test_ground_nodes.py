@@ -64,3 +64,16 @@ def test_segment_labels():
 def test_main_refuses_a_bad_parameter_at_start(module, argument, name, capsys):
     assert module.main(["node", "--ros-args", "-p", argument]) == 2
     assert name in capsys.readouterr().err
+
+
+def test_region_parameters():
+    """method=regions (default) reads regions.* into GroundRegionConfig; a bad one is refused by name."""
+    values = defaults(ground_cluster_node.PARAMS)
+    assert values["method"] == "regions"
+    config = ground_cluster_node.region_config_from_params(values)
+    assert config.cell_size_m == 0.2 and config.max_regions == 996
+    assert {s.name for s in ground_cluster_node.PARAMS} >= {f"regions.{n}" for n in ("merge_scale", "firm_range_m")}
+    with pytest.raises(ValueError, match="regions.intensity_window_cells"):
+        ground_cluster_node.region_config_from_params({**values, "regions.intensity_window_cells": 4})
+    with pytest.raises(ParameterValueError, match="'ground_cluster.method'"):
+        spec(ground_cluster_node.PARAMS, "method").validate("kmeans", "ground_cluster")

@@ -20,6 +20,12 @@ from salt_eval.classes import CLASS_MAPS, DEFAULT_CLASS_MAP
 from salt_eval.io import EvalInputError, load
 from salt_eval.metrics import evaluate_sequence, format_result
 
+#: First object id of the labeler's id space: ids 1 .. OBJECT_ID_BASE - 1 are ground segments (clusters,
+#: ceiling, unclustered ground), OBJECT_ID_BASE and up objects. Mirrors
+#: ``salt_segmentation.label_space.OBJECT_ID_BASE`` (salt_eval does not depend on salt_segmentation;
+#: test/eval/test_eval_effort.py checks that the two agree).
+OBJECT_ID_BASE = 1000
+
 
 def build_parser(prog: str = "salt eval") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=prog, description=__doc__.split("\n\n")[1].replace("\n", " "))
@@ -54,8 +60,9 @@ def evaluate_run(run_dir: Path, gt: Path, classes: str = DEFAULT_CLASS_MAP, min_
     data = load(run_dir, gt, with_points=with_points, pred_folder=pred_folder, missing=missing)
     loaded = time.perf_counter()
     result = evaluate_sequence(data.frame, data.gt_label, data.pred_segment, class_map=classes,
-                               min_points=min_points).to_dict()
+                               min_points=min_points, pred_is_ground=data.pred_segment < OBJECT_ID_BASE).to_dict()
     result["info"].update({
+        "ground_segment_ids": f"1..{OBJECT_ID_BASE - 1}",
         "run": str(run_dir), "ground_truth": str(gt), "source": data.source,
         "load_s": round(loaded - started, 3), "metrics_s": round(time.perf_counter() - loaded, 3),
     })

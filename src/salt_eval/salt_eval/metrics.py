@@ -27,6 +27,17 @@ SAL, Osep et al. 2024):
    implementation, ground-truth instances under ``min_points`` points in a frame are removed
    from that frame for the association term.
 
+6. **Annotator effort** (:func:`annotator_effort`; how much work the presegmentation leaves):
+   ``clicks`` = predicted segment ids (> 0) with at least ``click_min_points`` (50) points over the
+   whole sequence, all points of the id counted, class-0 points included (the annotator sees and
+   names every visible segment once, whatever its ground truth); ``points_to_fix`` = % of the
+   evaluated points (class > 0) whose segment's oracle class is not their own class, unlabelled
+   points (id 0) included since they must be painted by hand (= 100 - point accuracy of the oracle
+   classes); ``things_split`` = ground-truth thing instances ((class, instance id > 0) over the whole
+   sequence) with at least two predicted ids > 0 holding >= ``split_min_share`` (20 %) of the
+   instance's points each (the unlabelled part of an instance is not a part: it is already in
+   points_to_fix).
+
 Everything is vectorised over the concatenated sequence with ``np.unique`` / ``np.bincount``
 on combined integer keys; there is no per-point Python loop.
 """
@@ -381,6 +392,85 @@ def association_quality(frame: np.ndarray, gt_class: np.ndarray, gt_instance: np
                              per_class, tracks_per_class)
 
 
+@dataclass
+class EffortResult:
+    """Annotator-effort figures of one sequence (see :func:`annotator_effort`)."""
+
+    clicks: int
+    n_evaluated: int
+    n_to_fix: int
+    to_fix_per_class: np.ndarray  # points to fix per ground-truth class (index = dense class)
+    points_per_class: np.ndarray  # evaluated points per ground-truth class
+    things_split: int
+    gt_thing_instances: int
+    #: with ``pred_is_ground``: points to fix in ground segments / object segments / unlabelled
+    to_fix_in_ground: int | None = None
+    to_fix_in_objects: int | None = None
+    to_fix_unlabelled: int = 0
+
+    @property
+    def to_fix_share(self) -> float:
+        return self.n_to_fix / self.n_evaluated if self.n_evaluated else math.nan
+
+    @property
+    def split_share(self) -> float:
+        return self.things_split / self.gt_thing_instances if self.gt_thing_instances else math.nan
+
+
+def annotator_effort(pred_segment: np.ndarray, gt_class: np.ndarray, gt_instance: np.ndarray,
+                     pred_class: np.ndarray, is_thing: np.ndarray, click_min_points: int = 50,
+                     split_min_share: float = 0.2, pred_is_ground: np.ndarray | None = None,
+                     segment_index: np.ndarray | None = None, n_segments: int | None = None) -> EffortResult:
+    """Clicks, points to fix and split thing instances (module docstring, item 6).
+
+    ``gt_class`` is the dense class after the class map (0 = ignored), ``pred_class`` the per-point
+    oracle class (0 where the id is 0). ``segment_index`` / ``n_segments`` (index of every point's
+    id in the sorted ids, number of ids) may be passed when already computed. ``pred_is_ground``
+    (per point: its predicted segment is a ground segment) splits the points to fix into ground
+    segments, object segments and unlabelled points (id 0, whatever ``pred_is_ground`` says there).
+    """
+    pred_segment = _as_int64(pred_segment)
+    gt_class = _as_int64(gt_class)
+    n_classes = int(is_thing.shape[0])
+    if segment_index is None or n_segments is None:
+        segment_ids, segment_index = compact(pred_segment)
+        n_segments = int(segment_ids.size)
+    labelled = pred_segment > 0
+
+    # Clicks: every id > 0 with enough points, all its points counted (class 0 included).
+    size = np.bincount(segment_index[labelled], minlength=n_segments)
+    clicks = int((size >= click_min_points).sum())
+
+    # Points to fix: evaluated points whose oracle class is not theirs (id 0 has class 0: always).
+    evaluated = gt_class > 0
+    to_fix = evaluated & (_as_int64(pred_class) != gt_class)
+    points_per_class = np.bincount(gt_class[evaluated], minlength=n_classes)
+    to_fix_per_class = np.bincount(gt_class[to_fix], minlength=n_classes)
+
+    # Split things: (class, instance) over the sequence, parts = ids > 0 with >= split_min_share.
+    on_instance = evaluated & is_thing[gt_class] & (_as_int64(gt_instance) > 0)
+    instance_ids, instance_index = compact(gt_class[on_instance] << 16 | (_as_int64(gt_instance)[on_instance] & 0xFFFF))
+    instance_size = np.bincount(instance_index, minlength=instance_ids.size)
+    part = labelled[on_instance]
+    pair_instance, _, shared = pair_counts(instance_index[part], segment_index[on_instance][part], n_segments)
+    big = shared / np.maximum(instance_size[pair_instance], 1) >= split_min_share
+    parts = np.bincount(pair_instance[big], minlength=instance_ids.size)
+    things_split = int((parts >= 2).sum())
+
+    result = EffortResult(clicks=clicks, n_evaluated=int(evaluated.sum()), n_to_fix=int(to_fix.sum()),
+                          to_fix_per_class=to_fix_per_class, points_per_class=points_per_class,
+                          things_split=things_split, gt_thing_instances=int(instance_ids.size),
+                          to_fix_unlabelled=int((to_fix & ~labelled).sum()))
+    if pred_is_ground is not None:
+        ground = np.asarray(pred_is_ground, dtype=bool)
+        if ground.shape != pred_segment.shape:
+            raise ValueError(f"pred_is_ground must be aligned with pred_segment, got {ground.shape}")
+        fix_labelled = to_fix & labelled
+        result.to_fix_in_ground = int((fix_labelled & ground).sum())
+        result.to_fix_in_objects = int((fix_labelled & ~ground).sum())
+    return result
+
+
 def _mean(values: np.ndarray, mask: np.ndarray) -> float:
     chosen = values[mask & np.isfinite(values)]
     return float(chosen.mean()) if chosen.size else math.nan
@@ -392,13 +482,16 @@ def _pct(value: float) -> float | None:
 
 def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.ndarray,
                       class_map: ClassMap | str | None = None, min_points: int = 50,
-                      iou_threshold: float = 0.5) -> EvalResult:
+                      iou_threshold: float = 0.5, click_min_points: int = 50, split_min_share: float = 0.2,
+                      pred_is_ground: np.ndarray | None = None) -> EvalResult:
     """Score a presegmentation against ground truth with the SALT/SAL zero-shot protocol.
 
     ``frame`` (frame index per point), ``gt_label`` (SemanticKITTI uint32: raw semantic id in
     the lower 16 bits, instance in the upper 16) and ``pred_segment`` (uint32 segment id,
     0 = unlabelled) are aligned per point over the whole sequence. See the module docstring
-    for the formulas.
+    for the formulas. ``click_min_points``, ``split_min_share`` and the optional per-point
+    ``pred_is_ground`` (the point's predicted segment is a ground segment) are for the
+    annotator-effort figures (:func:`annotator_effort`).
     """
     if isinstance(class_map, str) or class_map is None:
         class_map = get_class_map(class_map or "salt")
@@ -435,6 +528,12 @@ def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.
     pred_track = np.where(is_thing[pred_class], pred_segment.astype(np.int64), 0)
     assoc = association_quality(frame, gt_class, gt_instance, pred_track, is_thing,
                                 min_points=min_points)
+    effort = annotator_effort(pred_segment, gt_class, gt_instance, pred_class, is_thing,
+                              click_min_points=click_min_points, split_min_share=split_min_share,
+                              pred_is_ground=pred_is_ground, segment_index=segment_index,
+                              n_segments=int(segment_ids.size))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        to_fix_share = effort.to_fix_per_class / np.maximum(effort.points_per_class, 1)
     s_cls = _mean(iou, present)
     lstq = math.sqrt(assoc.s_assoc * s_cls) if math.isfinite(assoc.s_assoc) and math.isfinite(s_cls) else math.nan
 
@@ -445,6 +544,8 @@ def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.
         "PQ_st": _pct(_mean(pq, stuff)), "RQ_st": _pct(_mean(rq, stuff)),
         "SQ_st": _pct(_mean(sq, stuff)),
         "mIoU": _pct(s_cls), "LSTQ": _pct(lstq), "S_assoc": _pct(assoc.s_assoc), "S_cls": _pct(s_cls),
+        # annotator effort: clicks and things_split are counts, points_to_fix a percentage
+        "clicks": effort.clicks, "points_to_fix": _pct(effort.to_fix_share), "things_split": effort.things_split,
     }
     per_class = []
     for c in range(1, n_classes):
@@ -457,6 +558,7 @@ def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.
             "TP": int(counts.tp[c]), "FP": int(counts.fp[c]), "FN": int(counts.fn[c]),
             "S_assoc": _pct(assoc.per_class[c]), "gt_tracks": int(assoc.tracks_per_class[c]),
             "gt_points": int(gt_points[c]),
+            "to_fix_pct": _pct(to_fix_share[c]) if present[c] else None,
         })
     labelled = pred_segment > 0
     info = {
@@ -476,7 +578,18 @@ def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.
         "oracle_frame_disagreement_pct": round(100.0 * disagreement, 3),
         "min_points": int(min_points),
         "iou_threshold": float(iou_threshold),
+        "click_min_points": int(click_min_points),
+        "split_min_share": float(split_min_share),
+        "points_to_fix": effort.n_to_fix,
+        "points_to_fix_unlabelled_pct": _pct(effort.to_fix_unlabelled / effort.n_evaluated
+                                             if effort.n_evaluated else math.nan),
+        "gt_thing_instances": effort.gt_thing_instances,
+        "things_split_pct": _pct(effort.split_share),
     }
+    if effort.to_fix_in_ground is not None and effort.to_fix_in_objects is not None:
+        denominator = effort.n_evaluated if effort.n_evaluated else math.nan
+        info["points_to_fix_in_ground_pct"] = _pct(effort.to_fix_in_ground / denominator)
+        info["points_to_fix_in_objects_pct"] = _pct(effort.to_fix_in_objects / denominator)
     notes = [
         ("Zero-shot protocol (SALT / SAL): semantic oracle (each predicted segment id takes the "
         "majority ground-truth class of its points over the whole sequence) and stuff merging "
@@ -488,6 +601,10 @@ def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.
          "(a class with no TP, FP or FN, i.e. only segments under the size limit, is left out)."),
         ("LSTQ = sqrt(S_cls * S_assoc) over the whole sequence (Aygun et al. 2021), predicted segment "
         "ids of thing classes as tracks; S_cls = mIoU."),
+        (f"Annotator effort: clicks = segment ids with >= {click_min_points} points over the sequence (class-0 "
+         "points included); points to fix = % of the evaluated points whose segment's oracle class is not "
+         "theirs, unlabelled points included; things split = ground-truth thing instances over the sequence "
+         f"with >= 2 predicted ids holding >= {100 * split_min_share:g} % of their points each."),
     ]
     if disagreement > 0.05:
         notes.append(f"{100 * disagreement:.1f} % of the evaluated points belong to segment ids whose majority "
@@ -499,7 +616,29 @@ def evaluate_sequence(frame: np.ndarray, gt_label: np.ndarray, pred_segment: np.
 
 
 SUMMARY_COLUMNS = ("PQ", "RQ", "SQ", "PQ_th", "PQ_st", "mIoU", "LSTQ", "S_assoc", "S_cls")
-CLASS_COLUMNS = ("PQ", "RQ", "SQ", "IoU", "S_assoc", "TP", "FP", "FN", "gt_points")
+CLASS_COLUMNS = ("PQ", "RQ", "SQ", "IoU", "S_assoc", "TP", "FP", "FN", "gt_points", "to_fix_pct")
+#: column headers where they differ from the key
+CLASS_HEADERS = {"to_fix_pct": "to fix %"}
+#: annotator-effort figures: (header, "summary" or "info", key); counts except the percentages
+EFFORT_COLUMNS = (
+    ("clicks", "summary", "clicks"),
+    ("to fix %", "summary", "points_to_fix"),
+    ("in ground", "info", "points_to_fix_in_ground_pct"),
+    ("in objects", "info", "points_to_fix_in_objects_pct"),
+    ("unlabelled", "info", "points_to_fix_unlabelled_pct"),
+    ("split", "summary", "things_split"),
+    ("split %", "info", "things_split_pct"),
+    ("instances", "info", "gt_thing_instances"),
+)
+
+
+def effort_cells(result: dict[str, Any]) -> list[tuple[str, Any]]:
+    """(header, value) of the annotator-effort figures present in a result dict (old eval.json: none;
+    the ground / objects split only where the caller knew which segments are ground)."""
+    if "clicks" not in result["summary"]:
+        return []
+    return [(header, result[where].get(key)) for header, where, key in EFFORT_COLUMNS
+            if key in result[where] or where == "summary"]
 
 
 def _cell(value: Any, width: int) -> str:
@@ -520,8 +659,16 @@ def format_result(result: dict[str, Any]) -> str:
         "",
         " ".join(name.rjust(7) for name in SUMMARY_COLUMNS),
         " ".join(_cell(summary.get(name), 7) for name in SUMMARY_COLUMNS),
+    ]
+    effort = effort_cells(result)
+    if effort:
+        lines += ["", "annotator effort (to fix % / in ground / in objects / unlabelled: % of evaluated points)",
+                  " ".join(header.rjust(10) for header, _ in effort),
+                  " ".join(_cell(value, 10) for _, value in effort)]
+    lines += [
         "",
-        "class".ljust(16) + "type ".rjust(6) + "".join(name.rjust(10) for name in CLASS_COLUMNS),
+        "class".ljust(16) + "type ".rjust(6) + "".join(CLASS_HEADERS.get(name, name).rjust(10)
+                                                       for name in CLASS_COLUMNS),
     ]
     for row in result["per_class"]:
         kind = "thing" if row["thing"] else "stuff"

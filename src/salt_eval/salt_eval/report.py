@@ -28,7 +28,14 @@ from salt_common.bag import list_topics
 from salt_eval.classes import ClassMap, get_class_map
 from salt_eval.cli import add_protocol_arguments, evaluate_run
 from salt_eval.io import EvalInputError, SequenceData, is_bag, load_run
-from salt_eval.metrics import CLASS_COLUMNS, SUMMARY_COLUMNS, oracle_point_classes, panoptic_counts
+from salt_eval.metrics import (
+    CLASS_COLUMNS,
+    CLASS_HEADERS,
+    SUMMARY_COLUMNS,
+    effort_cells,
+    oracle_point_classes,
+    panoptic_counts,
+)
 from salt_eval.pictures import (
     bev_bounds,
     ceiling_height,
@@ -126,10 +133,18 @@ def _swatch(class_map: ClassMap, index: int) -> str:
 def tables_html(result: dict[str, Any], class_map: ClassMap) -> str:
     """Summary table, per-class table, notes and warnings."""
     summary = result["summary"]
-    parts = ['<table class="summary"><tr>' + "".join(f"<th>{name}</th>" for name in SUMMARY_COLUMNS) + "</tr><tr>"
-             + "".join(f"<td>{_fmt(summary.get(name))}</td>" for name in SUMMARY_COLUMNS) + "</tr></table>"]
+    cells = [(name, summary.get(name)) for name in SUMMARY_COLUMNS] + effort_cells(result)
+    parts = ['<table class="summary"><tr>' + "".join(f"<th>{html.escape(name)}</th>" for name, _ in cells)
+             + "</tr><tr>" + "".join(f"<td>{_fmt(value)}</td>" for _, value in cells) + "</tr></table>"]
+    if len(cells) > len(SUMMARY_COLUMNS):
+        parts.append("<p class='meta'>Annotator effort: clicks = segment ids to name (&ge; "
+                     f"{_fmt(result['info'].get('click_min_points'))} points); to fix % = evaluated points whose "
+                     "segment's oracle class is not theirs (in ground / in objects / unlabelled: where they are, "
+                     "% of all evaluated points); split = ground-truth thing instances spread over several "
+                     "predicted ids (split % of the ground-truth thing instances).</p>")
     parts.append("<h3>Per class</h3><table><tr><th class='name'>class</th><th class='name'>type</th>"
-                 + "".join(f"<th>{name}</th>" for name in CLASS_COLUMNS) + "</tr>")
+                 + "".join(f"<th>{html.escape(CLASS_HEADERS.get(name, name))}</th>" for name in CLASS_COLUMNS)
+                 + "</tr>")
     for row in result["per_class"]:
         kind = ("thing" if row["thing"] else "stuff") + ("" if row["present_in_gt"] else " (not in GT)")
         index = row["index"] if row["index"] < class_map.n_classes else 0

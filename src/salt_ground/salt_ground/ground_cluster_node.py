@@ -1,9 +1,11 @@
 """Ground clustering node: split Scans in, ground segment ids (salt_msgs/PointLabels) out.
 
-Labels are aligned 1:1 with the Scan cloud: 0 for object points, 1..clusters for ground
-points (fuzzy c-means on a world-frame BEV grid, ground_cluster.GroundClusterer; the same
-patch keeps its id in every frame), and clusters + 1 for ceiling points (indoor mode),
-which form one segment of their own.
+Labels are aligned 1:1 with the Scan cloud: 0 for object points, 1..N for ground points and N + 1
+for ceiling points (indoor mode), which form one segment of their own. ``method`` picks the core:
+``regions`` (default; ground_regions.GroundRegions: graph segmentation of a world-frame BEV grid on
+per-beam normalised intensity, roughness and kerb steps, N = regions.max_regions) or ``cmeans``
+(the paper's fuzzy c-means on intensity histograms, ground_cluster.GroundClusterer, N = clusters).
+Either way the same patch keeps its id in every frame.
 """
 
 from __future__ import annotations
@@ -26,12 +28,16 @@ from salt_common.ros_msgs import u32_array
 from salt_common.ros_stage import StageEnd, StageReport, data_qos, run_node
 from salt_common.transforms import pose_msg_to_matrix, transform_points
 from salt_ground.ground_cluster import GroundClusterConfig, GroundClusterer
+from salt_ground.ground_regions import REGION_PARAM_DOCS, GroundRegionConfig, GroundRegions, beam_groups
 from salt_ground.ground_split import CEILING, GROUND
 from salt_msgs.msg import PointLabels, Scan
 
 PARAMS = [
     ParamSpec("input_topic", "/salt/scan_split", "salt_msgs/Scan with the uint8 field 'ground'"),
     ParamSpec("output_topic", "/salt/ground_labels", "salt_msgs/PointLabels (segment_id) per Scan"),
+    ParamSpec("method", "regions", "regions: graph segmentation that stops at class borders (intensity per "
+              "beam, roughness, kerbs); cmeans: the paper's fuzzy c-means on intensity histograms",
+              choices=("regions", "cmeans")),
     ParamSpec("cell_size_m", 0.2, "BEV grid cell edge, m (the superframe voxel size)",
               min_value=0.01, max_value=10.0),
     ParamSpec("clusters", 20, "fuzzy c-means clusters; ground ids are 1..clusters (from 998 reserved)",
@@ -44,6 +50,9 @@ PARAMS = [
               min_value=0, max_value=1_000_000),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
+    # regions.*: GroundRegionConfig's fields (its defaults; bounds checked by its validate())
+    *(ParamSpec(f"regions.{name}", getattr(GroundRegionConfig(), name), doc)
+      for name, doc in REGION_PARAM_DOCS.items()),
 ]
 
 
@@ -63,6 +72,17 @@ def config_from_params(values: dict[str, Any]) -> GroundClusterConfig:
     return config
 
 
+def region_config_from_params(values: dict[str, Any]) -> GroundRegionConfig:
+    """Region config from parameter values (cell_size_m shared with cmeans); ValueError names a bad one."""
+    config = GroundRegionConfig(cell_size_m=float(values["cell_size_m"]),
+                                **{name: values[f"regions.{name}"] for name in REGION_PARAM_DOCS})
+    try:
+        config.validate()
+    except ValueError as error:
+        raise ValueError(f"ground_cluster parameters: regions.{error}") from error
+    return config
+
+
 def segment_labels(ground: np.ndarray, ground_ids: np.ndarray, clusters: int) -> np.ndarray:
     """uint32 label per point: ground ids on ground points, clusters + 1 on ceiling, 0 else."""
     labels = np.zeros(len(ground), dtype=np.uint32)
@@ -75,7 +95,16 @@ class GroundClusterNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("ground_cluster", **node_kwargs)
         self.params = declare_parameters(self, PARAMS)
-        self.clusterer = GroundClusterer(config_from_params(self.params))
+        self.method = self.params["method"]
+        self.clusterer: GroundClusterer | GroundRegions
+        if self.method == "regions":
+            self.clusterer = GroundRegions(region_config_from_params(self.params))
+            self.ceiling_id = self.clusterer.config.max_regions + 1
+            summary = f"ground regions, ids 1..{self.clusterer.config.max_regions}"
+        else:
+            self.clusterer = GroundClusterer(config_from_params(self.params))
+            self.ceiling_id = self.clusterer.config.clusters + 1
+            summary = f"fuzzy c-means, {self.clusterer.config.clusters} clusters"
         self.input_topic = self.params["input_topic"]
         self.output_topic = self.params["output_topic"]
         self.published = 0
@@ -84,8 +113,7 @@ class GroundClusterNode(Node):
         self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos(50))
         self.end = StageEnd(self, [self.input_topic], self.output_topic, self.params["end_timeout_s"],
                             self.finish, missing_noun="scans")
-        self.get_logger().info(f"{self.input_topic} -> {self.output_topic} "
-                               f"({self.clusterer.config.clusters} clusters)")
+        self.get_logger().info(f"{self.input_topic} -> {self.output_topic} ({summary})")
 
     def on_scan(self, msg: Scan) -> None:
         self.end.count(self.input_topic)
@@ -96,25 +124,35 @@ class GroundClusterNode(Node):
             on_ground = ground == GROUND
             xyz = xyz_of(points, self.input_topic)[on_ground]
             intensity = field_as(points, "intensity", np.float32, self.input_topic)[on_ground]
+            names = points.dtype.names or ()
+            lidar_id, ring = (field_as(points, name, dtype, self.input_topic)[on_ground] if name in names else None
+                              for name, dtype in (("lidar_id", np.uint8), ("ring", np.uint16)))
         except PointCloudError as error:
             self.get_logger().error(f"frame {msg.frame_index}: {error}; scan dropped")
             return
-        world = transform_points(pose_msg_to_matrix(msg.pose), xyz)
-        ids = self.clusterer.add_frame(world, intensity)
+        pose = pose_msg_to_matrix(msg.pose)
+        world = transform_points(pose, xyz)
+        if isinstance(self.clusterer, GroundRegions):
+            beam = beam_groups(xyz, lidar_id, ring, self.clusterer.config.beam_bin_deg)
+            ids = self.clusterer.add_frame(world, intensity, beam=beam, origin=pose[:3, 3])
+        else:
+            ids = self.clusterer.add_frame(world, intensity)
         out = PointLabels()
         out.header = msg.header
         out.frame_index = msg.frame_index
         out.source_topic = self.input_topic
         out.source_stamp = msg.header.stamp
         out.encoding = "segment_id"
-        out.labels = u32_array(segment_labels(ground, ids, self.clusterer.config.clusters))
+        out.labels = u32_array(segment_labels(ground, ids, self.ceiling_id - 1))
         self.pub.publish(out)
         self.published += 1
         self.stage_ms.append((time.perf_counter() - started) * 1e3)
 
     def finish(self) -> StageReport:
         return StageReport(self.published, f"end of stream after {self.published} scans, "
-                           f"{self.clusterer.n_cells} ground cells", self.stage_ms)
+                           f"{self.clusterer.n_cells} ground cells"
+                           + (f", {self.clusterer.regions} regions ({self.clusterer.ids_reused} ids given again)"
+                              if isinstance(self.clusterer, GroundRegions) else ""), self.stage_ms)
 
 
 NODE_CLASS = GroundClusterNode

@@ -35,6 +35,15 @@ ground_split:
     end_timeout_s: 60.0
 ground_cluster:
   ros__parameters:
+    # regions: graph segmentation that stops at class borders (per-beam intensity, roughness, kerbs;
+    # real scans: points to fix 23 -> 12 % KITTI, 29 -> 8 % RELLIS, BENCHMARKS.md); cmeans: the paper's
+    # fuzzy c-means on 5x5 intensity histograms (clusters, window_cells, bins)
+    method: regions
+    regions:
+      min_region_points: 300
+      region_merge_threshold: 0.15
+      step_scale_m: 0.1
+      firm_range_m: 30.0
     cell_size_m: 0.2
     clusters: 20
     window_cells: 5

@@ -1,0 +1,446 @@
+"""Ground regions that stop at class borders: graph segmentation of a world-frame BEV grid (pure core).
+
+Why: the paper's ground clustering (fuzzy c-means on 5 x 5 intensity histograms, ``ground_cluster``)
+gives ids with no spatial extent: on real streets one cluster covers patches of road, sidewalk and
+terrain alike, and 21-28 % of a real scan's points end up in a ground segment of another class
+(BENCHMARKS.md). Road, sidewalk, parking, grass and dirt differ in reflectivity *as a surface*
+(the mean over a metre, not one return), in roughness (grass and gravel scatter, asphalt is flat)
+and they meet at kerbs (height steps): cues that hold at a border, not across the whole map.
+
+Per frame, over the frame's ground points in the world frame:
+
+1. cells of ``cell_size_m``; per cell, from dense rasters and box filters: the mean intensity over an
+   ``intensity_window_cells`` window, the residual of a least-squares plane over a
+   ``roughness_window_cells`` window (roughness), the mean height;
+2. a graph of each cell and its ``neighbours`` nearest cells within ``link_radius_m`` (a k-NN graph,
+   so the sparse rings far from the sensor still connect); edge weight = |intensity difference| /
+   its spread + |log roughness difference| / its spread + height step beyond ``step_slope`` per
+   metre / ``step_scale_m``;
+3. Felzenszwalb-style merging (``region_kernels.graph_merge``, scale ``merge_scale``), components
+   under ``min_region_points`` merged into a neighbour, then adjacent regions merged while their
+   *mean* features differ by at most ``region_merge_threshold`` (``region_kernels.region_merge``);
+4. ids that stay: each frame is segmented afresh; a cell keeps the id it got when it was first seen
+   within ``firm_range_m`` (far cells are sparse and re-decided when nearer). An open cell of a region
+   that holds firm cells takes the id of the nearest firm cell of its region, so a region that leaks
+   across a border in one frame is cut again where earlier frames had it and ids never merge; a
+   region with no firm cell keeps the id most of its cells had, or gets a fresh one. Ids are
+   1..``max_regions`` (the ground part of the label space); when they run out, the id of the region
+   unseen for the longest time is given again (its old cells are forgotten), which the report counts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from salt_ground.region_kernels import graph_merge, region_merge
+
+__all__ = ["REGION_PARAM_DOCS", "GroundRegionConfig", "GroundRegions", "beam_groups", "beam_normalised",
+           "cell_features"]
+
+TILE_BITS = 6
+TILE = 1 << TILE_BITS
+TILE_CELLS = TILE * TILE
+ROUGHNESS_FLOOR_M = 0.005  # log(roughness + floor): sensor noise-level roughness reads as flat
+INTENSITY_SPREAD_FLOOR = 0.05  # normalised intensity: smallest spread taken as a frame's contrast
+ROUGHNESS_SPREAD_FLOOR = 0.5  # log roughness: a factor 1.65
+
+
+@dataclass
+class GroundRegionConfig:
+    cell_size_m: float = 0.2
+    intensity_window_cells: int = 5  # mean intensity over this odd window (a surface, not a return)
+    roughness_window_cells: int = 5  # plane residual over this odd window
+    neighbours: int = 8  # graph edges per cell (k nearest cells)
+    link_radius_m: float = 2.0  # no edge longer than this
+    step_slope: float = 0.05  # height change per metre that is slope, not a step
+    step_scale_m: float = 0.1  # a step of this height weighs as much as one intensity spread
+    intensity_weight: float = 1.0
+    roughness_weight: float = 1.0
+    step_weight: float = 1.0
+    merge_scale: float = 1.0  # Felzenszwalb k (larger: larger regions)
+    min_region_points: int = 300  # smaller components join a neighbour ...
+    small_region_max_weight: float = 1.0  # ... through an edge no heavier than this
+    region_merge_threshold: float = 0.15  # adjacent regions with closer mean features merge
+    region_merge_rounds: int = 5
+    refine_iterations: int = 0  # border cells re-assigned to the best-fitting neighbouring region
+    max_regions: int = 996  # ids 1..max_regions
+    # cells farther than this from the sensor get the id of their region in this frame but stay open:
+    # far cells are sparse and their features poor, so they are decided again when the robot is nearer
+    firm_range_m: float = 30.0
+    beam_bin_deg: float = 0.25  # beams told apart by elevation angle when a cloud has no ring field
+    beam_normalise: bool = True
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first bad setting."""
+        odd = lambda v: v >= 1 and v % 2 == 1 and v <= 63  # noqa: E731
+        checks = [
+            ("cell_size_m", 0.01 <= self.cell_size_m <= 10.0, "must be in [0.01, 10] m"),
+            ("intensity_window_cells", odd(self.intensity_window_cells), "must be odd, 1..63"),
+            ("roughness_window_cells", odd(self.roughness_window_cells) and self.roughness_window_cells >= 3,
+             "must be odd, 3..63"),
+            ("neighbours", 1 <= self.neighbours <= 64, "must be in [1, 64]"),
+            ("link_radius_m", self.link_radius_m > 0.0, "must be > 0 m"),
+            ("step_slope", self.step_slope >= 0.0, "must be >= 0"),
+            ("step_scale_m", self.step_scale_m > 0.0, "must be > 0 m"),
+            ("intensity_weight", self.intensity_weight >= 0.0, "must be >= 0"),
+            ("roughness_weight", self.roughness_weight >= 0.0, "must be >= 0"),
+            ("step_weight", self.step_weight >= 0.0, "must be >= 0"),
+            ("merge_scale", self.merge_scale >= 0.0, "must be >= 0"),
+            ("min_region_points", self.min_region_points >= 0, "must be >= 0"),
+            ("small_region_max_weight", self.small_region_max_weight >= 0.0, "must be >= 0"),
+            ("region_merge_threshold", self.region_merge_threshold >= 0.0, "must be >= 0"),
+            ("region_merge_rounds", self.region_merge_rounds >= 0, "must be >= 0"),
+            ("refine_iterations", 0 <= self.refine_iterations <= 20, "must be in [0, 20]"),
+            ("max_regions", 2 <= self.max_regions <= 65535, "must be in [2, 65535]"),
+            ("firm_range_m", self.firm_range_m > 0.0, "must be > 0 m"),
+            ("beam_bin_deg", self.beam_bin_deg > 0.0, "must be > 0 deg"),
+        ]
+        for name, ok, reason in checks:
+            if not ok:
+                raise ValueError(f"{name}={getattr(self, name)!r}: {reason}")
+
+
+#: ROS parameter descriptions of the fields a user tunes (``ground_cluster`` declares them as
+#: ``regions.<field>`` with the dataclass defaults; cell_size_m is the node's shared ``cell_size_m``)
+REGION_PARAM_DOCS = {
+    "intensity_window_cells": "odd window of the mean intensity, cells (a surface's reflectivity, not one return's)",
+    "roughness_window_cells": "odd window of the plane residual (roughness), cells",
+    "neighbours": "graph edges per cell (its k nearest cells)",
+    "link_radius_m": "longest graph edge, m (bridges the gaps between far rings)",
+    "step_slope": "height change per metre that is slope, not a kerb",
+    "step_scale_m": "a kerb step of this height weighs as much as one intensity spread, m",
+    "intensity_weight": "weight of the intensity difference (0: ignore the cue)",
+    "roughness_weight": "weight of the roughness difference (0: ignore the cue)",
+    "step_weight": "weight of height steps (0: ignore the cue)",
+    "merge_scale": "Felzenszwalb scale k: larger gives larger regions",
+    "min_region_points": "regions with fewer points join a neighbour ...",
+    "small_region_max_weight": "... through an edge no heavier than this (a clearly different strip stays)",
+    "region_merge_threshold": "adjacent regions whose mean features differ less merge (0: no merge)",
+    "refine_iterations": "passes moving border cells to the best-fitting neighbouring region",
+    "max_regions": "ground ids are 1..max_regions (<= 996: the ground part of the label space)",
+    "firm_range_m": "cells within this range of the sensor keep their id from then on, m",
+    "beam_bin_deg": "elevation bin that stands for a beam when a cloud has no ring field, deg",
+    "beam_normalise": "divide intensity by its beam's median (per-laser gains, range fall-off)",
+}
+
+
+def _box(image: np.ndarray, window: int) -> np.ndarray:
+    return cv2.boxFilter(image, -1, (window, window), normalize=False, borderType=cv2.BORDER_CONSTANT)
+
+
+def cell_features(xyz: np.ndarray, intensity: np.ndarray, config: GroundRegionConfig
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Cells of the points and their features.
+
+    Returns ``cell_ij`` (C, 2) int64 grid coordinates, ``point_cell`` (N,) index of each point's cell,
+    ``counts`` (C,) points per cell and ``features`` (C, 3): window mean intensity, log window
+    roughness (m), mean height (m)."""
+    size = config.cell_size_m
+    ij = np.floor(xyz[:, :2] / size).astype(np.int64)
+    lo = ij.min(axis=0)
+    local = ij - lo
+    height, width = (local.max(axis=0) + 1).tolist()
+    flat = local[:, 0] * width + local[:, 1]
+    cells, point_cell, counts = np.unique(flat, return_inverse=True, return_counts=True)
+
+    def raster(values: np.ndarray) -> np.ndarray:
+        return np.bincount(flat, values, height * width).reshape(height, width).astype(np.float32)
+
+    ones = np.ones(len(xyz))
+    n = raster(ones)
+    win_i = config.intensity_window_cells
+    mean_intensity = _box(raster(intensity), win_i) / np.maximum(_box(n, win_i), 1.0)
+    # plane z = a x + b y + c over the window, from point moments (relative to the frame's mean:
+    # float32 rasters keep centimetres there)
+    centred = xyz - xyz.mean(axis=0)
+    x, y, z = centred[:, 0], centred[:, 1], centred[:, 2]
+    win_r = config.roughness_window_cells
+    m = {name: _box(raster(v), win_r).ravel()[cells].astype(np.float64)
+         for name, v in (("x", x), ("y", y), ("z", z), ("xx", x * x), ("xy", x * y), ("yy", y * y),
+                         ("xz", x * z), ("yz", y * z), ("zz", z * z), ("n", ones))}
+    normal = np.stack([np.stack([m["xx"], m["xy"], m["x"]], -1), np.stack([m["xy"], m["yy"], m["y"]], -1),
+                       np.stack([m["x"], m["y"], m["n"]], -1)], -2)
+    rhs = np.stack([m["xz"], m["yz"], m["z"]], -1)
+    enough = m["n"] >= 4
+    normal[~enough] = np.eye(3)
+    rhs[~enough] = 0.0
+    coef = np.linalg.solve(normal + np.eye(3) * 1e-9, rhs[..., None])[..., 0]
+    residual = np.maximum(m["zz"] - (coef * rhs).sum(-1), 0.0) / np.maximum(m["n"], 1.0)
+    roughness = np.sqrt(residual)
+    roughness[~enough] = np.median(roughness[enough]) if enough.any() else 0.0
+    mean_z = raster(xyz[:, 2]).ravel()[cells] / counts
+    features = np.stack([mean_intensity.ravel()[cells], np.log(roughness + ROUGHNESS_FLOOR_M), mean_z], 1)
+    cell_ij = np.stack([cells // width, cells % width], 1) + lo
+    return cell_ij, point_cell, counts, features
+
+
+def beam_groups(sensor_xyz: np.ndarray, lidar_id: np.ndarray | None = None, ring: np.ndarray | None = None,
+                bin_deg: float = 0.25) -> np.ndarray:
+    """A beam key per point: (LiDAR, ring) where the cloud has rings, else (LiDAR, elevation bin).
+
+    Why: each laser of a spinning LiDAR has its own intensity gain (KITTI's HDL-64E shows concentric
+    rings of brightness on one asphalt); normalising per beam removes them, and with them the range
+    fall-off (on flat ground one beam is one range)."""
+    n = len(sensor_xyz)
+    lidar = np.zeros(n, np.int64) if lidar_id is None else np.asarray(lidar_id, np.int64)
+    if ring is not None and np.unique(np.asarray(ring)).size > 1:
+        return lidar * 65536 + np.asarray(ring, np.int64)
+    xyz = np.asarray(sensor_xyz, dtype=np.float64)
+    elevation = np.degrees(np.arctan2(xyz[:, 2], np.hypot(xyz[:, 0], xyz[:, 1])))
+    return lidar * 65536 + np.clip(np.floor((elevation + 90.0) / bin_deg), 0, 65535).astype(np.int64)
+
+
+def beam_normalised(intensity: np.ndarray, beam: np.ndarray) -> np.ndarray:
+    """Intensity divided by its beam's median and scaled back by the overall median."""
+    intensity = np.asarray(intensity, dtype=np.float64)
+    if intensity.size == 0:
+        return intensity
+    keys, group = np.unique(beam, return_inverse=True)
+    order = np.lexsort((intensity, group))
+    counts = np.bincount(group, minlength=keys.size)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    median = intensity[order[starts + (counts - 1) // 2]]  # lower median of each beam
+    overall = float(np.median(intensity))
+    return intensity / np.maximum(median[group], 1e-9) * overall
+
+
+def _spread(values: np.ndarray, floor: float) -> float:
+    """10-90 % spread of a feature over the frame (robust to outliers), at least ``floor``: on a frame of
+    one surface the spread is noise, and noise must not weigh as a border."""
+    if values.size < 2:
+        return floor
+    lo, hi = np.percentile(values, [10, 90])
+    return float(max(hi - lo, floor))
+
+
+class GroundRegions:
+    """Stable ground region ids for streamed ground points (see module docstring)."""
+
+    def __init__(self, config: GroundRegionConfig | None = None):
+        self.config = config or GroundRegionConfig()
+        self.config.validate()
+        self._tile_slot: dict[int, int] = {}
+        self._id = np.zeros((0, TILE_CELLS), dtype=np.uint16)  # 0 = not labelled yet
+        self._firm = np.zeros((0, TILE_CELLS), dtype=bool)  # the id is final (seen within firm_range_m)
+        self._last_seen = np.zeros(self.config.max_regions + 1, dtype=np.int64)  # frame, per id
+        self._id_used = np.zeros(self.config.max_regions + 1, dtype=bool)
+        self.frames = 0
+        self.ids_reused = 0
+
+    @property
+    def n_cells(self) -> int:
+        return int(np.count_nonzero(self._id))
+
+    @property
+    def regions(self) -> int:
+        return int(self._id_used.sum())
+
+    # ---- grid ---------------------------------------------------------------------------
+    def _flat_index(self, cell_ij: np.ndarray, create: bool) -> np.ndarray:
+        """Index into the flattened id store per cell (-1 where the tile does not exist)."""
+        tile = cell_ij >> TILE_BITS
+        tile_key = (tile[:, 0] << 32) + (tile[:, 1] & 0xFFFFFFFF)
+        unique_keys, inverse = np.unique(tile_key, return_inverse=True)
+        get = self._tile_slot.get
+        slots = np.fromiter((get(k, -1) for k in unique_keys.tolist()), dtype=np.int64, count=len(unique_keys))
+        missing = np.flatnonzero(slots < 0)
+        if create and missing.size:
+            start = len(self._tile_slot)
+            for offset, key in enumerate(unique_keys[missing].tolist()):
+                self._tile_slot[key] = start + offset
+            slots[missing] = np.arange(start, start + missing.size)
+            if start + missing.size > len(self._id):
+                capacity = max(start + missing.size, 2 * len(self._id), 16)
+                grown_id = np.zeros((capacity, TILE_CELLS), np.uint16)
+                grown_firm = np.zeros((capacity, TILE_CELLS), bool)
+                grown_id[: len(self._id)] = self._id
+                grown_firm[: len(self._firm)] = self._firm
+                self._id, self._firm = grown_id, grown_firm
+        slots = slots[inverse]
+        local = ((cell_ij[:, 0] & (TILE - 1)) << TILE_BITS) + (cell_ij[:, 1] & (TILE - 1))
+        return np.where(slots >= 0, slots * TILE_CELLS + local, -1)
+
+    # ---- ids ----------------------------------------------------------------------------
+    def _new_ids(self, count: int, in_use: np.ndarray) -> np.ndarray:
+        """``count`` ids: unused ones first, then those of the regions unseen for longest (never one
+        of ``in_use``, the ids of this frame)."""
+        free = np.flatnonzero(~self._id_used[1:]) + 1
+        ids = free[:count]
+        if ids.size < count:
+            stale = np.argsort(self._last_seen[1:], kind="stable") + 1
+            stale = stale[~np.isin(stale, ids) & ~np.isin(stale, in_use)][: count - ids.size]
+            store = self._id.reshape(-1)
+            forgotten = np.isin(store, stale)  # the old region's cells
+            store[forgotten] = 0
+            self._firm.reshape(-1)[forgotten] = False
+            self.ids_reused += int(stale.size)
+            ids = np.concatenate([ids, stale])
+        if ids.size < count:  # more regions in one frame than ids: they share ids
+            if ids.size == 0:
+                ids = np.argsort(self._last_seen[1:], kind="stable")[:1] + 1
+            ids = np.resize(ids, count)
+        self._id_used[ids] = True
+        return ids.astype(np.uint16)
+
+    # ---- streaming API ------------------------------------------------------------------
+    def add_frame(self, world_xyz: np.ndarray, intensity: np.ndarray, beam: np.ndarray | None = None,
+                  origin: np.ndarray | None = None) -> np.ndarray:
+        """Segment one frame's ground points (world frame) and return their region ids (uint32,
+        1..max_regions; every point gets one). ``beam``: a beam key per point (``beam_groups``) for the
+        per-beam intensity normalisation; ``origin``: the sensor's position in the world frame (cells
+        within ``firm_range_m`` of it keep their id from now on; default: every cell)."""
+        self.frames += 1
+        cfg = self.config
+        world_xyz = np.asarray(world_xyz, dtype=np.float64)
+        if len(world_xyz) == 0:
+            return np.zeros(0, dtype=np.uint32)
+        values = np.nan_to_num(np.asarray(intensity, dtype=np.float64))
+        if beam is not None and cfg.beam_normalise:
+            values = beam_normalised(values, beam)
+        cell_ij, point_cell, counts, features = cell_features(world_xyz, values, cfg)
+        region = self.segment_cells(cell_ij, counts, features)
+        flat = self._flat_index(cell_ij, create=True)
+        store, firm_store = self._id.reshape(-1), self._firm.reshape(-1)
+        known = store[flat].astype(np.int64)
+        firm = firm_store[flat] & (known > 0)
+        cell_id = self._ids_for(region, cell_ij, counts, known, firm)
+        store[flat] = cell_id.astype(np.uint16)
+        if origin is None:
+            firm_store[flat] = True
+        else:
+            centres = (cell_ij + 0.5) * cfg.cell_size_m
+            near = np.hypot(centres[:, 0] - origin[0], centres[:, 1] - origin[1]) <= cfg.firm_range_m
+            firm_store[flat[near]] = True
+        self._last_seen[np.unique(cell_id)] = self.frames
+        return cell_id[point_cell].astype(np.uint32)
+
+    def segment_cells(self, cell_ij: np.ndarray, counts: np.ndarray, features: np.ndarray) -> np.ndarray:
+        """Region index (0..R-1) of each cell of one frame: graph merge, then merge of regions by means."""
+        cfg = self.config
+        a, b, weight, scales = self._graph(cell_ij, features)
+        order = np.argsort(weight, kind="stable")
+        roots = graph_merge(len(cell_ij), a[order], b[order], weight[order], counts, cfg.merge_scale,
+                            float(cfg.min_region_points), cfg.small_region_max_weight)
+        _, region = np.unique(roots, return_inverse=True)
+        if cfg.region_merge_rounds and region.max() > 0:
+            region = self._merge_regions(region, a, b, features, counts, scales)
+        for _ in range(cfg.refine_iterations):
+            region = self._refine_borders(region, a, b, features, counts, scales)
+        return region
+
+    def _ids_for(self, region: np.ndarray, cell_ij: np.ndarray, counts: np.ndarray, known: np.ndarray,
+                 firm: np.ndarray) -> np.ndarray:
+        """Ids of this frame's cells. A firm cell keeps its id. An open cell in a region with firm cells
+        takes the id of the nearest firm cell of its region: a region that leaks across a border this
+        frame is cut again where the earlier frames had their border, and two ids never merge. A region
+        without firm cells takes the id most of its known cells had (weighted by points), else a new id."""
+        cfg = self.config
+        cell_id = np.where(firm, known, 0)
+        open_cell = ~firm
+        region_has_firm = np.zeros(int(region.max()) + 1, bool)
+        region_has_firm[region[firm]] = True
+        joins = open_cell & region_has_firm[region]
+        if joins.any():
+            # one tree over the firm cells, regions kept apart by a third coordinate
+            apart = float(cfg.cell_size_m) * 1e7
+            firm_points = np.column_stack([cell_ij[firm], region[firm] * apart])
+            _, nearest = cKDTree(firm_points).query(np.column_stack([cell_ij[joins], region[joins] * apart]))
+            cell_id[joins] = known[firm][nearest]
+        rest = open_cell & ~region_has_firm[region]
+        if rest.any():
+            n_regions = region_has_firm.size
+            region_id = np.zeros(n_regions, np.int64)
+            hinted = rest & (known > 0)
+            if hinted.any():
+                # each earlier id goes to at most one region of this frame (the one holding most of its
+                # points), and never to a region beside the id's firm cells: ids never merge
+                ceiling = cfg.max_regions + 1
+                pairs, votes = np.unique(region[hinted] * ceiling + known[hinted], return_inverse=True)
+                weight_of = np.bincount(votes, counts[hinted])
+                taken = set(np.unique(known[firm]).tolist())
+                for pair in pairs[np.argsort(-weight_of, kind="stable")].tolist():  # one per (region, id)
+                    target, hint = divmod(pair, ceiling)
+                    if region_id[target] == 0 and hint not in taken:
+                        region_id[target] = hint
+                        taken.add(hint)
+            needed = np.unique(region[rest])
+            fresh = needed[region_id[needed] == 0]
+            region_id[fresh] = self._new_ids(fresh.size, np.unique(known))
+            cell_id[rest] = region_id[region[rest]]
+        return cell_id
+
+    def _graph(self, cell_ij: np.ndarray, features: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """k-NN edges between cells (a < b) and their weights; the feature scales used."""
+        cfg = self.config
+        centres = (cell_ij + 0.5) * cfg.cell_size_m
+        k = min(cfg.neighbours, len(cell_ij) - 1)
+        if k >= 1:
+            distance, neighbour = cKDTree(centres).query(centres, k=k + 1, distance_upper_bound=cfg.link_radius_m)
+            a = np.repeat(np.arange(len(cell_ij)), k)
+            b, d = neighbour[:, 1:].ravel(), distance[:, 1:].ravel()
+            keep = np.isfinite(d) & (a < b)
+            a, b, d = a[keep], b[keep], d[keep]
+        else:
+            a = b = np.zeros(0, np.int64)
+            d = np.zeros(0)
+        scales = np.array([_spread(features[:, 0], INTENSITY_SPREAD_FLOOR) / max(cfg.intensity_weight, 1e-12),
+                           _spread(features[:, 1], ROUGHNESS_SPREAD_FLOOR) / max(cfg.roughness_weight, 1e-12)])
+        step = np.maximum(np.abs(features[a, 2] - features[b, 2]) - cfg.step_slope * d, 0.0)
+        weight = (np.abs(features[a, 0] - features[b, 0]) / scales[0]
+                  + np.abs(features[a, 1] - features[b, 1]) / scales[1]
+                  + cfg.step_weight * step / cfg.step_scale_m)
+        return a, b, weight, scales
+
+    @staticmethod
+    def _refine_borders(region: np.ndarray, a: np.ndarray, b: np.ndarray, features: np.ndarray,
+                        counts: np.ndarray, scales: np.ndarray) -> np.ndarray:
+        """Each cell on a region border moves to the neighbouring region whose mean features
+        (intensity, roughness) fit it best: the window features blur a border over a few cells, and
+        the graph merge cuts it where one edge happens to be heavy, not where the fit flips."""
+        n_regions = int(region.max()) + 1
+        mass = np.maximum(np.bincount(region, counts, n_regions), 1e-12)
+        means = np.stack([np.bincount(region, features[:, f] * counts, n_regions) / mass for f in (0, 1)], 1)
+        across = region[a] != region[b]
+        cell = np.concatenate([np.arange(len(region)), a[across], b[across]])
+        candidate = np.concatenate([region, region[b[across]], region[a[across]]])
+        cost = (np.abs(features[cell, 0] - means[candidate, 0]) / scales[0]
+                + np.abs(features[cell, 1] - means[candidate, 1]) / scales[1])
+        order = np.lexsort((cost, cell))
+        first = order[np.r_[True, np.diff(cell[order]) != 0]]
+        moved = region.copy()
+        moved[cell[first]] = candidate[first]
+        return moved
+
+    def _merge_regions(self, region: np.ndarray, a: np.ndarray, b: np.ndarray, features: np.ndarray,
+                       counts: np.ndarray, scales: np.ndarray) -> np.ndarray:
+        cfg = self.config
+        n_regions = int(region.max()) + 1
+        ra, rb = region[a], region[b]
+        across = ra != rb
+        if not across.any():
+            return region
+        pairs = np.unique(np.stack([np.minimum(ra[across], rb[across]), np.maximum(ra[across], rb[across])], 1),
+                          axis=0)
+        sums = np.stack([np.bincount(region, features[:, f] * counts, n_regions) for f in (0, 1)], 1)
+        mass = np.bincount(region, counts, n_regions).astype(np.float64)
+        roots = region_merge(n_regions, pairs[:, 0].copy(), pairs[:, 1].copy(), sums, mass, scales,
+                             cfg.region_merge_threshold, cfg.region_merge_rounds)
+        _, merged = np.unique(roots, return_inverse=True)
+        return merged[region]
+
+    def ids_of(self, world_xyz: np.ndarray) -> np.ndarray:
+        """Region ids of points (uint32, 0 where the cell is unknown), without adding them."""
+        world_xyz = np.asarray(world_xyz, dtype=np.float64)
+        if len(world_xyz) == 0 or not self._tile_slot:
+            return np.zeros(len(world_xyz), dtype=np.uint32)
+        cells = np.floor(world_xyz[:, :2] / self.config.cell_size_m).astype(np.int64)
+        flat = self._flat_index(cells, create=False)
+        out = np.zeros(len(world_xyz), dtype=np.uint32)
+        known = flat >= 0
+        out[known] = self._id.reshape(-1)[flat[known]]
+        return out

@@ -1,0 +1,105 @@
+"""Compiled graph passes of the ground regions (pure core, numba): Felzenszwalb-style merging on a
+sparse cell graph, and a greedy merge of adjacent regions by their mean features.
+
+Both are union-find sweeps over edges in a given order: sequential by nature (each merge changes the
+next decision), so they are compiled rather than vectorised.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def _find(parent: np.ndarray, node: int) -> int:
+    root = node
+    while parent[root] != root:
+        root = parent[root]
+    while parent[node] != root:  # path compression
+        following = parent[node]
+        parent[node] = root
+        node = following
+    return root
+
+
+@njit(cache=True, nogil=True)
+def graph_merge(n_nodes: int, edge_a: np.ndarray, edge_b: np.ndarray, weight: np.ndarray,
+                node_size: np.ndarray, scale: float, min_size: float, small_max_weight: float) -> np.ndarray:
+    """Felzenszwalb & Huttenlocher (2004) on a graph: edges in increasing ``weight`` order; two
+    components merge when the edge is no heavier than either one's internal difference plus
+    ``scale / size``. A second sweep merges a component under ``min_size`` into the neighbour of its
+    lightest edge if that edge weighs at most ``small_max_weight`` (a small patch that differs clearly,
+    a strip of sidewalk, stays itself). Returns the root of every node."""
+    parent = np.arange(n_nodes)
+    internal = np.zeros(n_nodes)
+    size = node_size.astype(np.float64).copy()
+    for sweep in range(2):
+        for e in range(edge_a.size):
+            a = _find(parent, edge_a[e])
+            b = _find(parent, edge_b[e])
+            if a == b:
+                continue
+            w = weight[e]
+            if sweep == 0:
+                join = w <= min(internal[a] + scale / size[a], internal[b] + scale / size[b])
+            else:
+                join = (size[a] < min_size or size[b] < min_size) and w <= small_max_weight
+            if join:
+                if size[a] < size[b]:
+                    a, b = b, a
+                parent[b] = a
+                size[a] += size[b]
+                internal[a] = max(w, internal[a], internal[b])
+    roots = np.empty(n_nodes, np.int64)
+    for i in range(n_nodes):
+        roots[i] = _find(parent, i)
+    return roots
+
+
+@njit(cache=True, nogil=True)
+def _feature_distance(sums: np.ndarray, weight: np.ndarray, scales: np.ndarray, a: int, b: int) -> float:
+    total = 0.0
+    for f in range(sums.shape[1]):
+        total += abs(sums[a, f] / weight[a] - sums[b, f] / weight[b]) / scales[f]
+    return total
+
+
+@njit(cache=True, nogil=True)
+def region_merge(n_regions: int, pair_a: np.ndarray, pair_b: np.ndarray, feature_sums: np.ndarray,
+                 weight: np.ndarray, scales: np.ndarray, threshold: float, rounds: int) -> np.ndarray:
+    """Greedy merge of adjacent regions whose weighted mean features differ by at most ``threshold``
+    (sum over features of |difference| / scale), closest pairs first; means are updated after each
+    merge (a region's mean does not creep along a gradient the way a chain of cell edges does).
+    Returns the root of every region."""
+    parent = np.arange(n_regions)
+    sums = feature_sums.copy()
+    mass = weight.astype(np.float64).copy()
+    for _ in range(rounds):
+        cost = np.empty(pair_a.size)
+        for e in range(pair_a.size):
+            a = _find(parent, pair_a[e])
+            b = _find(parent, pair_b[e])
+            cost[e] = np.inf if a == b else _feature_distance(sums, mass, scales, a, b)
+        merged = 0
+        for e in np.argsort(cost):
+            if cost[e] > threshold:
+                break
+            a = _find(parent, pair_a[e])
+            b = _find(parent, pair_b[e])
+            if a == b:
+                continue
+            if _feature_distance(sums, mass, scales, a, b) > threshold:
+                continue
+            if mass[a] < mass[b]:
+                a, b = b, a
+            parent[b] = a
+            sums[a] += sums[b]
+            mass[a] += mass[b]
+            merged += 1
+        if merged == 0:
+            break
+    roots = np.empty(n_regions, np.int64)
+    for i in range(n_regions):
+        roots[i] = _find(parent, i)
+    return roots
