@@ -170,3 +170,25 @@ def test_empty_and_tiny_frames():
     assert regions.add_frame(np.zeros((0, 3)), np.zeros(0)).shape == (0,)
     ids = regions.add_frame(np.array([[0.0, 0.0, 0.0]]), np.array([0.5]))
     assert ids.shape == (1,) and ids[0] >= 1
+
+
+def test_every_field_but_the_shared_cell_size_is_a_documented_parameter():
+    from dataclasses import fields
+
+    from salt_ground.ground_regions import REGION_PARAM_DOCS
+
+    assert set(REGION_PARAM_DOCS) == {f.name for f in fields(GroundRegionConfig)} - {"cell_size_m"}
+
+
+def test_ray_edges_link_the_first_cell_in_each_direction():
+    from salt_ground.ground_regions import ray_edges
+
+    # a 3 x 3 block, and a cell 6 cells east of the block's centre row beyond a gap
+    cells = np.array([[i, j] for i in range(3) for j in range(3)] + [[1, 8]])
+    a, b, length = ray_edges(cells, 8, 10)
+    pairs = set(zip(a.tolist(), b.tolist(), strict=True))
+    centre, east_edge, far = 4, 5, 9
+    assert {(centre, k) for k in (0, 1, 2, 3, 5, 6, 7, 8)} <= pairs  # the 8-neighbourhood
+    assert (east_edge, far) in pairs and (centre, far) not in pairs  # the first hit only, across the gap
+    assert length[(a == east_edge) & (b == far)][0] == 6.0
+    assert not ray_edges(cells, 8, 2)[1].tolist().count(far)  # beyond max_steps: no edge

@@ -12,8 +12,8 @@ Per frame, over the frame's ground points in the world frame:
 1. cells of ``cell_size_m``; per cell, from dense rasters and box filters: the mean intensity over an
    ``intensity_window_cells`` window, the residual of a least-squares plane over a
    ``roughness_window_cells`` window (roughness), the mean height;
-2. a graph of each cell and its ``neighbours`` nearest cells within ``link_radius_m`` (a k-NN graph,
-   so the sparse rings far from the sensor still connect); edge weight = |intensity difference| /
+2. a graph from each cell to the first cell in each of ``directions`` directions within
+   ``link_radius_m`` (so the sparse rings far from the sensor still connect); edge weight = |intensity difference| /
    its spread + |log roughness difference| / its spread + height step beyond ``step_slope`` per
    metre / ``step_scale_m``;
 3. Felzenszwalb-style merging (``region_kernels.graph_merge``, scale ``merge_scale``), components
@@ -36,10 +36,10 @@ import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-from salt_ground.region_kernels import graph_merge, region_merge
+from salt_ground.region_kernels import first_hits, graph_merge, region_merge
 
 __all__ = ["REGION_PARAM_DOCS", "GroundRegionConfig", "GroundRegions", "beam_groups", "beam_normalised",
-           "cell_features"]
+           "cell_features", "ray_edges"]
 
 TILE_BITS = 6
 TILE = 1 << TILE_BITS
@@ -54,7 +54,7 @@ class GroundRegionConfig:
     cell_size_m: float = 0.2
     intensity_window_cells: int = 5  # mean intensity over this odd window (a surface, not a return)
     roughness_window_cells: int = 5  # plane residual over this odd window
-    neighbours: int = 8  # graph edges per cell (k nearest cells)
+    directions: int = 16  # graph edges per cell: the first cell in each of these directions
     link_radius_m: float = 2.0  # no edge longer than this
     step_slope: float = 0.05  # height change per metre that is slope, not a step
     step_scale_m: float = 0.1  # a step of this height weighs as much as one intensity spread
@@ -62,11 +62,12 @@ class GroundRegionConfig:
     roughness_weight: float = 1.0
     step_weight: float = 1.0
     merge_scale: float = 1.0  # Felzenszwalb k (larger: larger regions)
-    min_region_points: int = 300  # smaller components join a neighbour ...
-    small_region_max_weight: float = 1.0  # ... through an edge no heavier than this
+    min_region_points: int = 200  # smaller components join a neighbour ...
+    small_region_max_weight: float = 0.5  # ... through an edge no heavier than this
     region_merge_threshold: float = 0.15  # adjacent regions with closer mean features merge
     region_merge_rounds: int = 5
-    refine_iterations: int = 0  # border cells re-assigned to the best-fitting neighbouring region
+    strip_border_share: float = 0.8  # a region with this share of border cells is a strip ...
+    strip_passes: int = 3  # ... dissolved into its neighbours, outer cells first (0: keep strips)
     max_regions: int = 996  # ids 1..max_regions
     # cells farther than this from the sensor get the id of their region in this frame but stay open:
     # far cells are sparse and their features poor, so they are decided again when the robot is nearer
@@ -82,7 +83,7 @@ class GroundRegionConfig:
             ("intensity_window_cells", odd(self.intensity_window_cells), "must be odd, 1..63"),
             ("roughness_window_cells", odd(self.roughness_window_cells) and self.roughness_window_cells >= 3,
              "must be odd, 3..63"),
-            ("neighbours", 1 <= self.neighbours <= 64, "must be in [1, 64]"),
+            ("directions", 4 <= self.directions <= 64, "must be in [4, 64]"),
             ("link_radius_m", self.link_radius_m > 0.0, "must be > 0 m"),
             ("step_slope", self.step_slope >= 0.0, "must be >= 0"),
             ("step_scale_m", self.step_scale_m > 0.0, "must be > 0 m"),
@@ -94,7 +95,8 @@ class GroundRegionConfig:
             ("small_region_max_weight", self.small_region_max_weight >= 0.0, "must be >= 0"),
             ("region_merge_threshold", self.region_merge_threshold >= 0.0, "must be >= 0"),
             ("region_merge_rounds", self.region_merge_rounds >= 0, "must be >= 0"),
-            ("refine_iterations", 0 <= self.refine_iterations <= 20, "must be in [0, 20]"),
+            ("strip_border_share", 0.0 < self.strip_border_share <= 1.0, "must be in (0, 1]"),
+            ("strip_passes", 0 <= self.strip_passes <= 20, "must be in [0, 20]"),
             ("max_regions", 2 <= self.max_regions <= 65535, "must be in [2, 65535]"),
             ("firm_range_m", self.firm_range_m > 0.0, "must be > 0 m"),
             ("beam_bin_deg", self.beam_bin_deg > 0.0, "must be > 0 deg"),
@@ -109,7 +111,7 @@ class GroundRegionConfig:
 REGION_PARAM_DOCS = {
     "intensity_window_cells": "odd window of the mean intensity, cells (a surface's reflectivity, not one return's)",
     "roughness_window_cells": "odd window of the plane residual (roughness), cells",
-    "neighbours": "graph edges per cell (its k nearest cells)",
+    "directions": "graph edges per cell: to the first cell in each of these many directions",
     "link_radius_m": "longest graph edge, m (bridges the gaps between far rings)",
     "step_slope": "height change per metre that is slope, not a kerb",
     "step_scale_m": "a kerb step of this height weighs as much as one intensity spread, m",
@@ -120,7 +122,9 @@ REGION_PARAM_DOCS = {
     "min_region_points": "regions with fewer points join a neighbour ...",
     "small_region_max_weight": "... through an edge no heavier than this (a clearly different strip stays)",
     "region_merge_threshold": "adjacent regions whose mean features differ less merge (0: no merge)",
-    "refine_iterations": "passes moving border cells to the best-fitting neighbouring region",
+    "region_merge_rounds": "passes of the merge by mean features (0: none)",
+    "strip_border_share": "a region with at least this share of border cells is a strip along a border ...",
+    "strip_passes": "... dissolved into its neighbours in this many passes (0: strips stay regions)",
     "max_regions": "ground ids are 1..max_regions (<= 996: the ground part of the label space)",
     "firm_range_m": "cells within this range of the sensor keep their id from then on, m",
     "beam_bin_deg": "elevation bin that stands for a beam when a cloud has no ring field, deg",
@@ -137,8 +141,8 @@ def cell_features(xyz: np.ndarray, intensity: np.ndarray, config: GroundRegionCo
     """Cells of the points and their features.
 
     Returns ``cell_ij`` (C, 2) int64 grid coordinates, ``point_cell`` (N,) index of each point's cell,
-    ``counts`` (C,) points per cell and ``features`` (C, 3): window mean intensity, log window
-    roughness (m), mean height (m)."""
+    ``counts`` (C,) points per cell and ``features`` (C, 4): window mean intensity, log window
+    roughness (m), mean height (m), the cell's own mean intensity."""
     size = config.cell_size_m
     ij = np.floor(xyz[:, :2] / size).astype(np.int64)
     lo = ij.min(axis=0)
@@ -173,9 +177,35 @@ def cell_features(xyz: np.ndarray, intensity: np.ndarray, config: GroundRegionCo
     roughness = np.sqrt(residual)
     roughness[~enough] = np.median(roughness[enough]) if enough.any() else 0.0
     mean_z = raster(xyz[:, 2]).ravel()[cells] / counts
-    features = np.stack([mean_intensity.ravel()[cells], np.log(roughness + ROUGHNESS_FLOOR_M), mean_z], 1)
+    cell_intensity = np.bincount(point_cell, intensity, len(cells)) / counts
+    features = np.stack([mean_intensity.ravel()[cells], np.log(roughness + ROUGHNESS_FLOOR_M), mean_z,
+                         cell_intensity], 1)
     cell_ij = np.stack([cells // width, cells % width], 1) + lo
     return cell_ij, point_cell, counts, features
+
+
+def ray_edges(cell_ij: np.ndarray, directions: int, max_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Graph edges (a, b, length in cells) from every cell to the first occupied cell along each of
+    ``directions`` evenly spaced directions, at most ``max_steps`` cells away; a cheaper graph than a
+    k-nearest-neighbour search, and one that does not spend all its edges along a dense ring.
+    An edge can appear twice (found from both ends); the graph merge skips the second."""
+    n = len(cell_ij)
+    if n < 2:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    lo = cell_ij.min(axis=0) - max_steps
+    local = cell_ij - lo
+    height, width = (local.max(axis=0) + max_steps + 1).tolist()
+    index = np.full((height, width), -1, np.int64)
+    index[local[:, 0], local[:, 1]] = np.arange(n)
+    step_i = np.zeros((directions, max_steps), np.int64)
+    step_j = np.zeros((directions, max_steps), np.int64)
+    step_count = np.zeros(directions, np.int64)
+    for d, angle in enumerate(np.arange(directions) * (2 * np.pi / directions)):
+        steps = np.round(np.outer(np.arange(1, max_steps + 1), [np.cos(angle), np.sin(angle)])).astype(np.int64)
+        steps = steps[np.r_[True, (np.diff(steps, axis=0) != 0).any(axis=1)]]
+        step_count[d] = len(steps)
+        step_i[d, : len(steps)], step_j[d, : len(steps)] = steps[:, 0], steps[:, 1]
+    return first_hits(local[:, 0].copy(), local[:, 1].copy(), index, step_i, step_j, step_count)
 
 
 def beam_groups(sensor_xyz: np.ndarray, lidar_id: np.ndarray | None = None, ring: np.ndarray | None = None,
@@ -321,15 +351,16 @@ class GroundRegions:
     def segment_cells(self, cell_ij: np.ndarray, counts: np.ndarray, features: np.ndarray) -> np.ndarray:
         """Region index (0..R-1) of each cell of one frame: graph merge, then merge of regions by means."""
         cfg = self.config
-        a, b, weight, scales = self._graph(cell_ij, features)
-        order = np.argsort(weight, kind="stable")
+        a, b, length, weight, scales = self._graph(cell_ij, features)
+        order = np.argsort(weight.astype(np.float32))  # deterministic; ties in any fixed order
         roots = graph_merge(len(cell_ij), a[order], b[order], weight[order], counts, cfg.merge_scale,
                             float(cfg.min_region_points), cfg.small_region_max_weight)
         _, region = np.unique(roots, return_inverse=True)
         if cfg.region_merge_rounds and region.max() > 0:
             region = self._merge_regions(region, a, b, features, counts, scales)
-        for _ in range(cfg.refine_iterations):
-            region = self._refine_borders(region, a, b, features, counts, scales)
+        if cfg.strip_passes:
+            adjacent = length <= 1.5 * cfg.cell_size_m  # the 8-neighbourhood
+            region = self._dissolve_strips(region, a[adjacent], b[adjacent], features, scales)
         return region
 
     def _ids_for(self, region: np.ndarray, cell_ij: np.ndarray, counts: np.ndarray, known: np.ndarray,
@@ -374,47 +405,56 @@ class GroundRegions:
         return cell_id
 
     def _graph(self, cell_ij: np.ndarray, features: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """k-NN edges between cells (a < b) and their weights; the feature scales used."""
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Edges from each cell to the first cell in each of ``directions`` directions within
+        ``link_radius_m`` (the sparse rings far from the sensor still connect across, and near cells
+        link to their 8-neighbourhood), their lengths (m) and weights, and the feature scales used."""
         cfg = self.config
-        centres = (cell_ij + 0.5) * cfg.cell_size_m
-        k = min(cfg.neighbours, len(cell_ij) - 1)
-        if k >= 1:
-            distance, neighbour = cKDTree(centres).query(centres, k=k + 1, distance_upper_bound=cfg.link_radius_m)
-            a = np.repeat(np.arange(len(cell_ij)), k)
-            b, d = neighbour[:, 1:].ravel(), distance[:, 1:].ravel()
-            keep = np.isfinite(d) & (a < b)
-            a, b, d = a[keep], b[keep], d[keep]
-        else:
-            a = b = np.zeros(0, np.int64)
-            d = np.zeros(0)
+        a, b, d = ray_edges(cell_ij, cfg.directions, max(1, int(np.ceil(cfg.link_radius_m / cfg.cell_size_m))))
+        d = d * cfg.cell_size_m
         scales = np.array([_spread(features[:, 0], INTENSITY_SPREAD_FLOOR) / max(cfg.intensity_weight, 1e-12),
                            _spread(features[:, 1], ROUGHNESS_SPREAD_FLOOR) / max(cfg.roughness_weight, 1e-12)])
         step = np.maximum(np.abs(features[a, 2] - features[b, 2]) - cfg.step_slope * d, 0.0)
         weight = (np.abs(features[a, 0] - features[b, 0]) / scales[0]
                   + np.abs(features[a, 1] - features[b, 1]) / scales[1]
                   + cfg.step_weight * step / cfg.step_scale_m)
-        return a, b, weight, scales
+        return a, b, d, weight, scales
 
-    @staticmethod
-    def _refine_borders(region: np.ndarray, a: np.ndarray, b: np.ndarray, features: np.ndarray,
-                        counts: np.ndarray, scales: np.ndarray) -> np.ndarray:
-        """Each cell on a region border moves to the neighbouring region whose mean features
-        (intensity, roughness) fit it best: the window features blur a border over a few cells, and
-        the graph merge cuts it where one edge happens to be heavy, not where the fit flips."""
+    def _dissolve_strips(self, region: np.ndarray, a: np.ndarray, b: np.ndarray, features: np.ndarray,
+                         scales: np.ndarray) -> np.ndarray:
+        """Regions that are mostly border (at least ``strip_border_share`` of their cells touch another
+        region) are the strips the window features smear along a border, not surfaces: each of their
+        cells joins the adjacent non-strip region whose neighbouring cell it resembles most in its own
+        intensity and height (a kerb's road side joins the road, its top the sidewalk). Outer cells
+        first, ``strip_passes`` times."""
+        cfg = self.config
         n_regions = int(region.max()) + 1
-        mass = np.maximum(np.bincount(region, counts, n_regions), 1e-12)
-        means = np.stack([np.bincount(region, features[:, f] * counts, n_regions) / mass for f in (0, 1)], 1)
-        across = region[a] != region[b]
-        cell = np.concatenate([np.arange(len(region)), a[across], b[across]])
-        candidate = np.concatenate([region, region[b[across]], region[a[across]]])
-        cost = (np.abs(features[cell, 0] - means[candidate, 0]) / scales[0]
-                + np.abs(features[cell, 1] - means[candidate, 1]) / scales[1])
-        order = np.lexsort((cost, cell))
-        first = order[np.r_[True, np.diff(cell[order]) != 0]]
-        moved = region.copy()
-        moved[cell[first]] = candidate[first]
-        return moved
+        border = np.zeros(len(region), bool)
+        cross = region[a] != region[b]
+        border[a[cross]] = True
+        border[b[cross]] = True
+        cells_in = np.bincount(region, minlength=n_regions)
+        share = np.bincount(region, border, n_regions) / np.maximum(cells_in, 1)
+        strip = share >= cfg.strip_border_share
+        if not strip.any() or strip.all():
+            return region
+        out = region.copy()
+        dissolving = strip[region]
+        for _ in range(cfg.strip_passes):
+            # candidate moves: a dissolving cell takes the region of an adjacent settled cell
+            src = np.concatenate([a, b])
+            dst = np.concatenate([b, a])
+            ok = dissolving[src] & ~dissolving[dst]
+            src, dst = src[ok], dst[ok]
+            if src.size == 0:
+                break
+            cost = (np.abs(features[src, 3] - features[dst, 3]) / scales[0]
+                    + cfg.step_weight * np.abs(features[src, 2] - features[dst, 2]) / cfg.step_scale_m)
+            order = np.lexsort((cost, src))
+            first = order[np.r_[True, np.diff(src[order]) != 0]]
+            out[src[first]] = out[dst[first]]
+            dissolving[src[first]] = False
+        return out
 
     def _merge_regions(self, region: np.ndarray, a: np.ndarray, b: np.ndarray, features: np.ndarray,
                        counts: np.ndarray, scales: np.ndarray) -> np.ndarray:
@@ -424,8 +464,8 @@ class GroundRegions:
         across = ra != rb
         if not across.any():
             return region
-        pairs = np.unique(np.stack([np.minimum(ra[across], rb[across]), np.maximum(ra[across], rb[across])], 1),
-                          axis=0)
+        keys = np.unique(np.minimum(ra[across], rb[across]) * n_regions + np.maximum(ra[across], rb[across]))
+        pairs = np.stack([keys // n_regions, keys % n_regions], 1)
         sums = np.stack([np.bincount(region, features[:, f] * counts, n_regions) for f in (0, 1)], 1)
         mass = np.bincount(region, counts, n_regions).astype(np.float64)
         roots = region_merge(n_regions, pairs[:, 0].copy(), pairs[:, 1].copy(), sums, mass, scales,

@@ -103,3 +103,27 @@ def region_merge(n_regions: int, pair_a: np.ndarray, pair_b: np.ndarray, feature
     for i in range(n_regions):
         roots[i] = _find(parent, i)
     return roots
+
+
+@njit(cache=True, nogil=True)
+def first_hits(local_i: np.ndarray, local_j: np.ndarray, index: np.ndarray, step_i: np.ndarray,
+               step_j: np.ndarray, step_count: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each cell and direction, the first occupied cell along the direction's steps: ``index``
+    (H, W) holds a cell's number or -1; ``step_i/j[d, s]`` the s-th offset of direction d (the first
+    ``step_count[d]`` are valid). Returns edges (a, b) and their lengths in cells."""
+    n, directions = local_i.size, step_i.shape[0]
+    edge_a = np.empty(n * directions, np.int64)
+    edge_b = np.empty(n * directions, np.int64)
+    length = np.empty(n * directions)
+    found = 0
+    for c in range(n):
+        for d in range(directions):
+            for s in range(step_count[d]):
+                hit = index[local_i[c] + step_i[d, s], local_j[c] + step_j[d, s]]
+                if hit >= 0:
+                    edge_a[found] = c
+                    edge_b[found] = hit
+                    length[found] = np.sqrt(float(step_i[d, s] ** 2 + step_j[d, s] ** 2))
+                    found += 1
+                    break
+    return edge_a[:found], edge_b[:found], length[:found]

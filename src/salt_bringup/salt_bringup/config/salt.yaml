@@ -40,7 +40,8 @@ ground_cluster:
     # fuzzy c-means on 5x5 intensity histograms (clusters, window_cells, bins)
     method: regions
     regions:
-      min_region_points: 300
+      min_region_points: 200
+      small_region_max_weight: 0.5
       region_merge_threshold: 0.15
       step_scale_m: 0.1
       firm_range_m: 30.0
