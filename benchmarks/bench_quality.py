@@ -29,7 +29,9 @@ import psutil
 import yaml
 
 SCENARIOS = {  # scenario -> (salt sim arguments, salt label arguments)
-    "urban": (["--scenario", "urban", "--lidar", "hdl64"], []),
+    "urban": (["--scenario", "urban", "--lidar", "hdl64"], []),  # the easy street: classes kept apart
+    # classes touch as on real streets; calibrated on the real scans (bench_sim_realism.py)
+    "urban_real": (["--scenario", "urban_real", "--lidar", "hdl64"], []),
     "indoor": (["--scenario", "indoor", "--lidar", "vlp16"], ["--indoor"]),
     "campus": (["--scenario", "campus", "--lidar", "campus_rig"], []),
 }
@@ -65,7 +67,10 @@ VARIANTS = {  # name -> (graph, parameter overrides[, extra `salt label` options
     "ground_no_roughness": ("salt", _ground(roughness_weight=0.0)),
     "ground_no_steps": ("salt", _ground(step_weight=0.0)),
     "ground_no_region_merge": ("salt", _ground(region_merge_rounds=0)),
-    "ground_min_200": ("salt", _ground(min_region_points=200)),
+    "ground_no_strips": ("salt", _ground(strip_passes=0)),  # strips along borders kept as regions
+    # the clicks / points to fix trade-off: smaller or larger least region (default 200 points)
+    "ground_min_100": ("salt", _ground(min_region_points=100)),
+    "ground_min_300": ("salt", _ground(min_region_points=300)),
     "ground_min_500": ("salt", _ground(min_region_points=500)),
     # processes: the salt graph's default runs ground_split + ground_cluster + superframe in one container
     "one_process_per_node": ("salt", {}, ["--group", "none"]),

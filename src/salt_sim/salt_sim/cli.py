@@ -1,6 +1,7 @@
 """salt sim: simulate a LiDAR sequence with exact ground truth into a rosbag2.
 
 Example: salt sim --scenario urban --lidar hdl64 --frames 100 --seed 0 --out bags/urban64.mcap
+         salt sim --scenario urban_real --lidar hdl64 --frames 20 --seed 7 --out /tmp/urban_real.mcap
 """
 
 from __future__ import annotations
@@ -24,7 +25,10 @@ def _lidar_choice(value: str) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="salt sim", description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", choices=SCENARIOS, required=True, help="scene family")
+    parser.add_argument("--scenario", choices=SCENARIOS, required=True,
+                        help="scene family: urban (easy street: classes kept apart), urban_real (realistic "
+                             "street: classes touch, kerbs, overlapping intensities, per-beam sensor "
+                             "calibration), indoor, campus")
     parser.add_argument("--lidar", type=_lidar_choice, required=True,
                         help=f"sensor or rig: {', '.join(RIG_NAMES)} (or a comma list, e.g. vlp16,mid360)")
     parser.add_argument("--frames", type=int, default=100, help="number of 10 Hz frames (default 100)")

@@ -45,6 +45,15 @@ MATERIAL_LIST: tuple[Material, ...] = (
     Material("ceiling_panel", 0.62, 0.04, 0.6, 0.03),
     Material("upholstery", 0.15, 0.04, 0.2, 0.04),
     Material("paving", 0.40, 0.08, 0.3, 0.04),
+    # urban_real: the wide, overlapping distributions of real street surfaces (road, parking,
+    # sidewalk and lawn read alike; scene_real.py). Appended, so the ids above never change.
+    Material("asphalt_worn", 0.19, 0.06, 0.5, 0.05),
+    Material("asphalt_patch", 0.14, 0.05, 0.9, 0.045),
+    Material("paving_grey", 0.26, 0.07, 0.2, 0.05),
+    Material("cobble", 0.23, 0.08, 0.12, 0.06),
+    Material("kerb_stone", 0.30, 0.05, 0.3, 0.045),
+    Material("grass_lawn", 0.30, 0.09, 0.3, 0.065),
+    Material("paint_worn", 0.40, 0.10, 0.2, 0.08),
 )
 MATERIAL_ID: dict[str, int] = {m.name: i for i, m in enumerate(MATERIAL_LIST)}
 

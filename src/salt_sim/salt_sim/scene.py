@@ -1,4 +1,7 @@
-"""Procedural scenes (urban, indoor, campus) generated from a seed.
+"""Procedural scenes (urban, urban_real, indoor, campus) generated from a seed.
+
+``urban`` is the easy street (classes kept apart); ``urban_real`` (scene_real.py) is the
+realistic one, where classes touch as on real streets and the sensor is imperfect.
 
 A ``Scene`` holds the ground, an optional ceiling, the static primitives, the moving
 objects (each with a fixed instance id for the whole sequence) and the ego path.
@@ -17,10 +20,11 @@ from salt_sim.ground import Ground, add_region
 from salt_sim.materials import mat
 from salt_sim.primitives import PrimitiveBuilder, Primitives
 from salt_sim.raycast import Ceiling
+from salt_sim.realism import SensorRealism
 from salt_sim.trajectory import Mover, Path, SpeedProfile, ground_aligned_poses
 
-SCENARIOS = ("urban", "indoor", "campus")
-_SCENARIO_CODE = {"urban": 1, "indoor": 2, "campus": 3}
+SCENARIOS = ("urban", "urban_real", "indoor", "campus")
+_SCENARIO_CODE = {"urban": 1, "indoor": 2, "campus": 3, "urban_real": 4}
 
 
 @dataclass
@@ -46,6 +50,7 @@ class Scene:
     platform: str                 # "vehicle" or "wheelchair"
     mount_height: float           # default LiDAR height above base_link
     instance_names: dict[int, str] = field(default_factory=dict)
+    realism: SensorRealism | None = None   # imperfect sensor (urban_real); None = ideal
     _cache: dict = field(default_factory=dict, repr=False)
     _ego_cache: dict = field(default_factory=dict, repr=False)
     _state_cache: dict = field(default_factory=dict, repr=False)
@@ -114,6 +119,9 @@ def build_scene(name: str, seed: int) -> Scene:
     if name not in SCENARIOS:
         raise ValueError(f"unknown scenario {name!r}; choose from {', '.join(SCENARIOS)}")
     rng = np.random.default_rng([int(seed), _SCENARIO_CODE[name]])
+    if name == "urban_real":
+        from salt_sim.scene_real import urban_real
+        return urban_real(rng, seed)
     return {"urban": _urban, "indoor": _indoor, "campus": _campus}[name](rng, seed)
 
 

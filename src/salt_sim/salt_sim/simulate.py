@@ -134,9 +134,16 @@ def _cast_sensor(scene: Scene, sensor: MountedLidar, frame_index: int, config: S
     idx = hit[keep]
     ranges, material, scale, cos_incidence = ranges[keep], material[keep], scale[keep], cos_incidence[keep]
     noisy_range = ranges + rng.normal(0.0, model.range_noise, idx.size)
+    realism = scene.realism
+    if realism is not None:
+        beams, n_beams = realism.beams(model, pattern, idx)
+        noisy_range = noisy_range + realism.range_bias(scene.seed, sensor.name, beams, n_beams)
     local = pattern.directions[idx] * noisy_range[:, None]
-    value = materials.intensity(world_points[idx], material, scale, ranges, cos_incidence, rng, scene.seed,
-                                model.intensity_noise)
+    value = materials.intensity(world_points[idx], material, scale, ranges,
+                                cos_incidence if realism is None else realism.incidence(cos_incidence), rng,
+                                scene.seed, model.intensity_noise)
+    if realism is not None:
+        value = realism.intensity(value, scene.seed, sensor.name, beams, n_beams, rng)
     points = np.zeros(idx.size, dtype=point_dtype(model.has_ring))
     step = 2.0 ** -9
     points["x"], points["y"], points["z"] = (_quantize(local[:, i], step) for i in range(3))
