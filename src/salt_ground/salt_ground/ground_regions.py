@@ -20,12 +20,12 @@ Per frame, over the frame's ground points in the world frame:
    under ``min_region_points`` merged into a neighbour, then adjacent regions merged while their
    *mean* features differ by at most ``region_merge_threshold`` (``region_kernels.region_merge``);
 4. ids that stay: each frame is segmented afresh; a cell keeps the id it got when it was first seen
-   within ``firm_range_m`` (far cells are sparse and re-decided when nearer). An open cell of a region
-   that holds firm cells takes the id of the nearest firm cell of its region, so a region that leaks
-   across a border in one frame is cut again where earlier frames had it and ids never merge; a
-   region with no firm cell keeps the id most of its cells had, or gets a fresh one. Ids are
-   1..``max_regions`` (the ground part of the label space); when they run out, the id of the region
-   unseen for the longest time is given again (its old cells are forgotten), which the report counts.
+   within ``firm_range_m`` (far cells are sparse and re-decided when nearer). The open cells of a
+   region that holds firm cells take the id holding most of them, so a surface keeps one id as it
+   grows and ids never merge; a region with no firm cell keeps the id most of its cells had, or gets
+   a fresh one. Ids are 1..``max_regions`` (the ground part of the label space); when they run out,
+   the id of the region unseen for the longest time is given again (its old cells are forgotten),
+   which the report counts.
 """
 
 from __future__ import annotations
@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.spatial import cKDTree
 
 from salt_ground.region_kernels import first_hits, graph_merge, region_merge
 
@@ -365,10 +364,11 @@ class GroundRegions:
 
     def _ids_for(self, region: np.ndarray, cell_ij: np.ndarray, counts: np.ndarray, known: np.ndarray,
                  firm: np.ndarray) -> np.ndarray:
-        """Ids of this frame's cells. A firm cell keeps its id. An open cell in a region with firm cells
-        takes the id of the nearest firm cell of its region: a region that leaks across a border this
-        frame is cut again where the earlier frames had their border, and two ids never merge. A region
-        without firm cells takes the id most of its known cells had (weighted by points), else a new id."""
+        """Ids of this frame's cells. A firm cell keeps its id (two ids never merge). An open cell in a
+        region with firm cells takes the id that holds most of the region's firm points: a surface that
+        grows keeps one id (the nearest firm cell's id instead gave the fragments along an old border a
+        share each: ~1.5x the ids on the simulated drives for the same purity). A region without firm
+        cells takes the id most of its known cells had (weighted by points), else a new id."""
         cfg = self.config
         cell_id = np.where(firm, known, 0)
         open_cell = ~firm
@@ -376,11 +376,15 @@ class GroundRegions:
         region_has_firm[region[firm]] = True
         joins = open_cell & region_has_firm[region]
         if joins.any():
-            # one tree over the firm cells, regions kept apart by a third coordinate
-            apart = float(cfg.cell_size_m) * 1e7
-            firm_points = np.column_stack([cell_ij[firm], region[firm] * apart])
-            _, nearest = cKDTree(firm_points).query(np.column_stack([cell_ij[joins], region[joins] * apart]))
-            cell_id[joins] = known[firm][nearest]
+            # the id that holds most of the region's firm points (weighted by points)
+            ceiling = cfg.max_regions + 1
+            pairs, votes = np.unique(region[firm] * ceiling + known[firm], return_inverse=True)
+            weight_of = np.bincount(votes, counts[firm])
+            order = np.lexsort((-weight_of, pairs // ceiling))
+            first = order[np.r_[True, np.diff(pairs[order] // ceiling) != 0]]
+            majority = np.zeros(region_has_firm.size, np.int64)
+            majority[pairs[first] // ceiling] = pairs[first] % ceiling
+            cell_id[joins] = majority[region[joins]]
         rest = open_cell & ~region_has_firm[region]
         if rest.any():
             n_regions = region_has_firm.size
