@@ -72,7 +72,7 @@ def test_region_parameters():
     assert values["method"] == "regions"
     config = ground_cluster_node.region_config_from_params(values)
     assert config.cell_size_m == 0.2 and config.max_regions == 996
-    assert {s.name for s in ground_cluster_node.PARAMS} >= {f"regions.{n}" for n in ("merge_scale", "firm_range_m")}
+    assert {s.name for s in ground_cluster_node.PARAMS} >= {f"regions.{n}" for n in ("merge_scale", "vote_cap")}
     with pytest.raises(ValueError, match="regions.intensity_window_cells"):
         ground_cluster_node.region_config_from_params({**values, "regions.intensity_window_cells": 4})
     with pytest.raises(ParameterValueError, match="'ground_cluster.method'"):

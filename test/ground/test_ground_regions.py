@@ -81,37 +81,47 @@ def test_gentle_slope_is_not_a_kerb():
     assert counts.max() > 0.95 * len(ids)
 
 
-def test_ids_stay_with_their_cells_over_frames():
-    """A robot drives along a road beside a sidewalk: every cell keeps the id it got first, the road and
-    the sidewalk keep one id each as they grow, and new ids appear only for new surfaces."""
+def street(rng, x0, walk_intensity=0.5):
+    """A 16 m stretch of road (dark) beside a raised sidewalk starting at x0; truth 0 road, 1 sidewalk."""
+    return scene(rng, [(x0, x0 + 16, 0, 6, 12000, {"intensity": 0.15}),
+                       (x0, x0 + 16, 6, 9, 6000, {"intensity": walk_intensity, "z": 0.12})])
+
+
+def test_ids_stay_with_their_surfaces_over_frames():
+    """A robot drives along a road beside a sidewalk: the road and the sidewalk keep one id each as they
+    grow, the two never share one, and ids_of answers what the cells remember."""
     rng = np.random.default_rng(4)
-    regions = GroundRegions(GroundRegionConfig(firm_range_m=1000.0))
-    seen: dict[tuple[int, int], int] = {}
+    regions = GroundRegions()
     road_ids, walk_ids = set(), set()
     for step in range(6):
-        x0 = 4.0 * step
-        xyz, intensity, truth = scene(rng, [(x0, x0 + 16, 0, 6, 12000, {"intensity": 0.15}),
-                                            (x0, x0 + 16, 6, 9, 6000, {"intensity": 0.5, "z": 0.12})])
-        ids = regions.add_frame(xyz, intensity, origin=np.array([x0 + 8, 3, 0]))
-        cells = np.floor(xyz[:, :2] / 0.2).astype(int)
-        for (i, j), label in zip(cells.tolist(), ids.tolist(), strict=True):
-            assert seen.setdefault((i, j), label) == label
+        xyz, intensity, truth = street(rng, 4.0 * step)
+        ids = regions.add_frame(xyz, intensity)
         road_ids |= set(np.unique(ids[truth == 0]).tolist())
         walk_ids |= set(np.unique(ids[truth == 1]).tolist())
         np.testing.assert_array_equal(regions.ids_of(xyz), ids)
-    assert len(road_ids) <= 2 and len(walk_ids) <= 2 and not road_ids & walk_ids
+    assert len(road_ids) == 1 and len(walk_ids) == 1 and not road_ids & walk_ids
 
 
-def test_far_cells_are_decided_again_when_near():
-    """Cells beyond firm_range_m take their region's id but stay open: when the robot comes near they may
-    change; near cells never do."""
+def test_a_leak_in_one_frame_heals():
+    """One frame sees the sidewalk as dark and flat as the road (rain, a bad scan) and gives both one
+    region: the cells hold their ids, so the next frames give the sidewalk its own id back and the
+    road never takes the sidewalk's cells for good."""
     rng = np.random.default_rng(5)
-    regions = GroundRegions(GroundRegionConfig(firm_range_m=10.0))
-    xyz, intensity = patch(rng, 0, 40, 0, 10, 30000, 0.3)
-    regions.add_frame(xyz, intensity, origin=np.array([0.0, 5.0, 0.0]))
-    near = xyz[:, 0] < 8
-    firm = regions._firm.reshape(-1)[regions._flat_index(np.floor(xyz[:, :2] / 0.2).astype(np.int64), False)]
-    assert firm[near].all() and not firm[xyz[:, 0] > 12].any()
+    regions = GroundRegions()
+    history = []
+    for step in range(8):
+        leak = step == 3
+        xyz, intensity, truth = scene(rng, [(0, 16, 0, 6, 12000, {"intensity": 0.15}),
+                                            (0, 16, 6, 9, 6000, {"intensity": 0.15 if leak else 0.5,
+                                                                 "z": 0.0 if leak else 0.12})])
+        ids = regions.add_frame(xyz, intensity)
+        history.append((ids, truth))
+    first_road = np.unique(history[0][0][history[0][1] == 0])
+    first_walk = np.unique(history[0][0][history[0][1] == 1])
+    assert len(first_road) == 1 and len(first_walk) == 1
+    for ids, truth in history[4:]:
+        np.testing.assert_array_equal(np.unique(ids[truth == 0]), first_road)
+        np.testing.assert_array_equal(np.unique(ids[truth == 1]), first_walk)
 
 
 def test_ids_run_out_and_the_stalest_are_given_again():
@@ -159,7 +169,7 @@ def test_cell_features_measure_roughness_and_height():
 
 
 @pytest.mark.parametrize("bad", [{"intensity_window_cells": 4}, {"roughness_window_cells": 1},
-                                 {"max_regions": 1}, {"step_scale_m": 0.0}, {"firm_range_m": -1.0}])
+                                 {"max_regions": 1}, {"step_scale_m": 0.0}, {"shared_id_share": 0.0}])
 def test_bad_config_is_refused_by_name(bad):
     with pytest.raises(ValueError, match=next(iter(bad))):
         GroundRegions(GroundRegionConfig(**bad))

@@ -134,7 +134,7 @@ class GroundClusterNode(Node):
         world = transform_points(pose, xyz)
         if isinstance(self.clusterer, GroundRegions):
             beam = beam_groups(xyz, lidar_id, ring, self.clusterer.config.beam_bin_deg)
-            ids = self.clusterer.add_frame(world, intensity, beam=beam, origin=pose[:3, 3])
+            ids = self.clusterer.add_frame(world, intensity, beam=beam)
         else:
             ids = self.clusterer.add_frame(world, intensity)
         out = PointLabels()

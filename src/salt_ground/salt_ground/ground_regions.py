@@ -19,13 +19,12 @@ Per frame, over the frame's ground points in the world frame:
 3. Felzenszwalb-style merging (``region_kernels.graph_merge``, scale ``merge_scale``), components
    under ``min_region_points`` merged into a neighbour, then adjacent regions merged while their
    *mean* features differ by at most ``region_merge_threshold`` (``region_kernels.region_merge``);
-4. ids that stay: each frame is segmented afresh; a cell keeps the id it got when it was first seen
-   within ``firm_range_m`` (far cells are sparse and re-decided when nearer). The open cells of a
-   region that holds firm cells take the id holding most of them, so a surface keeps one id as it
-   grows and ids never merge; a region with no firm cell keeps the id most of its cells had, or gets
-   a fresh one. Ids are 1..``max_regions`` (the ground part of the label space); when they run out,
-   the id of the region unseen for the longest time is given again (its old cells are forgotten),
-   which the report counts.
+4. ids that stay: each frame is segmented afresh; each cell remembers an id and how firmly (a vote
+   over the frames), a frame's region takes the id its cells hold most, one region per id and frame
+   (``_ids_by_vote``): a leak in one frame does not spread, and a cell's first, far look is not final.
+   Ids are 1..``max_regions`` (the ground part of the label space); when they run out, the id of the
+   region unseen for the longest time is given again (its old cells are forgotten), which the report
+   counts.
 """
 
 from __future__ import annotations
@@ -68,9 +67,8 @@ class GroundRegionConfig:
     strip_border_share: float = 0.8  # a region with this share of border cells is a strip ...
     strip_passes: int = 3  # ... dissolved into its neighbours, outer cells first (0: keep strips)
     max_regions: int = 996  # ids 1..max_regions
-    # cells farther than this from the sensor get the id of their region in this frame but stay open:
-    # far cells are sparse and their features poor, so they are decided again when the robot is nearer
-    firm_range_m: float = 30.0
+    vote_cap: int = 20  # a cell's firmness in its id saturates here (frames to change its mind)
+    shared_id_share: float = 0.9  # a second region of a frame may take a taken id holding this share
     beam_bin_deg: float = 0.25  # beams told apart by elevation angle when a cloud has no ring field
     beam_normalise: bool = True
 
@@ -97,7 +95,8 @@ class GroundRegionConfig:
             ("strip_border_share", 0.0 < self.strip_border_share <= 1.0, "must be in (0, 1]"),
             ("strip_passes", 0 <= self.strip_passes <= 20, "must be in [0, 20]"),
             ("max_regions", 2 <= self.max_regions <= 65535, "must be in [2, 65535]"),
-            ("firm_range_m", self.firm_range_m > 0.0, "must be > 0 m"),
+            ("vote_cap", 1 <= self.vote_cap <= 255, "must be in [1, 255]"),
+            ("shared_id_share", 0.0 < self.shared_id_share <= 1.0, "must be in (0, 1]"),
             ("beam_bin_deg", self.beam_bin_deg > 0.0, "must be > 0 deg"),
         ]
         for name, ok, reason in checks:
@@ -125,7 +124,8 @@ REGION_PARAM_DOCS = {
     "strip_border_share": "a region with at least this share of border cells is a strip along a border ...",
     "strip_passes": "... dissolved into its neighbours in this many passes (0: strips stay regions)",
     "max_regions": "ground ids are 1..max_regions (<= 996: the ground part of the label space)",
-    "firm_range_m": "cells within this range of the sensor keep their id from then on, m",
+    "vote_cap": "a cell's firmness in its id saturates here: frames it takes to change its mind",
+    "shared_id_share": "a second region of one frame may take an id already taken when it holds this share",
     "beam_bin_deg": "elevation bin that stands for a beam when a cloud has no ring field, deg",
     "beam_normalise": "divide intensity by its beam's median (per-laser gains, range fall-off)",
 }
@@ -254,7 +254,7 @@ class GroundRegions:
         self.config.validate()
         self._tile_slot: dict[int, int] = {}
         self._id = np.zeros((0, TILE_CELLS), dtype=np.uint16)  # 0 = not labelled yet
-        self._firm = np.zeros((0, TILE_CELLS), dtype=bool)  # the id is final (seen within firm_range_m)
+        self._votes = np.zeros((0, TILE_CELLS), dtype=np.uint8)  # how firmly a cell holds its id
         self._last_seen = np.zeros(self.config.max_regions + 1, dtype=np.int64)  # frame, per id
         self._id_used = np.zeros(self.config.max_regions + 1, dtype=bool)
         self.frames = 0
@@ -285,10 +285,10 @@ class GroundRegions:
             if start + missing.size > len(self._id):
                 capacity = max(start + missing.size, 2 * len(self._id), 16)
                 grown_id = np.zeros((capacity, TILE_CELLS), np.uint16)
-                grown_firm = np.zeros((capacity, TILE_CELLS), bool)
+                grown_votes = np.zeros((capacity, TILE_CELLS), np.uint8)
                 grown_id[: len(self._id)] = self._id
-                grown_firm[: len(self._firm)] = self._firm
-                self._id, self._firm = grown_id, grown_firm
+                grown_votes[: len(self._votes)] = self._votes
+                self._id, self._votes = grown_id, grown_votes
         slots = slots[inverse]
         local = ((cell_ij[:, 0] & (TILE - 1)) << TILE_BITS) + (cell_ij[:, 1] & (TILE - 1))
         return np.where(slots >= 0, slots * TILE_CELLS + local, -1)
@@ -305,7 +305,7 @@ class GroundRegions:
             store = self._id.reshape(-1)
             forgotten = np.isin(store, stale)  # the old region's cells
             store[forgotten] = 0
-            self._firm.reshape(-1)[forgotten] = False
+            self._votes.reshape(-1)[forgotten] = 0
             self.ids_reused += int(stale.size)
             ids = np.concatenate([ids, stale])
         if ids.size < count:  # more regions in one frame than ids: they share ids
@@ -316,12 +316,11 @@ class GroundRegions:
         return ids.astype(np.uint16)
 
     # ---- streaming API ------------------------------------------------------------------
-    def add_frame(self, world_xyz: np.ndarray, intensity: np.ndarray, beam: np.ndarray | None = None,
-                  origin: np.ndarray | None = None) -> np.ndarray:
+    def add_frame(self, world_xyz: np.ndarray, intensity: np.ndarray, beam: np.ndarray | None = None
+                  ) -> np.ndarray:
         """Segment one frame's ground points (world frame) and return their region ids (uint32,
         1..max_regions; every point gets one). ``beam``: a beam key per point (``beam_groups``) for the
-        per-beam intensity normalisation; ``origin``: the sensor's position in the world frame (cells
-        within ``firm_range_m`` of it keep their id from now on; default: every cell)."""
+        per-beam intensity normalisation."""
         self.frames += 1
         cfg = self.config
         world_xyz = np.asarray(world_xyz, dtype=np.float64)
@@ -333,17 +332,7 @@ class GroundRegions:
         cell_ij, point_cell, counts, features = cell_features(world_xyz, values, cfg)
         region = self.segment_cells(cell_ij, counts, features)
         flat = self._flat_index(cell_ij, create=True)
-        store, firm_store = self._id.reshape(-1), self._firm.reshape(-1)
-        known = store[flat].astype(np.int64)
-        firm = firm_store[flat] & (known > 0)
-        cell_id = self._ids_for(region, cell_ij, counts, known, firm)
-        store[flat] = cell_id.astype(np.uint16)
-        if origin is None:
-            firm_store[flat] = True
-        else:
-            centres = (cell_ij + 0.5) * cfg.cell_size_m
-            near = np.hypot(centres[:, 0] - origin[0], centres[:, 1] - origin[1]) <= cfg.firm_range_m
-            firm_store[flat[near]] = True
+        cell_id = self._ids_by_vote(region, counts, flat)
         self._last_seen[np.unique(cell_id)] = self.frames
         return cell_id[point_cell].astype(np.uint32)
 
@@ -362,50 +351,44 @@ class GroundRegions:
             region = self._dissolve_strips(region, a[adjacent], b[adjacent], features, scales)
         return region
 
-    def _ids_for(self, region: np.ndarray, cell_ij: np.ndarray, counts: np.ndarray, known: np.ndarray,
-                 firm: np.ndarray) -> np.ndarray:
-        """Ids of this frame's cells. A firm cell keeps its id (two ids never merge). An open cell in a
-        region with firm cells takes the id that holds most of the region's firm points: a surface that
-        grows keeps one id (the nearest firm cell's id instead gave the fragments along an old border a
-        share each: ~1.5x the ids on the simulated drives for the same purity). A region without firm
-        cells takes the id most of its known cells had (weighted by points), else a new id."""
+    def _ids_by_vote(self, region: np.ndarray, counts: np.ndarray, flat: np.ndarray) -> np.ndarray:
+        """Ids of this frame's cells, and the cells' memory updated.
+
+        Each cell remembers an id and how firmly it holds it (a majority vote over the frames, Boyer-Moore
+        style: +1 when a frame gives it the same id, -1 otherwise; another id takes over at 0). A region
+        of this frame takes the id its cells hold most (weighted by points and firmness); an id goes to
+        one region per frame only, unless it holds ``shared_id_share`` of another region's weight too
+        (one surface cut in two this frame). So a frame whose regions leak across a border cannot hand
+        its error on: the cells keep their ids and the next frame's regions heal it; the first-seen id
+        of a cell is not final (a far, sparse first look was often wrong). Regions with no known cell, or
+        whose ids are all taken, get fresh ids."""
         cfg = self.config
-        cell_id = np.where(firm, known, 0)
-        open_cell = ~firm
-        region_has_firm = np.zeros(int(region.max()) + 1, bool)
-        region_has_firm[region[firm]] = True
-        joins = open_cell & region_has_firm[region]
-        if joins.any():
-            # the id that holds most of the region's firm points (weighted by points)
+        store, vote_store = self._id.reshape(-1), self._votes.reshape(-1)
+        known = store[flat].astype(np.int64)
+        votes = vote_store[flat].astype(np.int64)
+        n_regions = int(region.max()) + 1
+        region_id = np.zeros(n_regions, np.int64)
+        voted = known > 0
+        if voted.any():
             ceiling = cfg.max_regions + 1
-            pairs, votes = np.unique(region[firm] * ceiling + known[firm], return_inverse=True)
-            weight_of = np.bincount(votes, counts[firm])
-            order = np.lexsort((-weight_of, pairs // ceiling))
-            first = order[np.r_[True, np.diff(pairs[order] // ceiling) != 0]]
-            majority = np.zeros(region_has_firm.size, np.int64)
-            majority[pairs[first] // ceiling] = pairs[first] % ceiling
-            cell_id[joins] = majority[region[joins]]
-        rest = open_cell & ~region_has_firm[region]
-        if rest.any():
-            n_regions = region_has_firm.size
-            region_id = np.zeros(n_regions, np.int64)
-            hinted = rest & (known > 0)
-            if hinted.any():
-                # each earlier id goes to at most one region of this frame (the one holding most of its
-                # points), and never to a region beside the id's firm cells: ids never merge
-                ceiling = cfg.max_regions + 1
-                pairs, votes = np.unique(region[hinted] * ceiling + known[hinted], return_inverse=True)
-                weight_of = np.bincount(votes, counts[hinted])
-                taken = set(np.unique(known[firm]).tolist())
-                for pair in pairs[np.argsort(-weight_of, kind="stable")].tolist():  # one per (region, id)
-                    target, hint = divmod(pair, ceiling)
-                    if region_id[target] == 0 and hint not in taken:
-                        region_id[target] = hint
-                        taken.add(hint)
-            needed = np.unique(region[rest])
-            fresh = needed[region_id[needed] == 0]
-            region_id[fresh] = self._new_ids(fresh.size, np.unique(known))
-            cell_id[rest] = region_id[region[rest]]
+            pairs, index = np.unique(region[voted] * ceiling + known[voted], return_inverse=True)
+            weight = np.bincount(index, counts[voted] * votes[voted])
+            owner = pairs // ceiling
+            share = weight / np.maximum(np.bincount(owner, weight, n_regions)[owner], 1e-12)
+            taken = np.zeros(ceiling, bool)
+            for e in np.argsort(-weight, kind="stable").tolist():  # one pass over (region, id) pairs
+                target, candidate = int(owner[e]), int(pairs[e] % ceiling)
+                if region_id[target] == 0 and (not taken[candidate] or share[e] >= cfg.shared_id_share):
+                    region_id[target] = candidate
+                    taken[candidate] = True
+        fresh = np.flatnonzero(region_id == 0)
+        region_id[fresh] = self._new_ids(fresh.size, np.unique(known))
+        cell_id = region_id[region]
+        same = known == cell_id
+        votes = np.where(same, np.minimum(votes + 1, cfg.vote_cap), votes - 1)
+        takes_over = votes <= 0
+        store[flat] = np.where(takes_over, cell_id, known).astype(np.uint16)
+        vote_store[flat] = np.where(takes_over, 1, votes).astype(np.uint8)
         return cell_id
 
     def _graph(self, cell_ij: np.ndarray, features: np.ndarray

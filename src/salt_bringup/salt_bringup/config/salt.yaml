@@ -44,7 +44,6 @@ ground_cluster:
       small_region_max_weight: 0.5
       region_merge_threshold: 0.15
       step_scale_m: 0.1
-      firm_range_m: 30.0
     cell_size_m: 0.2
     clusters: 20
     window_cells: 5
