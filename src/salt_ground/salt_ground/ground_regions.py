@@ -31,10 +31,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
-from salt_ground.region_kernels import first_hits, graph_merge, region_merge
+from salt_ground.region_kernels import first_hits, graph_merge, region_merge, window_sums
 
 __all__ = ["REGION_PARAM_DOCS", "GroundRegionConfig", "GroundRegions", "beam_groups", "beam_normalised",
            "cell_features", "ray_edges"]
@@ -131,10 +130,6 @@ REGION_PARAM_DOCS = {
 }
 
 
-def _box(image: np.ndarray, window: int) -> np.ndarray:
-    return cv2.boxFilter(image, -1, (window, window), normalize=False, borderType=cv2.BORDER_CONSTANT)
-
-
 def cell_features(xyz: np.ndarray, intensity: np.ndarray, config: GroundRegionConfig
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Cells of the points and their features.
@@ -142,45 +137,49 @@ def cell_features(xyz: np.ndarray, intensity: np.ndarray, config: GroundRegionCo
     Returns ``cell_ij`` (C, 2) int64 grid coordinates, ``point_cell`` (N,) index of each point's cell,
     ``counts`` (C,) points per cell and ``features`` (C, 4): window mean intensity, log window
     roughness (m), mean height (m), the cell's own mean intensity."""
-    size = config.cell_size_m
-    ij = np.floor(xyz[:, :2] / size).astype(np.int64)
+    ij = np.floor(xyz[:, :2] / config.cell_size_m).astype(np.int64)
     lo = ij.min(axis=0)
     local = ij - lo
-    height, width = (local.max(axis=0) + 1).tolist()
-    flat = local[:, 0] * width + local[:, 1]
-    cells, point_cell, counts = np.unique(flat, return_inverse=True, return_counts=True)
-
-    def raster(values: np.ndarray) -> np.ndarray:
-        return np.bincount(flat, values, height * width).reshape(height, width).astype(np.float32)
-
-    ones = np.ones(len(xyz))
-    n = raster(ones)
-    win_i = config.intensity_window_cells
-    mean_intensity = _box(raster(intensity), win_i) / np.maximum(_box(n, win_i), 1.0)
-    # plane z = a x + b y + c over the window, from point moments (relative to the frame's mean:
-    # float32 rasters keep centimetres there)
+    width = int(local[:, 1].max()) + 1
+    cells, point_cell, counts = np.unique(local[:, 0] * width + local[:, 1], return_inverse=True,
+                                          return_counts=True)
+    n_cells = len(cells)
+    cell_local = np.stack([cells // width, cells % width], 1)
+    # plane z = a x + b y + c over the window, from point moments (relative to the frame's mean: the
+    # sums keep millimetres there)
     centred = xyz - xyz.mean(axis=0)
     x, y, z = centred[:, 0], centred[:, 1], centred[:, 2]
-    win_r = config.roughness_window_cells
-    m = {name: _box(raster(v), win_r).ravel()[cells].astype(np.float64)
-         for name, v in (("x", x), ("y", y), ("z", z), ("xx", x * x), ("xy", x * y), ("yy", y * y),
-                         ("xz", x * z), ("yz", y * z), ("zz", z * z), ("n", ones))}
-    normal = np.stack([np.stack([m["xx"], m["xy"], m["x"]], -1), np.stack([m["xy"], m["yy"], m["y"]], -1),
-                       np.stack([m["x"], m["y"], m["n"]], -1)], -2)
-    rhs = np.stack([m["xz"], m["yz"], m["z"]], -1)
-    enough = m["n"] >= 4
+    moments = (intensity, x, y, z, x * x, x * y, y * y, x * z, y * z, z * z)
+    per_cell = np.stack([np.bincount(point_cell, m, n_cells) for m in moments] + [counts.astype(np.float64)], 1)
+
+    def windowed(window: int, columns: list[int]) -> np.ndarray:
+        half = window // 2
+        index = np.full((int(cell_local[:, 0].max()) + 1 + 2 * half, width + 2 * half), -1, np.int64)
+        index[cell_local[:, 0] + half, cell_local[:, 1] + half] = np.arange(n_cells)
+        return window_sums(cell_local[:, 0].copy(), cell_local[:, 1].copy(), index,
+                           np.ascontiguousarray(per_cell[:, columns]), half)
+
+    win_i, win_r = config.intensity_window_cells, config.roughness_window_cells
+    if win_i == win_r:
+        sums = windowed(win_i, list(range(11)))
+        intensity_sums, m = sums[:, [0, 10]], sums[:, 1:]
+    else:
+        intensity_sums, m = windowed(win_i, [0, 10]), windowed(win_r, list(range(1, 11)))
+    mean_intensity = intensity_sums[:, 0] / np.maximum(intensity_sums[:, 1], 1.0)
+    sx, sy, sz, sxx, sxy, syy, sxz, syz, szz, sn = m.T
+    normal = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1), np.stack([sx, sy, sn], -1)], -2)
+    rhs = np.stack([sxz, syz, sz], -1)
+    enough = sn >= 4
     normal[~enough] = np.eye(3)
     rhs[~enough] = 0.0
     coef = np.linalg.solve(normal + np.eye(3) * 1e-9, rhs[..., None])[..., 0]
-    residual = np.maximum(m["zz"] - (coef * rhs).sum(-1), 0.0) / np.maximum(m["n"], 1.0)
+    residual = np.maximum(szz - (coef * rhs).sum(-1), 0.0) / np.maximum(sn, 1.0)
     roughness = np.sqrt(residual)
     roughness[~enough] = np.median(roughness[enough]) if enough.any() else 0.0
-    mean_z = raster(xyz[:, 2]).ravel()[cells] / counts
-    cell_intensity = np.bincount(point_cell, intensity, len(cells)) / counts
-    features = np.stack([mean_intensity.ravel()[cells], np.log(roughness + ROUGHNESS_FLOOR_M), mean_z,
-                         cell_intensity], 1)
-    cell_ij = np.stack([cells // width, cells % width], 1) + lo
-    return cell_ij, point_cell, counts, features
+    mean_z = per_cell[:, 3] / counts + xyz[:, 2].mean()
+    features = np.stack([mean_intensity, np.log(roughness + ROUGHNESS_FLOOR_M), mean_z,
+                         per_cell[:, 0] / counts], 1)
+    return cell_local + lo, point_cell, counts, features
 
 
 def ray_edges(cell_ij: np.ndarray, directions: int, max_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -229,7 +228,9 @@ def beam_normalised(intensity: np.ndarray, beam: np.ndarray) -> np.ndarray:
     if intensity.size == 0:
         return intensity
     keys, group = np.unique(beam, return_inverse=True)
-    order = np.lexsort((intensity, group))
+    lo, hi = float(intensity.min()), float(intensity.max())
+    fine = ((intensity - lo) / max(hi - lo, 1e-300) * (2**20 - 1)).astype(np.int64)  # order kept to 1e-6
+    order = np.argsort(group * 2**20 + fine)  # one sort: by beam, then by intensity
     counts = np.bincount(group, minlength=keys.size)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     median = intensity[order[starts + (counts - 1) // 2]]  # lower median of each beam
@@ -398,7 +399,7 @@ class GroundRegions:
         link to their 8-neighbourhood), their lengths (m) and weights, and the feature scales used."""
         cfg = self.config
         a, b, d = ray_edges(cell_ij, cfg.directions, max(1, int(np.ceil(cfg.link_radius_m / cfg.cell_size_m))))
-        d = d * cfg.cell_size_m
+        d = d * cfg.cell_size_m  # an edge found from both ends stays twice: the second copy is skipped
         scales = np.array([_spread(features[:, 0], INTENSITY_SPREAD_FLOOR) / max(cfg.intensity_weight, 1e-12),
                            _spread(features[:, 1], ROUGHNESS_SPREAD_FLOOR) / max(cfg.roughness_weight, 1e-12)])
         step = np.maximum(np.abs(features[a, 2] - features[b, 2]) - cfg.step_slope * d, 0.0)

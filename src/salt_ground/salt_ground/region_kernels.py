@@ -127,3 +127,21 @@ def first_hits(local_i: np.ndarray, local_j: np.ndarray, index: np.ndarray, step
                     found += 1
                     break
     return edge_a[:found], edge_b[:found], length[:found]
+
+
+@njit(cache=True, nogil=True)
+def window_sums(local_i: np.ndarray, local_j: np.ndarray, index: np.ndarray, per_cell: np.ndarray,
+                half: int) -> np.ndarray:
+    """For each cell, the sums of ``per_cell`` (C, F) over the occupied cells of its (2 half + 1)^2
+    window; ``index`` holds each cell's number at (local_i + half, local_j + half), -1 where empty.
+    A box filter on the occupied cells only: its cost follows the cells, not the frame's extent."""
+    n, features = per_cell.shape
+    out = np.zeros((n, features))
+    for c in range(n):
+        for di in range(-half, half + 1):
+            for dj in range(-half, half + 1):
+                hit = index[local_i[c] + half + di, local_j[c] + half + dj]
+                if hit >= 0:
+                    for f in range(features):
+                        out[c, f] += per_cell[hit, f]
+    return out
