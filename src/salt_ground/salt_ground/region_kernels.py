@@ -10,17 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-
-@njit(cache=True, nogil=True)
-def _find(parent: np.ndarray, node: int) -> int:
-    root = node
-    while parent[root] != root:
-        root = parent[root]
-    while parent[node] != root:  # path compression
-        following = parent[node]
-        parent[node] = root
-        node = following
-    return root
+from salt_common.union_find import find_root as _find
 
 
 @njit(cache=True, nogil=True)

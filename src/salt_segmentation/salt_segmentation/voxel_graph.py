@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from salt_common.union_find import find_root as _find
+
 _BITS = 21  # per axis: keys up to +-2^20 voxels (+-200 km at 0.2 m)
 
 
@@ -25,18 +27,6 @@ def pack_keys(keys: np.ndarray) -> np.ndarray:
 
 def pack_offset(offset: np.ndarray) -> int:
     return int((int(offset[0]) << (2 * _BITS)) + (int(offset[1]) << _BITS) + int(offset[2]))
-
-
-@njit(cache=True, nogil=True)
-def _find(parent: np.ndarray, i: int) -> int:
-    root = i
-    while parent[root] != root:
-        root = parent[root]
-    while parent[i] != root:  # path compression
-        nxt = parent[i]
-        parent[i] = root
-        i = nxt
-    return root
 
 
 @njit(cache=True, nogil=True)
