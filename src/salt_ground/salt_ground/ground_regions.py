@@ -9,16 +9,19 @@ and they meet at kerbs (height steps): cues that hold at a border, not across th
 
 Per frame, over the frame's ground points in the world frame:
 
-1. cells of ``cell_size_m``; per cell, from dense rasters and box filters: the mean intensity over an
-   ``intensity_window_cells`` window, the residual of a least-squares plane over a
-   ``roughness_window_cells`` window (roughness), the mean height;
+1. cells of ``cell_size_m``; per cell, from sums over the occupied cells of a window
+   (``region_kernels.window_sums``): the mean intensity over an ``intensity_window_cells`` window (each
+   return first divided by its beam's median, ``beam_normalised``), the residual of a least-squares
+   plane over a ``roughness_window_cells`` window (roughness), the mean height;
 2. a graph from each cell to the first cell in each of ``directions`` directions within
-   ``link_radius_m`` (so the sparse rings far from the sensor still connect); edge weight = |intensity difference| /
-   its spread + |log roughness difference| / its spread + height step beyond ``step_slope`` per
-   metre / ``step_scale_m``;
+   ``link_radius_m`` (so the sparse rings far from the sensor still connect); edge weight =
+   |intensity difference| / its spread + |log roughness difference| / its spread + height step beyond
+   ``step_slope`` per metre / ``step_scale_m``;
 3. Felzenszwalb-style merging (``region_kernels.graph_merge``, scale ``merge_scale``), components
-   under ``min_region_points`` merged into a neighbour, then adjacent regions merged while their
-   *mean* features differ by at most ``region_merge_threshold`` (``region_kernels.region_merge``);
+   under ``min_region_points`` merged into a neighbour through an edge no heavier than
+   ``small_region_max_weight``, adjacent regions merged while their *mean* features differ by at most
+   ``region_merge_threshold`` (``region_kernels.region_merge``), and the strips the windows smear along
+   a border dissolved into their neighbours (``_dissolve_strips``);
 4. ids that stay: each frame is segmented afresh; each cell remembers an id and how firmly (a vote
    over the frames), a frame's region takes the id its cells hold most, one region per id and frame
    (``_ids_by_vote``): a leak in one frame does not spread, and a cell's first, far look is not final.
