@@ -66,4 +66,20 @@ fi
 if [ -x "$ROOT/src/salt_ui/build.sh" ] && command -v npm >/dev/null; then
   "$ROOT/src/salt_ui/build.sh" >&2
 fi
+# 5. Numba's caches: the graph's compiled kernels (renderer, colours, watershed, merges, ground regions)
+#    take ~50 s to compile on first use; compile them here, on a 3-frame simulated bag, so that a
+#    newcomer's first `salt label` runs at the speed the README gives. Redone when a kernel's source changes.
+kernels_hash=$(hash_of $(grep -rl --include='*.py' '@njit' "$ROOT/src" | sort))
+if ! fresh numba_cache "$kernels_hash"; then
+  log "compiling the numba kernels once (~1 minute)"
+  warm=$(mktemp -d)
+  if "$VENV/bin/salt" sim --scenario urban --lidar hdl64 --frames 3 --density 0.1 --seed 1 --out "$warm/warm.mcap" \
+       > "$warm/sim.log" 2>&1 \
+     && "$VENV/bin/salt" label "$warm/warm.mcap" --out "$warm/run" > "$warm/label.log" 2>&1; then
+    stamp numba_cache "$kernels_hash"
+    rm -rf "$warm"
+  else
+    log "warning: warming the numba caches failed (logs in $warm); the first salt label compiles them"
+  fi
+fi
 log "ready in $((SECONDS - started)) s"
