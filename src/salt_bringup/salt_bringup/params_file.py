@@ -27,10 +27,19 @@ def load_params(path: Path) -> dict[str, dict[str, Any]]:
 
 
 def merge_params(base: dict, override: dict) -> dict:
-    merged = {node: dict(values) for node, values in base.items()}
+    """``override`` over ``base``, node by node; nested groups (``ground_cluster.regions``) merge key by key,
+    so a user's ``regions: {min_region_points: 100}`` keeps the graph file's other ``regions`` values."""
+
+    def merged(under: dict, over: dict) -> dict:
+        out = dict(under)
+        for key, value in over.items():
+            out[key] = merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+        return out
+
+    result = {node: dict(values) for node, values in base.items()}
     for node, values in override.items():
-        merged.setdefault(node, {}).update(values)
-    return merged
+        result[node] = merged(result.get(node, {}), values)
+    return result
 
 
 class _NoAliasDumper(yaml.SafeDumper):
