@@ -77,3 +77,14 @@ def test_region_parameters():
         ground_cluster_node.region_config_from_params({**values, "regions.intensity_window_cells": 4})
     with pytest.raises(ParameterValueError, match="'ground_cluster.method'"):
         spec(ground_cluster_node.PARAMS, "method").validate("kmeans", "ground_cluster")
+
+
+@pytest.mark.parametrize("argument,named,hint", [
+    ("regions.min_region_point:=100", "ground_cluster.regions.min_region_point", "regions.min_region_points"),
+    ("cluster:=30", "ground_cluster.cluster", "clusters"),
+])
+def test_a_parameter_the_node_does_not_have_is_refused_with_the_nearest_name(argument, named, hint, capsys):
+    """rclpy ignores parameters a node never declares: a misspelt one would run with the default."""
+    assert ground_cluster_node.main(["node", "--ros-args", "-p", argument]) == 2
+    err = capsys.readouterr().err
+    assert f"'{named}'" in err and f"did you mean '{hint}'" in err

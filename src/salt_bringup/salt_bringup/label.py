@@ -215,6 +215,7 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
 
         monitor = MonitorNode()
         executor.add_node(monitor)
+        from salt_common.params import refuse_unknown_parameters
         from salt_common.ros_stage import ReadinessReporter
 
         readiness = []
@@ -222,6 +223,7 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
             nodes[spec.name] = spec.load_class()()
             if spec.name != PLAYER.name:
                 readiness.append(ReadinessReporter(nodes[spec.name]))
+            refuse_unknown_parameters(nodes[spec.name])
             executor.add_node(nodes[spec.name])
         writer, player = nodes["writer"], nodes.get(PLAYER.name)
         last_progress, last_done, flush_deadline = time.monotonic(), 0, float("inf")

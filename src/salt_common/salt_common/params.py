@@ -78,3 +78,24 @@ def declare_parameters(node: Any, specs: list[ParamSpec]) -> dict[str, Any]:
             raw = []
         values[spec.name] = spec.validate(raw, node.get_name())
     return values
+
+
+#: parameters rclpy declares on every node by itself
+ROS_OWN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+
+
+def refuse_unknown_parameters(node: Any) -> None:
+    """Raise ParameterValueError when the parameter file (or overrides) gives ``node`` a parameter it never
+    declared: rclpy ignores those without a word, so a misspelt ``fine_eps`` for ``fine_eps_m`` would run
+    with the default. Call once the node has declared everything; names the nearest declared parameter."""
+    import difflib
+
+    declared = set(node._parameters)
+    unknown = sorted(set(node._parameter_overrides) - declared - ROS_OWN_PARAMETERS)
+    if unknown:
+        hints = []
+        for name in unknown:
+            near = difflib.get_close_matches(name, sorted(declared), n=1, cutoff=0.5)
+            hints.append(f"'{node.get_name()}.{name}'" + (f" (did you mean '{near[0]}'?)" if near else ""))
+        raise ParameterValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(hints)}: "
+                                  f"not a parameter of node '{node.get_name()}'")

@@ -9,6 +9,7 @@ from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from salt_common.params import refuse_unknown_parameters
 from salt_common.stream import EndOfStream
 from salt_msgs.msg import StreamEnd
 
@@ -240,6 +241,7 @@ def run_nodes(node_factories: list[Any], argv: list[str] | None = None, until: A
         for factory in node_factories:
             nodes.append(factory())
             readiness.append(ReadinessReporter(nodes[-1]))
+            refuse_unknown_parameters(nodes[-1])
             executor.add_node(nodes[-1])
         while rclpy.ok() and not (until and until(nodes)):
             executor.spin_once(timeout_sec=0.1)
