@@ -95,9 +95,8 @@ class GroundClusterNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("ground_cluster", **node_kwargs)
         self.params = declare_parameters(self, PARAMS)
-        self.method = self.params["method"]
         self.clusterer: GroundClusterer | GroundRegions
-        if self.method == "regions":
+        if self.params["method"] == "regions":
             self.clusterer = GroundRegions(region_config_from_params(self.params))
             self.ceiling_id = self.clusterer.config.max_regions + 1
             summary = f"ground regions, ids 1..{self.clusterer.config.max_regions}"

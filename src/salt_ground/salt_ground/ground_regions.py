@@ -341,7 +341,8 @@ class GroundRegions:
         return cell_id[point_cell].astype(np.uint32)
 
     def segment_cells(self, cell_ij: np.ndarray, counts: np.ndarray, features: np.ndarray) -> np.ndarray:
-        """Region index (0..R-1) of each cell of one frame: graph merge, then merge of regions by means."""
+        """Region index (0..R-1) of each cell of one frame: graph merge, merge of regions by their mean
+        features, strips along borders dissolved (module docstring, step 3)."""
         cfg = self.config
         a, b, length, weight, scales = self._graph(cell_ij, features)
         order = np.argsort(weight.astype(np.float32))  # deterministic; ties in any fixed order
