@@ -27,7 +27,8 @@ for _package in ("salt_common", "salt_ground", "salt_aggregation", "salt_sim"):
     sys.path.insert(0, str(ROOT / "src" / _package))
 
 from salt_aggregation.superframe import SuperframeBuilder, SuperframeConfig  # noqa: E402
-from salt_ground.ground_split import OBJECT, GroundSplitConfig, GroundSplitter  # noqa: E402
+from salt_common.wire import POINT_OBJECT  # noqa: E402
+from salt_ground.ground_split import GroundSplitConfig, GroundSplitter  # noqa: E402
 
 KITTI_DIR = Path("/work/shared/data/kitti-00-real/velodyne")
 
@@ -42,7 +43,7 @@ def kitti_stream(n_frames: int):
         pose = np.eye(4)
         pose[0, 3] = 0.86 * index
         scan = scans[index % len(scans)]
-        yield index, pose, scan[:, :3], scan[:, 3], labels[index % len(scans)] == OBJECT
+        yield index, pose, scan[:, :3], scan[:, 3], labels[index % len(scans)] == POINT_OBJECT
 
 
 def sim_stream(n_frames: int):
@@ -54,7 +55,7 @@ def sim_stream(n_frames: int):
         local = np.stack([sensor.points[c] for c in "xyz"], 1).astype(np.float64)
         xyz = (local @ sensor.extrinsic[:3, :3].T + sensor.extrinsic[:3, 3]).astype(np.float32)
         intensity = sensor.points["intensity"] / max(float(np.percentile(sensor.points["intensity"], 99)), 1e-6)
-        yield frame.index, frame.pose, xyz, np.clip(intensity, 0, 1), splitter.classify(xyz) == OBJECT
+        yield frame.index, frame.pose, xyz, np.clip(intensity, 0, 1), splitter.classify(xyz) == POINT_OBJECT
 
 
 def run(name: str, stream, with_msg: bool) -> None:

@@ -32,9 +32,10 @@ for _package in ("salt_common", "salt_ground", "salt_sim"):
 
 from salt_common.pointcloud import structured  # noqa: E402
 from salt_common.transforms import transform_points  # noqa: E402
+from salt_common.wire import POINT_CEILING, POINT_GROUND  # noqa: E402
 from salt_ground.cloud_fields import with_uint8_field  # noqa: E402
 from salt_ground.ground_cluster import GroundClusterer  # noqa: E402
-from salt_ground.ground_split import CEILING, GROUND, GroundSplitConfig, GroundSplitter  # noqa: E402
+from salt_ground.ground_split import GroundSplitConfig, GroundSplitter  # noqa: E402
 
 KITTI_DIR = Path("/work/shared/data/kitti-00-real/velodyne")
 GROUND_CLASSES = (40, 44, 48, 49, 60, 72)
@@ -107,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         xyz = [s[:, :3] for s in scans]
         split, with_field, fastest = time_split(xyz, GroundSplitConfig(sensor_height_m=1.73), args.repeat)
         splitter = GroundSplitter(GroundSplitConfig(sensor_height_m=1.73))
-        share = np.mean([np.mean(splitter.classify(x) == GROUND) for x in xyz])
+        share = np.mean([np.mean(splitter.classify(x) == POINT_GROUND) for x in xyz])
         print(f"KITTI real ({len(scans)} scans, {np.mean([len(s) for s in scans]):.0f} pts): "
               f"split {split:.1f} ms (min {fastest:.1f}), split + field {with_field:.1f} ms; ground share {share:.2f} "
               "(no labels: qualitative only)")
@@ -140,10 +141,10 @@ def main(argv: list[str] | None = None) -> int:
         labels = [splitter.classify(f[0]) for f in frames[name]]
         predicted = np.concatenate(labels)
         semantic = np.concatenate([f[2] for f in frames[name]])
-        precision, recall = precision_recall(predicted == GROUND, np.isin(semantic, GROUND_CLASSES))
+        precision, recall = precision_recall(predicted == POINT_GROUND, np.isin(semantic, GROUND_CLASSES))
         line = f"{name:7s} ({rig}, {len(frames[name])} frames): ground P {precision:.3f} R {recall:.3f}"
         if indoor:
-            c_precision, c_recall = precision_recall(predicted == CEILING, semantic == CEILING_CLASS)
+            c_precision, c_recall = precision_recall(predicted == POINT_CEILING, semantic == CEILING_CLASS)
             line += f"; ceiling P {c_precision:.3f} R {c_recall:.3f}"
         print(line)
         cluster_inputs[name] = [(f, lab) for f, lab in zip(frames[name], labels, strict=True)]
@@ -154,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
         times, ids_all, classes_all = [], [], []
         consistent = seen = 0
         for (xyz, intensity, semantic, pose), labels in inputs:
-            on_ground = labels == GROUND
+            on_ground = labels == POINT_GROUND
             world = transform_points(pose, xyz[on_ground])
             before = clusterer.ids_of(world)
             started = time.perf_counter()

@@ -8,12 +8,12 @@ from scipy.spatial import ConvexHull
 
 from salt_alignment import render
 from salt_alignment.render import (
-    EMPTY_INDEX,
     PinholeCamera,
     hole_fraction,
     render_points,
     render_voxels,
 )
+from salt_common.wire import NO_VOXEL
 
 K = np.array([[421.466, 0.0, 319.5], [0.0, 421.466, 239.5], [0.0, 0.0, 1.0]])
 BACKENDS = ["numba", "numpy"]
@@ -59,10 +59,10 @@ def test_known_cube_lands_on_expected_pixels(backend: str) -> None:
     half = 421.466 * 0.5 / 9.5  # front face at depth 9.5 m
     assert cols.min() == np.ceil(319.5 - half) and cols.max() == np.floor(319.5 + half)
     assert rows.min() == np.ceil(239.5 - half) and rows.max() == np.floor(239.5 + half)
-    assert (res.voxel_index != 0).sum() == (res.voxel_index == EMPTY_INDEX).sum()
+    assert (res.voxel_index != 0).sum() == (res.voxel_index == NO_VOXEL).sum()
     assert np.all(res.rgb[rows, cols] == [255, 0, 0])
     assert np.allclose(res.depth[rows, cols], 10.0)
-    assert np.all(res.depth[res.voxel_index == EMPTY_INDEX] == 0)
+    assert np.all(res.depth[res.voxel_index == NO_VOXEL] == 0)
 
 
 def test_cube_left_of_camera_lands_left() -> None:

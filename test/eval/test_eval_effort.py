@@ -172,8 +172,3 @@ def test_cli_passes_ground_segments(tmp_path: Path, capsys):
     assert data["info"]["points_to_fix_in_ground_pct"] == pytest.approx(0.0)
     assert data["info"]["ground_segment_ids"] == f"1..{cli.OBJECT_ID_BASE - 1}"
     assert "annotator effort" in capsys.readouterr().out
-
-
-def test_ground_object_boundary_matches_the_labeler():
-    label_space = pytest.importorskip("salt_segmentation.label_space")
-    assert cli.OBJECT_ID_BASE == label_space.OBJECT_ID_BASE

@@ -3,6 +3,7 @@
 import pytest
 
 from salt_common.params import ParameterValueError
+from salt_common.wire import CEILING_ID
 from salt_ground import ground_cluster_node, ground_split_node
 
 
@@ -52,8 +53,8 @@ def test_segment_labels():
     import numpy as np
 
     ground = np.array([0, 1, 2, 1, 0], np.uint8)
-    labels = ground_cluster_node.segment_labels(ground, np.array([3, 7], np.uint32), clusters=20)
-    np.testing.assert_array_equal(labels, [0, 3, 21, 7, 0])
+    labels = ground_cluster_node.segment_labels(ground, np.array([3, 7], np.uint32))
+    np.testing.assert_array_equal(labels, [0, 3, CEILING_ID, 7, 0])
 
 
 @pytest.mark.parametrize("module,argument,name", [

@@ -7,17 +7,9 @@ import pytest
 from ground_synthetic import room_scan
 
 from salt_common.pointcloud import structured
+from salt_common.wire import POINT_CEILING, POINT_GROUND, POINT_OBJECT
 from salt_ground.cloud_fields import with_uint8_field
-from salt_ground.ground_split import (
-    CEILING,
-    GROUND,
-    OBJECT,
-    GroundSplitConfig,
-    GroundSplitter,
-    classify_ground,
-    split_ground,
-    splitter_for,
-)
+from salt_ground.ground_split import GroundSplitConfig, GroundSplitter, classify_ground, split_ground, splitter_for
 
 KITTI = Path("/work/shared/data/kitti-00-real/velodyne/000003.bin")
 
@@ -78,19 +70,19 @@ def test_tiny_scan_is_all_objects():
 def test_outdoor_has_no_ceiling():
     xyz, _ = street_scan()
     labels = classify_ground(xyz, GroundSplitConfig())
-    assert labels.dtype == np.uint8 and set(np.unique(labels)) <= {OBJECT, GROUND}
+    assert labels.dtype == np.uint8 and set(np.unique(labels)) <= {POINT_OBJECT, POINT_GROUND}
 
 
 def test_ceiling_split_on_synthetic_room():
     xyz, truth = room_scan(floor_z=-1.0, ceiling_z=1.6)
     config = GroundSplitConfig.for_beams(16, sensor_height_m=1.0, indoor=True, ceiling_height_m=1.6)
     labels = classify_ground(xyz, config)
-    for label, min_precision in ((GROUND, 0.9), (CEILING, 0.8)):
+    for label, min_precision in ((POINT_GROUND, 0.9), (POINT_CEILING, 0.8)):
         precision, recall = precision_recall(labels == label, truth == label)
         assert precision >= min_precision and recall >= 0.95, (label, precision, recall)
     # walls stay objects: most wall points are neither floor nor ceiling
-    walls = truth == OBJECT
-    assert np.mean(labels[walls] == OBJECT) >= 0.85
+    walls = truth == POINT_OBJECT
+    assert np.mean(labels[walls] == POINT_OBJECT) >= 0.85
 
 
 def test_base_frame_on_the_ground_is_shifted_for_patchwork():
@@ -102,7 +94,7 @@ def test_base_frame_on_the_ground_is_shifted_for_patchwork():
     in_base = GroundSplitter(GroundSplitConfig.for_beams(16, sensor_height_m=0.0, indoor=True,
                                                          ceiling_height_m=2.6)).classify(on_floor)
     assert np.mean(in_base == in_sensor) > 0.99
-    precision, recall = precision_recall(in_base == GROUND, truth == GROUND)
+    precision, recall = precision_recall(in_base == POINT_GROUND, truth == POINT_GROUND)
     assert precision >= 0.9 and recall >= 0.95
 
 
@@ -115,8 +107,8 @@ def test_flat_band_puts_low_furniture_back_to_objects():
     config = GroundSplitConfig.for_beams(16, sensor_height_m=1.0, indoor=True, ceiling_height_m=1.6,
                                          flat_band_m=0.1)
     labels = GroundSplitter(config).classify(cloud)
-    assert np.all(labels[len(xyz):] == OBJECT)
-    precision, recall = precision_recall(labels[: len(xyz)] == GROUND, truth == GROUND)
+    assert np.all(labels[len(xyz):] == POINT_OBJECT)
+    precision, recall = precision_recall(labels[: len(xyz)] == POINT_GROUND, truth == POINT_GROUND)
     assert precision >= 0.9 and recall >= 0.95
 
 

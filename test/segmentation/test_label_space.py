@@ -3,11 +3,8 @@
 import numpy as np
 import pytest
 
+from salt_common.wire import FIRST_OBJECT_ID, NO_VOXEL, UNCLUSTERED_GROUND_ID, UNSEGMENTED_OBJECT_ID
 from salt_segmentation.label_space import (
-    FIRST_OBJECT_ID,
-    NO_VOXEL,
-    UNCLUSTERED_GROUND_ID,
-    UNSEGMENTED_OBJECT_ID,
     IdAllocator,
     LabelSpace,
     fill_from_nearest,
@@ -80,7 +77,7 @@ def test_fill_from_nearest_within_a_subset():
 
 
 def test_fill_frame_voxels_uses_the_nearest_labelled_voxel_of_the_frame():
-    from salt_segmentation.label_space import NO_VOXEL, fill_frame_voxels
+    from salt_segmentation.label_space import fill_frame_voxels
 
     centres = np.array([[0.0, 0, 0], [0.2, 0, 0], [5.0, 0, 0], [5.2, 0, 0], [0.4, 0, 0]])
     voxel_labels = np.array([7, 0, 9, 0, 0], dtype=np.uint32)

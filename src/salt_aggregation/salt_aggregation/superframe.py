@@ -21,8 +21,7 @@ from typing import Any
 import numpy as np
 
 from salt_aggregation.keyframes import KeyframeConfig, KeyframeSelector
-
-NO_VOXEL = np.uint32(0xFFFFFFFF)
+from salt_common.wire import NO_VOXEL
 
 
 @dataclass

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-EMPTY = np.uint32(0xFFFFFFFF)
+from salt_common.wire import NO_VOXEL
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -35,7 +35,7 @@ def colour_pixels(voxel_index: np.ndarray, depth: np.ndarray, voxel_intensity: n
     for r in range(height):
         for c in range(width):
             v = voxel_index[r, c]
-            if v == EMPTY:
+            if v == NO_VOXEL:
                 continue
             d = depth[r, c]
             highest = np.float32(-np.inf)
@@ -44,7 +44,7 @@ def colour_pixels(voxel_index: np.ndarray, depth: np.ndarray, voxel_intensity: n
                 rr = min(max(r + dr, 0), height - 1)
                 for dc in range(-radius, radius + 1):
                     cc = min(max(c + dc, 0), width - 1)
-                    if voxel_index[rr, cc] != EMPTY:
+                    if voxel_index[rr, cc] != NO_VOXEL:
                         x = depth[rr, cc]
                         if x > highest:
                             highest = x

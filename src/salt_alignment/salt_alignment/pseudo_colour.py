@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .render import EMPTY_INDEX, RenderResult
+from .render import RenderResult
 
 
 @dataclass(frozen=True)
@@ -172,5 +172,5 @@ def voxel_hue(voxel_intensity: np.ndarray, stats: ColourStatistics,
     return stats.intensity(voxel_intensity) * config.hue_span_deg
 
 
-__all__ = ["EMPTY_INDEX", "ColourStatistics", "EqualisationCurve", "PseudoColourConfig", "depth_edges",
+__all__ = ["ColourStatistics", "EqualisationCurve", "PseudoColourConfig", "depth_edges",
            "hsi_to_rgb", "pseudo_colour", "voxel_hue"]

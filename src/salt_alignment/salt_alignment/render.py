@@ -41,7 +41,7 @@ from typing import Literal
 
 import numpy as np
 
-EMPTY_INDEX = np.uint32(0xFFFFFFFF)
+from salt_common.wire import NO_VOXEL
 
 # Corner c of a unit cube has signs (bit0 -> x, bit1 -> y, bit2 -> z), 0 -> -1/2, 1 -> +1/2.
 _CORNER_SIGNS = np.array([[(c >> k) & 1 for k in range(3)] for c in range(8)], dtype=np.float64) - 0.5
@@ -112,7 +112,7 @@ class PinholeCamera:
 @dataclass
 class RenderResult:
     """A rendered pseudo-image: ``rgb`` (H, W, 3) uint8, ``voxel_index`` (H, W) uint32 into the input
-    voxel list (``EMPTY_INDEX`` where empty) and ``depth`` (H, W) float32 along the optical axis
+    voxel list (``NO_VOXEL`` where empty) and ``depth`` (H, W) float32 along the optical axis
     (metres, voxel centre; 0 where empty)."""
 
     rgb: np.ndarray
@@ -121,7 +121,7 @@ class RenderResult:
 
     @property
     def filled(self) -> np.ndarray:
-        return self.voxel_index != EMPTY_INDEX
+        return self.voxel_index != NO_VOXEL
 
     def visible_voxels(self) -> np.ndarray:
         """Sorted ids of the voxels that own at least one pixel."""
@@ -181,7 +181,7 @@ def _occluded(zbuffer: np.ndarray, blocks: np.ndarray, width: int, height: int) 
     image of the blocks with an empty pixel answers each voxel with 4 lookups."""
     b = _OCCLUSION_BLOCK
     bw, bh = -(-width // b), -(-height // b)
-    empty = (zbuffer == EMPTY_INDEX).reshape(height, width)
+    empty = (zbuffer == NO_VOXEL).reshape(height, width)
     if width % b or height % b:
         padded = np.ones((bh * b, bw * b), dtype=bool)
         padded[:height, :width] = empty
@@ -314,7 +314,7 @@ def _render_numba(kernels, centres: np.ndarray, voxel_size: float, camera: Pinho
     # numpy's argsort, not numba's: equal distances must get the reference path's ranks.
     sort = np.argsort(key)
     offsets = np.ascontiguousarray((voxel_size * _CORNER_SIGNS).astype(np.float32) @ rot)
-    voxel_index = np.full(width * height, EMPTY_INDEX, dtype=np.uint32)
+    voxel_index = np.full(width * height, NO_VOXEL, dtype=np.uint32)
     depth = np.zeros(width * height, dtype=np.float32)
     rgb = np.zeros((width * height, 3), dtype=np.uint8)
     palette = (np.zeros((0, 3), np.uint8) if colours is None
@@ -369,7 +369,7 @@ def _render_numpy(centres: np.ndarray, voxel_size: float, camera: PinholeCamera,
     # Blocks touched by each voxel's conservative screen disc (bounding sphere), in depth order.
     blocks = (_block_ranges(u[sort], v[sort], radius_u[sort], radius_v[sort], width, height)
               if occlusion_cull else None)
-    zbuffer = np.full(width * height, EMPTY_INDEX, dtype=np.uint32)
+    zbuffer = np.full(width * height, NO_VOXEL, dtype=np.uint32)
     offsets = ((voxel_size * _CORNER_SIGNS).astype(np.float32) @ rot)  # (8, 3) in camera frame
     ox, oy, oz = offsets[:, 0:1], offsets[:, 1:2], offsets[:, 2:3]
 
@@ -420,9 +420,9 @@ def _render_numpy(centres: np.ndarray, voxel_size: float, camera: PinholeCamera,
 def _finish(zbuffer: np.ndarray, order: np.ndarray, depth_of: np.ndarray,
             colours: np.ndarray | None, width: int, height: int) -> RenderResult:
     """Turn a z-buffer of depth ranks into the index, depth and rgb images."""
-    filled = np.flatnonzero(zbuffer != EMPTY_INDEX)
+    filled = np.flatnonzero(zbuffer != NO_VOXEL)
     winner = order[zbuffer[filled]]
-    voxel_index = np.full(width * height, EMPTY_INDEX, dtype=np.uint32)
+    voxel_index = np.full(width * height, NO_VOXEL, dtype=np.uint32)
     voxel_index[filled] = winner
     depth = np.zeros(width * height, dtype=np.float32)
     depth[filled] = depth_of[winner]
@@ -450,7 +450,7 @@ def render_points(points: np.ndarray, camera: PinholeCamera, colours: np.ndarray
     sort = np.argsort(dist2, kind="stable")
     order, col, row = ids[sort], col[sort], row[sort]
     ranks = np.arange(order.size, dtype=np.uint32)
-    zbuffer = np.full(width * height, EMPTY_INDEX, dtype=np.uint32)
+    zbuffer = np.full(width * height, NO_VOXEL, dtype=np.uint32)
     offsets = np.arange(-radius_px, radius_px + 1)
     for dr in offsets:
         for dc in offsets:  # (2r+1)^2 vectorised passes, r is 0 or 1 in practice

@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-_EMPTY = np.uint32(0xFFFFFFFF)
+from salt_common.wire import NO_VOXEL
+
 _BLOCK = 4  # occlusion block edge in pixels (the reference's _OCCLUSION_BLOCK)
 _TILE = 8  # occlusion tile edge in blocks (32 pixels)
 _SCAN_MAX = 64  # screen discs over more blocks are tested per tile
@@ -124,7 +125,7 @@ def draw_voxels(sort: np.ndarray, ids: np.ndarray, xs: np.ndarray, ys: np.ndarra
                 voxel_index: np.ndarray, depth: np.ndarray, rgb: np.ndarray) -> None:
     """Draw the culled voxels in ``sort`` order (nearest first) into the flat output images.
 
-    ``voxel_index`` must come in all ``EMPTY``; ``depth`` all 0 and ``rgb`` all 0 (left black when
+    ``voxel_index`` must come in all ``NO_VOXEL``; ``depth`` all 0 and ``rgb`` all 0 (left black when
     ``colours`` has no rows). ``offsets`` (8, 3): corner offsets in the camera frame; ``silhouette``
     (27, 6): corner loops per viewing region (``render._SILHOUETTE``). ``rect_max``: the small-voxel
     extent as float64 (a float32 extent compares to it exactly as numpy's mixed comparison does)."""
@@ -176,7 +177,7 @@ def draw_voxels(sort: np.ndarray, ids: np.ndarray, xs: np.ndarray, ys: np.ndarra
             for r in range(r0, r1 + 1):
                 for c in range(c0, c1 + 1):
                     p = r * width + c
-                    if voxel_index[p] == _EMPTY:
+                    if voxel_index[p] == NO_VOXEL:
                         voxel_index[p] = index
                         depth[p] = d
                         if has_colours:
@@ -226,7 +227,7 @@ def draw_voxels(sort: np.ndarray, ids: np.ndarray, xs: np.ndarray, ys: np.ndarra
             base = r * width
             for c in range(c0, c1 + 1):
                 p = base + c
-                if voxel_index[p] == _EMPTY:
+                if voxel_index[p] == NO_VOXEL:
                     voxel_index[p] = index
                     depth[p] = d
                     if has_colours:

@@ -16,15 +16,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from salt_common.wire import OBJECT_ID_BASE  # ground ids below, objects from here (salt_msgs/PointLabels)
 from salt_eval.classes import CLASS_MAPS, DEFAULT_CLASS_MAP
 from salt_eval.io import EvalInputError, load
 from salt_eval.metrics import evaluate_sequence, format_result
-
-#: First object id of the labeler's id space: ids 1 .. OBJECT_ID_BASE - 1 are ground segments (clusters,
-#: ceiling, unclustered ground), OBJECT_ID_BASE and up objects. Mirrors
-#: ``salt_segmentation.label_space.OBJECT_ID_BASE`` (salt_eval does not depend on salt_segmentation;
-#: test/eval/test_eval_effort.py checks that the two agree).
-OBJECT_ID_BASE = 1000
 
 
 def build_parser(prog: str = "salt eval") -> argparse.ArgumentParser:

@@ -27,9 +27,9 @@ from salt_common.pointcloud import (
 from salt_common.ros_msgs import u32_array
 from salt_common.ros_stage import StageEnd, StageReport, data_qos, run_node
 from salt_common.transforms import pose_msg_to_matrix, transform_points
+from salt_common.wire import CEILING_ID, POINT_CEILING, POINT_GROUND
 from salt_ground.ground_cluster import GroundClusterConfig, GroundClusterer
 from salt_ground.ground_regions import REGION_PARAM_DOCS, GroundRegionConfig, GroundRegions, beam_groups
-from salt_ground.ground_split import CEILING, GROUND
 from salt_msgs.msg import PointLabels, Scan
 
 PARAMS = [
@@ -83,12 +83,19 @@ def region_config_from_params(values: dict[str, Any]) -> GroundRegionConfig:
     return config
 
 
-def segment_labels(ground: np.ndarray, ground_ids: np.ndarray, clusters: int) -> np.ndarray:
-    """uint32 label per point: ground ids on ground points, clusters + 1 on ceiling, 0 else."""
+def segment_labels(ground: np.ndarray, ground_ids: np.ndarray) -> np.ndarray:
+    """uint32 label per point: ground ids on ground points, CEILING_ID on ceiling, 0 else."""
     labels = np.zeros(len(ground), dtype=np.uint32)
-    labels[ground == GROUND] = ground_ids
-    labels[ground == CEILING] = clusters + 1
+    labels[ground == POINT_GROUND] = ground_ids
+    labels[ground == POINT_CEILING] = CEILING_ID
     return labels
+
+
+def _check_id_range(largest_id: int, name: str) -> None:
+    """Ground ids must stay below the label space's reserved ids (salt_msgs/PointLabels)."""
+    if largest_id >= CEILING_ID:
+        raise ValueError(f"ground_cluster parameters: {name}={largest_id} must be below {CEILING_ID} "
+                         f"(ids from {CEILING_ID} up are the ceiling, unclustered ground and objects)")
 
 
 class GroundClusterNode(Node):
@@ -98,11 +105,11 @@ class GroundClusterNode(Node):
         self.clusterer: GroundClusterer | GroundRegions
         if self.params["method"] == "regions":
             self.clusterer = GroundRegions(region_config_from_params(self.params))
-            self.ceiling_id = self.clusterer.config.max_regions + 1
+            _check_id_range(self.clusterer.config.max_regions, "regions.max_regions")
             summary = f"ground regions, ids 1..{self.clusterer.config.max_regions}"
         else:
             self.clusterer = GroundClusterer(config_from_params(self.params))
-            self.ceiling_id = self.clusterer.config.clusters + 1
+            _check_id_range(self.clusterer.config.clusters, "clusters")
             summary = f"fuzzy c-means, {self.clusterer.config.clusters} clusters"
         self.input_topic = self.params["input_topic"]
         self.output_topic = self.params["output_topic"]
@@ -120,7 +127,7 @@ class GroundClusterNode(Node):
         try:
             points = pointcloud2_to_array(msg.cloud, self.input_topic)
             ground = field_as(points, "ground", np.uint8, self.input_topic, kinds="u")
-            on_ground = ground == GROUND
+            on_ground = ground == POINT_GROUND
             xyz = xyz_of(points, self.input_topic)[on_ground]
             intensity = field_as(points, "intensity", np.float32, self.input_topic)[on_ground]
             names = points.dtype.names or ()
@@ -142,7 +149,7 @@ class GroundClusterNode(Node):
         out.source_topic = self.input_topic
         out.source_stamp = msg.header.stamp
         out.encoding = "segment_id"
-        out.labels = u32_array(segment_labels(ground, ids, self.ceiling_id - 1))
+        out.labels = u32_array(segment_labels(ground, ids))
         self.pub.publish(out)
         self.published += 1
         self.stage_ms.append((time.perf_counter() - started) * 1e3)

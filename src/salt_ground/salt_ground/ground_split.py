@@ -22,7 +22,7 @@ from dataclasses import astuple, dataclass, field, replace
 import numpy as np
 import pypatchworkpp
 
-OBJECT, GROUND, CEILING = 0, 1, 2
+from salt_common.wire import POINT_CEILING, POINT_GROUND, POINT_OBJECT  # the `ground` field's values
 
 
 @dataclass
@@ -32,7 +32,7 @@ class GroundSplitConfig:
     sensor_height_m: float = 1.73  # height of the frame origin above the ground (0 for base_footprint)
     min_range_m: float = 0.5
     max_range_m: float = 80.0
-    indoor: bool = False  # also split off the ceiling (label CEILING)
+    indoor: bool = False  # also split off the ceiling (label POINT_CEILING)
     ceiling_height_m: float = 1.5  # height of the ceiling above the base frame origin (indoor)
     num_min_pts: int = 10  # fewest points a patch needs to be fitted
     th_dist_m: float = 0.125  # largest distance of a ground point to its patch plane
@@ -192,7 +192,7 @@ class GroundSplitter:
         return mask
 
     def classify(self, xyz: np.ndarray) -> np.ndarray:
-        """uint8 (N,): OBJECT 0, GROUND 1, CEILING 2 (only when indoor).
+        """uint8 (N,): POINT_OBJECT 0, POINT_GROUND 1, POINT_CEILING 2 (only when indoor).
 
         Indoors, the floor lies below and the ceiling above the middle height of the room:
         far-away patches of the other surface (Patchwork++ checks elevation in the near
@@ -202,18 +202,18 @@ class GroundSplitter:
         z = np.asarray(xyz)[:, 2]
         if self.config.indoor:
             middle = (self.config.ceiling_height_m - self.config.sensor_height_m) / 2.0
-            labels[(labels == GROUND) & (z > middle)] = OBJECT
-        self._keep_flat(labels, z, GROUND)
-        self._keep_locally_low(labels, np.asarray(xyz), GROUND, 1.0)
+            labels[(labels == POINT_GROUND) & (z > middle)] = POINT_OBJECT
+        self._keep_flat(labels, z, POINT_GROUND)
+        self._keep_locally_low(labels, np.asarray(xyz), POINT_GROUND, 1.0)
         if not self.config.indoor:
             return labels
-        objects = np.flatnonzero(labels == OBJECT)
+        objects = np.flatnonzero(labels == POINT_OBJECT)
         if len(objects) >= 10:
             ceiling = self._estimator("ceiling")
             found = objects[self._indices(ceiling, np.asarray(xyz)[objects], -1.0, self._ceiling_shift)]
-            labels[found[z[found] > middle]] = CEILING
-            self._keep_flat(labels, z, CEILING)
-            self._keep_locally_low(labels, np.asarray(xyz), CEILING, -1.0)
+            labels[found[z[found] > middle]] = POINT_CEILING
+            self._keep_flat(labels, z, POINT_CEILING)
+            self._keep_locally_low(labels, np.asarray(xyz), POINT_CEILING, -1.0)
         return labels
 
     def _keep_flat(self, labels: np.ndarray, z: np.ndarray, label: int) -> None:
@@ -223,7 +223,7 @@ class GroundSplitter:
         members = np.flatnonzero(labels == label)
         if len(members):
             level = np.median(z[members])
-            labels[members[np.abs(z[members] - level) > band]] = OBJECT
+            labels[members[np.abs(z[members] - level) > band]] = POINT_OBJECT
 
     def _keep_locally_low(self, labels: np.ndarray, xyz: np.ndarray, label: int, z_sign: float) -> None:
         """Points of ``label`` more than local_band_m above the lowest point of that label in
@@ -248,7 +248,7 @@ class GroundSplitter:
         height = xyz[members, 2] * z_sign
         low = np.full(n_cells, np.inf, dtype=height.dtype)  # same dtype: ufunc.at's fast path
         np.minimum.at(low, index, height)
-        labels[members[height > low[index] + band]] = OBJECT
+        labels[members[height > low[index] + band]] = POINT_OBJECT
 
 
 _SPLITTERS: dict[tuple, GroundSplitter] = {}

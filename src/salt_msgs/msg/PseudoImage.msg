@@ -5,7 +5,7 @@ uint32 frame_index                     # centre frame of the rendered superframe
 uint32 camera_index                    # 0 = primary pseudo-camera
 sensor_msgs/Image rgb                  # pseudo-colour image, encoding rgb8
 # Per-pixel voxel index into the superframe's voxel list, row-major height x width,
-# 0xFFFFFFFF where no voxel is visible.
+# Superframe.NO_VOXEL (0xFFFFFFFF) where no voxel is visible.
 uint32[] voxel_index
 float32[] depth_m                      # per-pixel depth along the optical axis, metres, 0 where empty
 float64[9] k                           # intrinsics, row-major 3x3 (pixels)

@@ -2,6 +2,11 @@
 # Produced by salt_aggregation's odometry node; every later stage joins back to
 # the raw clouds through frame_index and the per-point (lidar_id, point_index).
 
+# Values of the uint8 point field `ground` that salt_ground's ground split appends to `cloud`.
+uint8 POINT_OBJECT=0                   # an object point (segmented from the pseudo-images)
+uint8 POINT_GROUND=1                   # a ground point (clustered into ground regions)
+uint8 POINT_CEILING=2                  # a ceiling point (indoor mode only)
+
 std_msgs/Header header                 # stamp = stamp of the primary LiDAR cloud; frame_id = base frame (e.g. base_link)
 uint32 frame_index                     # 0-based index of this frame in the stream, assigned by the odometry node
 

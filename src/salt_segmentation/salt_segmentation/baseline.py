@@ -7,13 +7,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from salt_common.wire import OBJECT_ID_BASE
 from salt_ground.ground_split import GroundSplitConfig, split_ground
 from salt_segmentation.voxel_clusters import cluster_points
 
 GROUND_SEGMENT_ID = 1
 FIRST_OBJECT_ID = 2
 # With ground clusters, objects start above the ground id range (as salt_segmentation.label_space).
-OBJECT_ID_BASE_WITH_GROUND = 1000
 
 
 @dataclass
@@ -46,5 +46,5 @@ def label_scan_with_ground(xyz: np.ndarray, ground_mask: np.ndarray, ground_ids:
     labels[ground_mask] = ground_ids[ground_mask]
     objects = np.flatnonzero(~ground_mask)
     clusters = cluster_points(xyz[objects], config.voxel_size_m, config.min_cluster_points)
-    labels[objects] = np.where(clusters > 0, clusters + (OBJECT_ID_BASE_WITH_GROUND - 1), 0)
+    labels[objects] = np.where(clusters > 0, clusters + (OBJECT_ID_BASE - 1), 0)
     return labels

@@ -39,6 +39,7 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
+from salt_common.wire import NO_VOXEL
 from salt_segmentation.segmenters import mask_pixels
 from salt_segmentation.voxel_graph import (
     group_extents,
@@ -47,8 +48,6 @@ from salt_segmentation.voxel_graph import (
     pack_keys,
     vote_labels,
 )
-
-EMPTY_INDEX = np.uint32(0xFFFFFFFF)
 
 
 @dataclass
@@ -204,7 +203,7 @@ def unproject_masks(camera_masks: Sequence[tuple[Mapping[int, np.ndarray], np.nd
         hit = index[np.concatenate(pixels)]
         object_ids = np.repeat(np.fromiter(masks.keys(), dtype=np.int64, count=len(masks)),
                                [len(p) for p in pixels])
-        on_voxel = hit != EMPTY_INDEX
+        on_voxel = hit != NO_VOXEL
         voxel_parts.append(hit[on_voxel].astype(np.int64))
         id_parts.append(object_ids[on_voxel])
     labels = np.zeros(n_voxels, dtype=np.uint32)

@@ -21,14 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-NO_VOXEL = np.uint32(0xFFFFFFFF)  # point_voxel value of a ground point (as in salt_aggregation.superframe)
+from salt_common.wire import (  # the id space is a wire contract: defined in salt_msgs/PointLabels
+    FIRST_OBJECT_ID,
+    NO_VOXEL,
+    OBJECT_ID_BASE,
+)
+from salt_common.wire import MAX_SEGMENT_ID as MAX_ID
+
 UNLABELLED = np.uint32(0)
-OBJECT_ID_BASE = 1000
-CEILING_ID = OBJECT_ID_BASE - 2
-UNCLUSTERED_GROUND_ID = OBJECT_ID_BASE - 1
-UNSEGMENTED_OBJECT_ID = OBJECT_ID_BASE
-FIRST_OBJECT_ID = OBJECT_ID_BASE + 1
-MAX_ID = 0xFFFFFFFE  # 0xFFFFFFFF stays free as a sentinel
 
 
 class IdAllocator:

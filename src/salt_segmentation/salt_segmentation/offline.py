@@ -20,9 +20,10 @@ from salt_aggregation.superframe import Superframe, SuperframeBuilder, Superfram
 from salt_alignment.pseudo_colour import ColourStatistics, PseudoColourConfig, pseudo_colour
 from salt_alignment.render import PinholeCamera, RenderResult, render_voxels
 from salt_alignment.rig import PseudoCameraRig, RigGeometry, bev_rig, ground_frame, origin_view_rig
+from salt_common.wire import CEILING_ID, POINT_CEILING, POINT_GROUND
 from salt_ground.ground_cluster import GroundClusterConfig, GroundClusterer, transform_points
-from salt_ground.ground_split import CEILING, GROUND, GroundSplitConfig, classify_ground
-from salt_segmentation.label_space import CEILING_ID, LabelSpace, frame_point_labels
+from salt_ground.ground_split import GroundSplitConfig, classify_ground
+from salt_segmentation.label_space import LabelSpace, frame_point_labels
 from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
 
 
@@ -78,11 +79,11 @@ class OfflineLabeler:
         xyz = np.asarray(xyz, dtype=np.float32)
         intensity = np.asarray(intensity, dtype=np.float32)
         kind = classify_ground(xyz, self.config.ground) if len(xyz) else np.zeros(0, np.uint8)
-        is_ground = kind == GROUND
+        is_ground = kind == POINT_GROUND
         ground_ids = np.zeros(len(xyz), dtype=np.uint32)
         if is_ground.any():
             ground_ids[is_ground] = self.ground.add_frame(transform_points(pose, xyz[is_ground]), intensity[is_ground])
-        ground_ids[kind == CEILING] = self.config.ceiling_id
+        ground_ids[kind == POINT_CEILING] = self.config.ceiling_id
         self._frames[int(frame_index)] = (xyz, ground_ids, np.zeros(0, np.uint32))
         return self._segment(self.superframes.push(frame_index, pose, xyz, intensity, kind == 0))
 

@@ -59,7 +59,7 @@ class RenderedView:
 
     rgb: np.ndarray  # (H, W, 3) uint8
     depth: np.ndarray  # (H, W) float32, 0 = empty
-    voxel_index: np.ndarray  # (H, W) uint32, 0xFFFFFFFF = empty
+    voxel_index: np.ndarray  # (H, W) uint32, NO_VOXEL (salt_common.wire) = empty
     k: np.ndarray  # 3x3
     pose: np.ndarray  # 4x4 camera-in-base (optical frame)
 

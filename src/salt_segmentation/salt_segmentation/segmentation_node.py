@@ -25,6 +25,7 @@ from salt_common.ros_stage import (
     median_ms,
     run_node,
 )
+from salt_common.wire import NO_VOXEL
 from salt_msgs.msg import PointLabels, PseudoImage, Superframe
 from salt_segmentation.fusion import FusionConfig
 from salt_segmentation.label_space import fill_frame_voxels, frame_point_labels
@@ -258,7 +259,7 @@ class SegmentationNode(Node):
         n = len(ground.labels) if ground is not None else len(superframe.point_voxel)
         labels = as_u32(ground.labels).copy() if ground is not None else np.zeros(n, np.uint32)
         if superframe is not None and len(superframe.point_voxel) == n:
-            labels[as_u32(superframe.point_voxel) != 0xFFFFFFFF] = 0
+            labels[as_u32(superframe.point_voxel) != NO_VOXEL] = 0
         return labels
 
     def _send(self, labels: np.ndarray, header: object, index: int) -> None:

@@ -34,17 +34,17 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
+from salt_common.wire import NO_VOXEL
 from salt_segmentation.prompts import FramePrompt
 from salt_segmentation.watershed_kernels import draw_markers, prepare_watershed, seed_mask_pixels
 
-EMPTY_INDEX = np.uint32(0xFFFFFFFF)
 BACKGROUND = 1  # watershed marker label of empty space and negative clicks; objects are 2..
 
 
 @dataclass
 class SegmenterFrame:
     """One pseudo-image: ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 (0 = empty) and the per-pixel
-    ``voxel_index`` (H, W) uint32 (0xFFFFFFFF = empty; optional, depth alone decides validity)."""
+    ``voxel_index`` (H, W) uint32 (``NO_VOXEL`` = empty; optional, depth alone decides validity)."""
 
     rgb: np.ndarray
     depth: np.ndarray
@@ -53,7 +53,7 @@ class SegmenterFrame:
     @property
     def valid(self) -> np.ndarray:
         if self.voxel_index is not None:
-            return np.asarray(self.voxel_index) != EMPTY_INDEX
+            return np.asarray(self.voxel_index) != NO_VOXEL
         return np.asarray(self.depth) > 0
 
 
