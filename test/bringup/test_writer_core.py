@@ -24,9 +24,10 @@ def test_compact_ids_are_stable_across_frames():
     np.testing.assert_array_equal(second, [1, 3, 2])
 
 
-def test_compact_ids_overflow_is_an_error():
-    with pytest.raises(OverflowError):
-        CompactIds()(np.arange(1, 70_000))
+def test_compact_ids_past_65535_get_instance_0_and_are_counted():
+    compact = CompactIds()
+    out = compact(np.arange(1, 70_000))
+    assert out.max() == 65_535 and (out == 0).sum() == 70_000 - 1 - 65_535 and compact.overflow == 70_000 - 1 - 65_535
 
 
 def test_semantic_kitti_folder_reads_back(tmp_path):

@@ -1,8 +1,16 @@
-"""Run a node graph: one OS process per node (default) or all in one process."""
+"""Run a node graph: one OS process per node (default) or all in one process.
+
+Exit codes of `salt label` / `salt live` when a process of the graph dies (``Death.status``):
+3 a stage node stopped, 6 the writer was killed (by a signal), 7 the fork server died (and with it
+every node process forked from it). (1 incomplete run, 2 bad arguments, 4 stalled, 5 nothing labelled,
+130 interrupted: label.py.) The terminal line and run.json's ``died`` name the process and
+the signal; the run folder is left openable (``record_death``).
+"""
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
 import subprocess
@@ -14,6 +22,10 @@ from pathlib import Path
 
 from salt_bringup.fork_server import ForkedProcess, ForkServer, ForkServerError, die_with_parent
 from salt_bringup.graph import PLAYER, GraphSpec, NodeSpec
+
+EXIT_NODE_DIED = 3
+EXIT_WRITER_DIED = 6
+EXIT_FORK_SERVER_DIED = 7
 
 
 @dataclass
@@ -102,6 +114,24 @@ class ProcessGraph:
     def exited(self) -> list[NodeProcess]:
         return [p for p in self.processes.values() if p.process.poll() is not None]
 
+    def death(self) -> Death | None:
+        """The process whose end stops the run abnormally, checked in the order that names the cause:
+        the fork server (its nodes die with it: blaming the writer would mislead), the writer killed by a
+        signal, any other node but the player (whose ends `salt` handles itself). None: nothing died."""
+        server = self._server
+        if server is not None and server.process.poll() is not None:
+            return Death("fork_server", "salt_bringup.fork_server", server.process.returncode,
+                         self.log_dir / "fork_server.log", EXIT_FORK_SERVER_DIED,
+                         [p.process.pid for p in self.processes.values() if isinstance(p.process, ForkedProcess)])
+        for node in self.exited():
+            code = node.process.returncode
+            if node.spec.name == "writer" and code < 0:
+                return Death("writer", node.spec.module, code, node.log_path, EXIT_WRITER_DIED)
+            if node.spec.name not in ("writer", PLAYER.name):
+                return Death(node.spec.name, node.spec.module, code, node.log_path, EXIT_NODE_DIED,
+                             text=describe_exit(node))
+        return None
+
     def stop_all(self, grace_s: float = 10.0) -> None:
         """SIGINT, then SIGTERM, then SIGKILL to whatever is left: never an orphan."""
         for sig, wait in ((signal.SIGINT, grace_s), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
@@ -119,9 +149,109 @@ class ProcessGraph:
             self._server = None
 
 
+def how_it_ended(code: int) -> str:
+    if code < 0:
+        with contextlib.suppress(ValueError):
+            return f"killed by signal {signal.Signals(-code).name}"
+        return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+@dataclass
+class Death:
+    """A process of the graph that ended the run: who, how (``returncode`` as Popen's), salt's exit code."""
+
+    process: str  # node name, "+"-joined group, or "fork_server"
+    module: str
+    returncode: int
+    log_path: Path
+    status: int
+    orphans: list[int] = field(default_factory=list)  # forked nodes that get SIGTERM from its death
+    text: str = ""  # the terminal line, when describe_exit's (groups of nodes) says it better
+
+    def describe(self) -> str:
+        if self.text:
+            return self.text
+        what = ("the fork server (every node process forked from it was stopped with it)"
+                if self.process == "fork_server" else f"node '{self.process}' ({self.module})")
+        return f"{what} died: {how_it_ended(self.returncode)}; log {self.log_path}"
+
+    def tail(self, lines: int = 15) -> str:
+        try:
+            with open(self.log_path, errors="replace") as handle:
+                return "".join(deque(handle, maxlen=lines))
+        except OSError:
+            return ""
+
+    def as_json(self) -> dict:
+        code = self.returncode
+        return {"process": self.process, "module": self.module, "exit_code": code if code >= 0 else None,
+                "signal": signal.Signals(-code).name if code < 0 and -code in signal.valid_signals() else None,
+                "salt_exit_code": self.status, "log": str(self.log_path)}
+
+
+def _wait_gone(pids: list[int], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    for pid in pids:
+        while time.monotonic() < deadline:
+            try:
+                os.kill(pid, 0)
+            except ProcessLookupError:
+                break
+            except PermissionError:  # the pid is someone else's now
+                break
+            time.sleep(0.05)
+
+
+def record_death(out: Path, death: Death, wait_s: float = 30.0) -> dict:
+    """After the graph stopped: leave ``out`` openable and say in run.json what died.
+
+    A writer that still ran its shutdown (SIGTERM/SIGINT) wrote run.json itself: it gets ``died`` and
+    ``complete: false``. A killed writer left its SemanticKITTI sequences valid up to the frame it was
+    writing (poses.txt / times.txt grow a line per frame): that frame's files are removed, run.json is
+    written here, and its cut MCAP (no index) becomes labels.mcap, which salt's reader and Foxglove read
+    up to its last complete chunk."""
+    from salt_bringup.writer_core import repair_run, write_run_summary
+
+    _wait_gone(death.orphans, wait_s)  # the forked writer may still be writing run.json
+    run_json = out / "run.json"
+    problem = f"{death.describe()}; the run stopped there"
+    if run_json.is_file():
+        summary = json.loads(run_json.read_text())
+    else:
+        sequences = repair_run(out)
+        summary = {"bag": _source_bag(out), "frames_in": None, "frames_out": sum(s["frames"] for s in sequences),
+                   "semantic_kitti_sequences": sequences, "problems": [],
+                   "note": "written by salt after the writer died: frames_in and the per-frame report are unknown"}
+        partial = out / "labels.mcap.partial"
+        cut = sorted(partial.glob("*.mcap")) if partial.is_dir() else []
+        if cut and not (out / "labels.mcap").exists():
+            os.replace(cut[0], out / "labels.mcap")
+            with contextlib.suppress(OSError):
+                for leftover in partial.iterdir():
+                    leftover.unlink()
+                partial.rmdir()
+            summary["labels_mcap"] = ("cut off where the writer died (no index): salt's bag reader and Foxglove "
+                                      "read it up to its last complete chunk")
+    summary["complete"] = False
+    summary["died"] = death.as_json()
+    summary["problems"] = [problem, *summary.get("problems", [])]
+    write_run_summary(run_json, summary)
+    return summary
+
+
+def _source_bag(out: Path) -> str | None:
+    try:
+        import yaml
+
+        params = yaml.safe_load((out / "params.yaml").read_text()) or {}
+        return (params.get("writer", {}).get("ros__parameters", {}).get("source_bag")) or None
+    except (OSError, ValueError, AttributeError, ImportError):
+        return None
+
+
 def describe_exit(node: NodeProcess) -> str:
-    code = node.process.returncode
-    how = f"killed by signal {signal.Signals(-code).name}" if code < 0 else f"exit code {code}"
+    how = how_it_ended(node.process.returncode)
     members = node.spec.name.split("+")
     what = (f"node '{members[0]}' ({node.spec.module})" if len(members) == 1
             else "nodes " + ", ".join(f"'{m}'" for m in members) + " (one process)")

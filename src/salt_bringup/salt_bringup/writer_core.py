@@ -1,4 +1,5 @@
-"""Output writing of a labeling run (pure core, no ROS): SemanticKITTI folder and the
+"""Output writing of a labeling run (pure core, no ROS): SemanticKITTI sequences (several past 65,535
+segment ids, see SemanticKittiWriter), their repair after a killed writer, and the
 per-LiDAR split of merged labels."""
 
 from __future__ import annotations
@@ -10,8 +11,6 @@ from pathlib import Path
 import numpy as np
 
 from salt_common import semantic_kitti as kitti
-
-SEQUENCE = "00"
 
 
 def split_labels(labels: np.ndarray, lidar_id: np.ndarray, point_index: np.ndarray,
@@ -27,58 +26,192 @@ def split_labels(labels: np.ndarray, lidar_id: np.ndarray, point_index: np.ndarr
     return out
 
 
+MAX_INSTANCE_IDS = (1 << 16) - 1  # the upper 16 bits of a SemanticKITTI label; 0 = no instance
+
+
 @dataclass
 class CompactIds:
-    """Maps segment ids to small ids (< 65536) in first-seen order, stable for the run,
+    """Maps segment ids to small ids (1..65535) in first-seen order, stable for one sequence,
     so they fit the 16-bit instance field of SemanticKITTI labels."""
 
     known: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.uint32))
     compact: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.uint32))
+    overflow: int = 0  # ids of the last call that found no room (instance 0)
 
-    def __call__(self, ids: np.ndarray) -> np.ndarray:
+    def __len__(self) -> int:
+        return len(self.known)
+
+    def unseen(self, ids: np.ndarray) -> np.ndarray:
+        """The distinct non-zero ids of ``ids`` that have no compact id yet (sorted)."""
+        unique = np.unique(np.asarray(ids, dtype=np.uint32))
+        return np.setdiff1d(unique[unique > 0], self.known, assume_unique=True)
+
+    def __call__(self, ids: np.ndarray, unique: np.ndarray | None = None) -> np.ndarray:
+        """Compact ids of ``ids`` (0 stays 0; ``unique``: np.unique(ids) when the caller has it). Ids past
+        the 65,535th get 0 and raise nothing: ``overflow`` counts them (the caller opens a new sequence
+        before that happens)."""
         ids = np.asarray(ids, dtype=np.uint32)
-        unique = np.unique(ids[ids > 0])
-        new = np.setdiff1d(unique, self.known, assume_unique=True)
+        new = self.unseen(ids if unique is None else unique)
+        room = MAX_INSTANCE_IDS - len(self.known)
+        self.overflow = max(0, len(new) - room)
         if len(new):
+            new = new[:room]
             start = len(self.known) + 1
             self.known = np.concatenate([self.known, new])
             self.compact = np.concatenate([self.compact, np.arange(start, start + len(new), dtype=np.uint32)])
-            order = np.argsort(self.known)
+            order = np.argsort(self.known, kind="stable")
             self.known, self.compact = self.known[order], self.compact[order]
-        if len(self.known) >= 1 << 16:
-            raise OverflowError("more than 65535 segments in one run do not fit SemanticKITTI instance ids")
         out = np.zeros(len(ids), dtype=np.uint32)
-        labelled = ids > 0
-        out[labelled] = self.compact[np.searchsorted(self.known, ids[labelled])]
+        if len(self.known):
+            slot = np.minimum(np.searchsorted(self.known, ids), len(self.known) - 1)
+            hit = (ids > 0) & (self.known[slot] == ids)
+            out[hit] = self.compact[slot[hit]]
         return out
 
 
-class SemanticKittiWriter:
-    """RUN/semantic_kitti/sequences/00: velodyne, presegments, labels, poses, calib, times."""
+class _Sequence:
+    """One SemanticKITTI sequence folder of a run: frames ``first_frame`` onwards, named from 000000.
 
-    def __init__(self, run_dir: Path):
-        self.sequence_dir = Path(run_dir) / "semantic_kitti" / "sequences" / SEQUENCE
-        self.sequence_dir.mkdir(parents=True, exist_ok=True)
+    poses.txt and times.txt grow by a line per frame (appended and flushed after the frame's files), and
+    calib.txt is written when the folder is made, so a writer killed at any moment leaves a folder that
+    LABELER and ``salt ui`` open up to its last frame (``repair_sequence`` drops a frame cut half-way).
+    """
+
+    def __init__(self, directory: Path, first_frame: int) -> None:
+        self.directory = directory
+        self.first_frame = first_frame
         self.compact_ids = CompactIds()
-        self.poses: dict[int, np.ndarray] = {}
+        self.poses: dict[int, np.ndarray] = {}  # by frame index in the run
         self.stamps_s: dict[int, float] = {}
+        self.first_index, self.last_index = -1, -1  # of the frames written so far
+        directory.mkdir(parents=True, exist_ok=True)
+        kitti.write_calib(directory)
+        for name in ("poses.txt", "times.txt"):
+            kitti.atomic_write_text(directory / name, "")
+
+    def local(self, index: int) -> int:
+        return index - self.first_frame
+
+    def add_pose(self, index: int, pose: np.ndarray, stamp_s: float) -> None:
+        self.poses[index] = pose
+        self.stamps_s[index] = stamp_s
+        if index > self.last_index:
+            self.last_index = index
+            self.first_index = index if self.first_index < 0 else self.first_index
+            first_stamp = self.stamps_s[self.first_index]
+            kitti.append_poses(self.directory, pose[None])
+            kitti.append_times(self.directory, np.array([stamp_s - first_stamp]))
+        else:  # a frame that arrived late (no lockstep): the lines must stay in file-name order
+            order = sorted(self.poses)
+            self.first_index = order[0]
+            first_stamp = self.stamps_s[order[0]]
+            kitti.write_poses(self.directory, np.stack([self.poses[i] for i in order]))
+            kitti.write_times(self.directory, np.array([self.stamps_s[i] - first_stamp for i in order]))
+
+    def summary(self) -> dict:
+        return {"sequence": self.directory.name, "first_frame": self.first_frame, "frames": len(self.poses),
+                "instance_ids": len(self.compact_ids)}
+
+
+class SemanticKittiWriter:
+    """RUN/semantic_kitti/sequences/00 (01, 02, ...): velodyne, presegments, labels, poses, calib, times.
+
+    Why several sequences: a SemanticKITTI label holds the instance in 16 bits, and a long drive makes
+    more segments than that (real KITTI scans: ~170 new segment ids a frame, so 65,535 ids last ~385
+    frames; a KITTI sequence has up to 4,541). When the next frame's new ids would not fit, the writer
+    starts the next sequence at that frame, with its own compact instance ids, poses, times and calib.
+    Every instance id then names exactly one segment in its sequence, which is what LABELER (it loads
+    every scan of a tile at once, early and late ones together on a revisit) and ``salt eval`` on
+    labels/ need. Recycling ids of segments no longer seen would keep one folder, but two segments
+    with one id would meet in a tile on a revisit and LABELER would show them as one instance; bits of
+    the semantic field would show as classes. A run with fewer ids writes only ``00``, as before.
+
+    presegments/ keep the full 32-bit segment id (as /salt/labels and labels.mcap do), so a segment
+    that crosses into the next sequence keeps its id there. Poses stay in the run's odometry frame
+    in every sequence (they join up); frames are named from 000000 in each (run index - first frame).
+    """
+
+    def __init__(self, run_dir: Path, max_ids: int = MAX_INSTANCE_IDS):
+        self.root = Path(run_dir) / "semantic_kitti" / "sequences"
+        self.max_ids = max_ids
+        self.parts: list[_Sequence] = []
+        self.problems: list[str] = []
+        self._start_sequence(0)
+
+    @property
+    def sequence_dir(self) -> Path:
+        """The first sequence (the only one of a run with fewer than 65,536 segment ids)."""
+        return self.parts[0].directory
+
+    def sequences(self) -> list[dict]:
+        """run.json's table: sequence name, first frame (index in the run), frames, instance ids used."""
+        return [part.summary() for part in self.parts]
+
+    def _start_sequence(self, first_frame: int) -> _Sequence:
+        part = _Sequence(self.root / f"{len(self.parts):02d}", first_frame)
+        self.parts.append(part)
+        return part
+
+    def _sequence_for(self, index: int, unique_ids: np.ndarray) -> _Sequence:
+        current = self.parts[-1]
+        if index < current.first_frame:  # late frame of an earlier sequence (no lockstep)
+            return next(p for p in reversed(self.parts) if p.first_frame <= index)
+        if current.poses and len(current.compact_ids) + len(current.compact_ids.unseen(unique_ids)) > self.max_ids:
+            current = self._start_sequence(index)
+        return current
 
     def write_frame(self, index: int, xyzi: np.ndarray, segment_ids: np.ndarray, pose: np.ndarray,
                     stamp_s: float) -> None:
-        kitti.write_scan(self.sequence_dir, index, xyzi)
-        kitti.write_labels(self.sequence_dir, index, segment_ids, folder="presegments")
-        instance = self.compact_ids(segment_ids)
-        kitti.write_labels(self.sequence_dir, index, kitti.encode_label(np.zeros_like(instance), instance))
-        self.poses[index] = pose
-        self.stamps_s[index] = stamp_s
+        segment_ids = np.asarray(segment_ids, dtype=np.uint32)
+        unique = np.unique(segment_ids)  # once a frame: the sequence choice and the compact ids both need it
+        part = self._sequence_for(index, unique)
+        local = part.local(index)
+        instance = part.compact_ids(segment_ids, unique)
+        if part.compact_ids.overflow:
+            self.problems.append(f"frame {index}: {part.compact_ids.overflow} segment ids do not fit the 65,535 "
+                                 f"instance ids of sequence {part.directory.name}; their points have instance 0 "
+                                 "in labels/ (presegments/ has them all)")
+        kitti.write_scan(part.directory, local, xyzi)
+        kitti.write_labels(part.directory, local, segment_ids, folder="presegments")
+        kitti.write_labels(part.directory, local, kitti.encode_label(np.zeros_like(instance), instance))
+        part.add_pose(index, pose, stamp_s)  # last: a frame counts once its pose line is there
 
     def finish(self) -> None:
-        order = sorted(self.poses)
-        if order:
-            kitti.write_poses(self.sequence_dir, np.stack([self.poses[i] for i in order]))
-            kitti.write_times(self.sequence_dir, np.array([self.stamps_s[i] - self.stamps_s[order[0]]
-                                                           for i in order]))
-        kitti.write_calib(self.sequence_dir)
+        """Everything is on disk after each frame; kept for the callers' symmetry."""
+
+
+def repair_sequence(sequence_dir: Path) -> int:
+    """After a writer died: keep the frames that have all three files and their poses.txt / times.txt
+    lines (line i belongs to the i-th frame in name order), remove the files of the frame it was
+    writing when it died, and cut a half-written line. Returns the frames kept."""
+    sequence_dir = Path(sequence_dir)
+    lines = {}
+    for name in ("poses.txt", "times.txt"):
+        path = sequence_dir / name
+        lines[name] = path.read_text().splitlines(keepends=True) if path.is_file() else []
+        if lines[name] and not lines[name][-1].endswith("\n"):
+            lines[name].pop()
+    folders = {"velodyne": ".bin", "presegments": ".label", "labels": ".label"}
+    present = {folder: kitti.frame_indices(sequence_dir, folder) for folder in folders}
+    whole = sorted(set.intersection(*(set(names) for names in present.values())))
+    keep = whole[:min(len(lines["poses.txt"]), len(lines["times.txt"]))]
+    kept = set(keep)
+    for folder, suffix in folders.items():
+        for local in present[folder]:
+            if local not in kept:
+                (sequence_dir / folder / f"{kitti.frame_name(local)}{suffix}").unlink(missing_ok=True)
+    for name, text in lines.items():
+        kitti.atomic_write_text(sequence_dir / name, "".join(text[:len(keep)]))
+    if not (sequence_dir / "calib.txt").is_file():
+        kitti.write_calib(sequence_dir)
+    return len(keep)
+
+
+def repair_run(run_dir: Path) -> list[dict]:
+    """``repair_sequence`` on every sequence of a run; [{"sequence", "frames"}] (run.json)."""
+    root = Path(run_dir) / "semantic_kitti" / "sequences"
+    sequences = sorted(p for p in root.iterdir() if p.is_dir()) if root.is_dir() else []
+    return [{"sequence": p.name, "frames": repair_sequence(p)} for p in sequences]
 
 
 def write_run_summary(path: Path, summary: dict) -> None:

@@ -29,7 +29,8 @@ from salt_common.ros_stage import (
     stream_end_counts,
 )
 from salt_common.stream import EndOfStream
-from salt_common.transforms import pose_msg_to_matrix
+from salt_common.transforms import pose_msg_to_matrix, xyzquat_to_matrix
+from salt_common.typestore import TF_MESSAGE, tf_message
 from salt_msgs.msg import FrameAck, PointLabels, Scan, StreamEnd
 
 PARAMS = [
@@ -40,15 +41,27 @@ PARAMS = [
     ParamSpec("mcap_compression", "none", "RUN/labels.mcap chunk compression: 'none' (fastest) or 'zstd' (about "
               "half the size on the demo bag; a 1,000-frame full-resolution run writes ~4.7 GB uncompressed)",
               choices=("none", "zstd")),
-    ParamSpec("write_kitti", True, "write RUN/semantic_kitti/sequences/00"),
+    ParamSpec("write_kitti", True, "write RUN/semantic_kitti/sequences/00 (and 01, 02, ... past 65,535 segment ids)"),
     ParamSpec("lidar_topics", [""], "LiDAR topics whose live /salt/labels/<lidar> publishers start with the node, "
               "so a listener that subscribes before the first frame gets it (`salt label` / `salt live` fill it); "
               "another LiDAR's publisher starts at its first frame"),
     ParamSpec("stage_end_topics", [""], "StreamEnd topics of the stages, for the timing table"),
     ParamSpec("end_timeout_s", 120.0, "after the end of stream, how long to wait for frames in flight, s",
               min_value=0.0, max_value=86400.0),
+    ParamSpec("odometry_node", "odometry", "node whose lidar_topics / lidar_extrinsics (the transforms it merged "
+              "with) give labels.mcap's /tf_static, base frame -> each LiDAR's frame; empty: no /tf_static"),
 ]
 PLAYER_END = "/salt/player/end"
+
+
+IDENTITY = np.eye(4)
+
+
+def extrinsics_by_topic(topics: list[str], flat: list[float]) -> dict[str, np.ndarray]:
+    """The odometry's ``lidar_extrinsics`` (7 numbers per topic, or empty / [0.0]: none) by topic."""
+    if len(flat) != 7 * len(topics):
+        return {}
+    return {topic: xyzquat_to_matrix(flat[7 * i: 7 * i + 7]) for i, topic in enumerate(topics)}
 
 
 def lidar_name(topic: str) -> str:
@@ -66,8 +79,16 @@ class WriterNode(Node):
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.labels_topic = self.params["labels_topic"]
         self.kitti = SemanticKittiWriter(self.run_dir) if self.params["write_kitti"] else None
-        self.bag = (BagWriter(self.run_dir / "labels.mcap", compression=self.params["mcap_compression"]).__enter__()
-                    if self.params["write_mcap"] else None)
+        # Opened at the first frame: a run stopped during start-up leaves no half-written MCAP.
+        self.bag: BagWriter | None = None
+        # labels.mcap's TF, so the labelled cloud overlays the raw clouds in Foxglove: the odometry's
+        # extrinsics (asked of it: the transforms it merged with) on /tf_static, its pose on /tf.
+        self.extrinsics: dict[str, np.ndarray] | None = None  # None until the odometry answered
+        self.tf_tree = None  # StaticTfTree of the live /tf_static, when the odometry takes its extrinsics there
+        self.tf_static: dict[str, tuple[str, np.ndarray]] = {}  # child frame -> (parent frame, child in parent)
+        self.first_stamp_ns: int | None = None
+        self._param_client = None
+        self._param_future = None
         self.scans: dict[int, Scan] = {}
         self.labels: dict[int, PointLabels] = {}
         self.frames_done = 0
@@ -97,6 +118,12 @@ class WriterNode(Node):
         for topic in [t for t in self.params["stage_end_topics"] if t]:
             self.create_subscription(StreamEnd, topic, self.on_stage_end, control_qos())
         self.create_timer(0.2, self.check_end)
+        if self.params["odometry_node"] and self.params["write_mcap"]:
+            from rclpy.parameter_client import AsyncParameterClient
+
+            self._param_client = AsyncParameterClient(self, self.params["odometry_node"])
+            self._param_names = ["lidar_topics", "lidar_extrinsics", "tf_static_topic"]
+            self._extrinsics_timer = self.create_timer(0.5, self._ask_extrinsics)
 
     # --- inputs -------------------------------------------------------------------------
     def on_scan(self, scan: Scan) -> None:
@@ -130,11 +157,92 @@ class WriterNode(Node):
     def on_stage_end(self, msg: StreamEnd) -> None:
         self.stage_times[msg.sender] = float(msg.stage_ms_median)
 
+    def _ask_extrinsics(self) -> None:
+        """Ask the odometry node for its lidar_topics / lidar_extrinsics (retried until it answers)."""
+        if self.extrinsics is not None:
+            self._extrinsics_timer.cancel()
+            return
+        if self._param_future is None:
+            if self._param_client.services_are_ready():
+                self._param_future = self._param_client.get_parameters(self._param_names)
+            return
+        if not self._param_future.done():
+            return
+        future, self._param_future = self._param_future, None
+        try:
+            values = list(future.result().values)
+        except Exception as error:  # not answered (yet): ask again
+            self.get_logger().debug(f"odometry parameters: {error}")
+            return
+        if len(values) != len(self._param_names):  # one is not declared: the whole answer is empty
+            if len(self._param_names) == 3:
+                self._param_names = self._param_names[:2]  # an odometry without live /tf_static
+            return
+        topics, flat = values[0].string_array_value, values[1].double_array_value
+        self.extrinsics = extrinsics_by_topic(list(topics), list(flat))
+        tf_topic = values[2].string_value if len(values) == 3 else ""
+        if not self.extrinsics and tf_topic:
+            self._follow_tf_static(tf_topic)
+
+    def _follow_tf_static(self, topic: str) -> None:
+        """The odometry merges by each cloud's frame_id through this /tf_static (no lidar_extrinsics): read
+        it too. Without tf2_msgs the odometry cannot read it either and merges with identity, as we write."""
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError:
+            return
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        from salt_common.tf_tree import StaticTfTree
+
+        self.tf_tree = StaticTfTree()
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(TFMessage, topic, self.tf_tree.add_message, qos)
+
+    def _extrinsic(self, topic: str, base: str, frame: str) -> np.ndarray:
+        """T_base_lidar as the odometry merged ``topic``'s cloud: its parameter, else the live /tf_static
+        by frame id, else identity (merged untransformed)."""
+        if self.extrinsics and topic in self.extrinsics:
+            return self.extrinsics[topic]
+        matrix = self.tf_tree.lookup(base, frame) if self.tf_tree is not None else None
+        return IDENTITY if matrix is None else matrix
+
     # --- output -------------------------------------------------------------------------
     def _label_publisher(self, label_topic: str) -> object:
         if label_topic not in self.label_pubs:
             self.label_pubs[label_topic] = self.create_publisher(PointLabels, label_topic, data_qos())
         return self.label_pubs[label_topic]
+
+    def _bag(self) -> BagWriter | None:
+        if self.bag is None and self.params["write_mcap"]:
+            self.bag = BagWriter(self.run_dir / "labels.mcap", compression=self.params["mcap_compression"]).__enter__()
+        return self.bag
+
+    def _write_tf(self, scan: Scan, pose: np.ndarray, stamp_ns: int) -> None:
+        """/tf: the odometry pose of the base frame; /tf_static: base frame -> each raw cloud's frame, written
+        again (all of them, at the first frame's time) whenever one is new or moved."""
+        bag, base = self._bag(), scan.header.frame_id
+        if bag is None or not base:
+            return
+        self.first_stamp_ns = stamp_ns if self.first_stamp_ns is None else min(self.first_stamp_ns, stamp_ns)
+        if scan.odom_frame_id and scan.odom_frame_id != base:
+            bag.write("/tf", TF_MESSAGE, stamp_ns, tf_message([(scan.odom_frame_id, base, stamp_ns, pose)]))
+        if self.extrinsics is None:
+            return
+        changed = False
+        for topic, raw in zip(scan.source_topics, scan.raw_clouds, strict=True):
+            child = raw.header.frame_id
+            if not child or child == base:
+                continue
+            transform = self._extrinsic(topic, base, child)
+            known = self.tf_static.get(child)
+            if known is None or known[0] != base or not np.allclose(known[1], transform):
+                self.tf_static[child] = (base, transform)
+                changed = True
+        if changed:
+            bag.write("/tf_static", TF_MESSAGE, self.first_stamp_ns,
+                      tf_message([(parent, child, self.first_stamp_ns, matrix)
+                                  for child, (parent, matrix) in sorted(self.tf_static.items())]))
 
     def _try_write(self, index: int) -> None:
         if index in self.scans and index in self.labels:
@@ -173,7 +281,7 @@ class WriterNode(Node):
             serialized_labels = serialize_message(out)
             if publisher.get_subscription_count():
                 publisher.publish(serialized_labels)
-            if self.bag:
+            if self._bag():
                 source_ns = stamp_to_ns(stamp)
                 self.bag.write_raw(topic, "sensor_msgs/msg/PointCloud2", source_ns, serialize_message(raw))
                 self.bag.write_raw(label_topic, "salt_msgs/msg/PointLabels", source_ns, serialized_labels)
@@ -184,8 +292,9 @@ class WriterNode(Node):
         if self.cloud_pub.get_subscription_count():  # RViz / Foxglove; the bag gets it regardless
             self.cloud_pub.publish(cloud)
         pose = pose_msg_to_matrix(scan.pose)
-        if self.bag:
+        if self._bag():
             self.bag.write_raw("/salt/labeled_cloud", "sensor_msgs/msg/PointCloud2", stamp_ns, cloud)
+            self._write_tf(scan, pose, stamp_ns)
         if self.kitti:
             xyzi = np.stack([points["x"], points["y"], points["z"], points["intensity"]], axis=1)
             self.kitti.write_frame(index, xyzi, labels, pose, stamp_ns / 1e9)
@@ -250,7 +359,8 @@ class WriterNode(Node):
         frames_in = frames_expected + dropped
         if self.kitti:
             self.kitti.finish()
-        if self.bag:
+            self.problems.extend(self.kitti.problems)
+        if self._bag():  # opened now when no frame came: an empty, valid labels.mcap
             self.bag.close()
         summary = {
             "complete": not interrupted and self.frames_done == frames_in,
@@ -264,6 +374,9 @@ class WriterNode(Node):
             "wall_s": round(time.monotonic() - self.started, 3),
             "problems": self.problems,
             "frames": self.frame_report,
+            # sequences/00, 01, ...: a new one whenever 65,535 instance ids are used (writer_core)
+            "semantic_kitti_sequences": self.kitti.sequences() if self.kitti else [],
+            "tf_static": {child: parent for child, (parent, _) in sorted(self.tf_static.items())},
         }
         write_run_summary(self.run_dir / "run.json", summary)
         if not interrupted:

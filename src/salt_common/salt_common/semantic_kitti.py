@@ -15,11 +15,34 @@ import numpy as np
 SEMANTIC_MASK = 0xFFFF
 
 
+def current_umask() -> int:
+    """The process umask, read without changing it where Linux tells it (``os.umask`` can only be
+    read by setting it, which races with other threads creating files)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def file_mode() -> int:
+    """The mode a plain ``open(path, "w")`` gives a new file: 0o666 less the umask."""
+    return 0o666 & ~current_umask()
+
+
 def atomic_write_bytes(path: str | Path, data: bytes | memoryview | np.ndarray) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        # mkstemp makes the file 0600 whatever the umask: point_labeler run as another user (a
+        # container) would read empty scans. Give it the mode open() would have given it.
+        os.fchmod(fd, file_mode())
         with os.fdopen(fd, "wb") as handle:
             if isinstance(data, np.ndarray):
                 np.ascontiguousarray(data).tofile(handle)  # no copy; fine for empty arrays too
@@ -83,6 +106,20 @@ def write_poses(sequence_dir: str | Path, poses: np.ndarray) -> None:
     atomic_write_text(Path(sequence_dir) / "poses.txt", format_poses(poses))
 
 
+def append_text(path: str | Path, text: str) -> None:
+    """Append and flush (one write): what is there after each call survives the process being killed."""
+    with open(path, "a") as handle:  # a new file gets 0o666 & ~umask
+        handle.write(text)
+
+
+def append_poses(sequence_dir: str | Path, poses: np.ndarray) -> None:
+    append_text(Path(sequence_dir) / "poses.txt", format_poses(poses))
+
+
+def append_times(sequence_dir: str | Path, stamps_s: np.ndarray) -> None:
+    append_text(Path(sequence_dir) / "times.txt", format_times(stamps_s))
+
+
 def read_poses(sequence_dir: str | Path) -> np.ndarray:
     rows = np.loadtxt(Path(sequence_dir) / "poses.txt", ndmin=2).reshape(-1, 3, 4)
     poses = np.tile(np.eye(4), (len(rows), 1, 1))
@@ -103,5 +140,9 @@ def write_calib(sequence_dir: str | Path, velo_to_cam: np.ndarray | None = None)
     atomic_write_text(Path(sequence_dir) / "calib.txt", "\n".join(lines) + "\n")
 
 
+def format_times(stamps_s: np.ndarray) -> str:
+    return "".join(f"{t:.9e}\n" for t in np.asarray(stamps_s, dtype=np.float64).reshape(-1))
+
+
 def write_times(sequence_dir: str | Path, stamps_s: np.ndarray) -> None:
-    atomic_write_text(Path(sequence_dir) / "times.txt", "".join(f"{t:.9e}\n" for t in np.asarray(stamps_s)))
+    atomic_write_text(Path(sequence_dir) / "times.txt", format_times(stamps_s))

@@ -97,3 +97,23 @@ def pose_msg(matrix: np.ndarray) -> Any:
         position=Point(x=float(matrix[0, 3]), y=float(matrix[1, 3]), z=float(matrix[2, 3])),
         orientation=Quaternion(x=qx, y=qy, z=qz, w=qw),
     )
+
+
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+
+
+def tf_message(transforms: list[tuple[str, str, int, np.ndarray]]) -> Any:
+    """tf2_msgs/TFMessage (rosbags) from (parent frame, child frame, stamp ns, 4x4 child pose in parent)."""
+    from salt_common.transforms import matrix_to_quaternion
+
+    Vector3 = msg_class("geometry_msgs/msg/Vector3")
+    Quaternion = msg_class("geometry_msgs/msg/Quaternion")
+    out = []
+    for parent, child, stamp_ns, matrix in transforms:
+        qx, qy, qz, qw = matrix_to_quaternion(np.asarray(matrix)[:3, :3])
+        x, y, z = (float(v) for v in np.asarray(matrix)[:3, 3])
+        out.append(msg_class("geometry_msgs/msg/TransformStamped")(
+            header=make_header(stamp_ns, parent), child_frame_id=child,
+            transform=msg_class("geometry_msgs/msg/Transform")(translation=Vector3(x=x, y=y, z=z),
+                                                               rotation=Quaternion(x=qx, y=qy, z=qz, w=qw))))
+    return msg_class(TF_MESSAGE)(transforms=out)

@@ -177,8 +177,11 @@ def resolve_output_folder(directory: Path, folder: str) -> Path:
 
 
 def _write_temp(folder: Path, name: str, data: np.ndarray) -> Path:
+    from salt_common.semantic_kitti import file_mode
+
     fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder)
     try:
+        os.fchmod(fd, file_mode())  # mkstemp's 0600 would hide the labels from other users (umask instead)
         with os.fdopen(fd, "wb") as handle:
             handle.write(memoryview(np.ascontiguousarray(data)).cast("B"))
             handle.flush()
