@@ -34,23 +34,26 @@ if ! fresh requirements "$req_hash"; then
   { grep -rlE "/opt/python/cp311-cp311/(include|lib)" --include='*.cmake' "$VENV/share" 2>/dev/null || true; } \
     | xargs -r sed -i -e "s#/opt/python/cp311-cp311/include/python3.11#$py_include#g" \
                       -e "s#/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include#$np_include#g"
-  rm -f "$STAMPS/salt_msgs"
+  rm -f "$STAMPS/salt_msgs" "$STAMPS/tf2_msgs"
   stamp requirements "$req_hash"
 fi
 
-# 2. salt_msgs: ament_cmake + rosidl, installed into the venv (the venv is the ROS prefix).
-msgs_hash=$(hash_of "$ROOT"/src/salt_msgs/CMakeLists.txt "$ROOT"/src/salt_msgs/package.xml "$ROOT"/src/salt_msgs/msg/*.msg)
-if ! fresh salt_msgs "$msgs_hash"; then
-  log "building salt_msgs"
-  build="$ROOT/build/salt_msgs"
-  rm -rf "$build"; mkdir -p "$build"
-  (cd "$build" && PATH="$VENV/bin:$PATH" AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" \
-     cmake -G Ninja "$ROOT/src/salt_msgs" -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$PY" \
-       -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release > cmake.log 2>&1 \
-     && ninja > ninja.log 2>&1 && ninja install > install.log 2>&1) \
-    || { echo "salt_msgs build failed; logs in $build" >&2; tail -30 "$build"/*.log >&2; exit 1; }
-  stamp salt_msgs "$msgs_hash"
-fi
+# 2. salt_msgs, and tf2_msgs (TFMessage for /tf_static: the ROS wheels lack it): ament_cmake + rosidl,
+#    installed into the venv (the venv is the ROS prefix).
+for iface in salt_msgs tf2_msgs; do
+  msgs_hash=$(hash_of "$ROOT"/src/$iface/CMakeLists.txt "$ROOT"/src/$iface/package.xml "$ROOT"/src/$iface/msg/*.msg)
+  if ! fresh $iface "$msgs_hash"; then
+    log "building $iface"
+    build="$ROOT/build/$iface"
+    rm -rf "$build"; mkdir -p "$build"
+    (cd "$build" && PATH="$VENV/bin:$PATH" AMENT_PREFIX_PATH="$VENV" CMAKE_PREFIX_PATH="$VENV" \
+       cmake -G Ninja "$ROOT/src/$iface" -DCMAKE_INSTALL_PREFIX="$VENV" -DPython3_EXECUTABLE="$PY" \
+         -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release > cmake.log 2>&1 \
+       && ninja > ninja.log 2>&1 && ninja install > install.log 2>&1) \
+      || { echo "$iface build failed; logs in $build" >&2; tail -30 "$build"/*.log >&2; exit 1; }
+    stamp $iface "$msgs_hash"
+  fi
+done
 
 # 3. The Python packages, editable (no network: setuptools comes with the venv).
 packages=$(ls -d "$ROOT"/src/*/pyproject.toml | xargs -n1 dirname | sort)

@@ -5,12 +5,14 @@ from __future__ import annotations
 import sys
 import time
 from collections import deque
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry as OdometryMsg
 from nav_msgs.msg import Path
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, PointCloud2
 
 from salt_aggregation.frame_queue import DROPPED_FRAMES_KEY, OVERLOAD_POLICIES, FrameQueue, InFlightWindow
@@ -32,6 +34,7 @@ from salt_common.ros_stage import (
     stream_end_counts,
 )
 from salt_common.stream import EndOfStream
+from salt_common.tf_tree import StaticTfTree, normalise_frame
 from salt_common.transforms import xyzquat_to_matrix
 from salt_msgs.msg import FrameAck, Scan, StreamEnd
 
@@ -39,7 +42,14 @@ PARAMS = [
     ParamSpec("lidar_topics", ["/lidar/points"], "PointCloud2 topics to merge; the first is the primary "
               "LiDAR whose clouds define the frames"),
     ParamSpec("lidar_extrinsics", [0.0], "pose of each LiDAR in the base frame, 7 numbers per topic "
-              "[x_m, y_m, z_m, qx, qy, qz, qw] in lidar_topics order; [0.0] = identity for all"),
+              "[x_m, y_m, z_m, qx, qy, qz, qw] in lidar_topics order; [0.0] = from tf_static_topic by each "
+              "cloud's frame_id (identity for a frame it lacks)"),
+    ParamSpec("tf_static_topic", "/tf_static", "static transforms (transient local, as tf2 publishes them) giving "
+              "the LiDARs' extrinsics by their clouds' frame_id when lidar_extrinsics is [0.0]; '' = none "
+              "(`salt label` passes the bag's as lidar_extrinsics)"),
+    ParamSpec("tf_wait_s", 3.0, "longest wall time the first frame waits for the static transform of a LiDAR "
+              "frame not yet known (then it is merged with identity, with a warning), s",
+              min_value=0.0, max_value=600.0),
     ParamSpec("intensity_scales", [0.0], "intensity that maps to 1.0 for each LiDAR, in lidar_topics "
               "order; 0 = the 99th percentile of its first cloud", min_value=0.0),
     ParamSpec("base_frame", "base_link", "frame of the merged cloud"),
@@ -93,13 +103,26 @@ PARAMS = [
 ]
 
 
+def tf_static_qos() -> QoSProfile:
+    """tf2's static listener QoS: reliable, transient local (a late joiner gets every broadcaster's
+    latched transforms), depth 100."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 class OdometryNode(Node):
-    def __init__(self) -> None:
-        super().__init__("odometry")
+    def __init__(self, **kwargs: Any) -> None:  # kwargs: rclpy Node's (context, parameter_overrides)
+        super().__init__("odometry", **kwargs)
         self.params = declare_parameters(self, PARAMS)
         topics = list(self.params["lidar_topics"])
         self.topics = topics
         self.extrinsics = self._parse_extrinsics(topics, list(self.params["lidar_extrinsics"]))
+        # Live: extrinsics by each cloud's frame_id through the static TF tree, unless given.
+        self.tf_tree = StaticTfTree()
+        self.cloud_frames: dict[str, str] = {}
+        self.tf_live = not self.extrinsics and bool(self.params["tf_static_topic"])
+        self.tf_wait_started: float | None = None
+        self.tf_gave_up = False
         scales = list(self.params["intensity_scales"])
         fixed = {t: float(s) for t, s in zip(topics, scales, strict=False) if s > 0}
         self.normaliser = IntensityNormaliser(fixed_scales=fixed)
@@ -135,6 +158,17 @@ class OdometryNode(Node):
             self.create_subscription(PointCloud2, topic, lambda msg, t=topic: self.on_cloud(t, msg),
                                      sensor_qos(self.params["sensor_reliability"]))
         self.create_subscription(StreamEnd, self.params["input_end_topic"], self.on_end, control_qos())
+        if self.tf_live:
+            try:  # built by scripts/setup.sh (the ROS wheels lack it)
+                from tf2_msgs.msg import TFMessage
+            except ImportError:
+                self.tf_live = False
+                self.get_logger().warning(f"tf2_msgs is not installed (scripts/setup.sh builds it): "
+                                          f"{self.params['tf_static_topic']} is not read; give "
+                                          "odometry.lidar_extrinsics")
+            else:
+                self.create_subscription(TFMessage, self.params["tf_static_topic"], self.on_tf_static,
+                                         tf_static_qos())
         self.create_timer(0.2, self.check_end)
         self.create_timer(0.1, self.poll_sync)
         self.ready_frames = FrameQueue(self.params["overload_policy"], self.params["max_queued_frames"])
@@ -178,6 +212,9 @@ class OdometryNode(Node):
         # Only bookkeeping here: the merge and KISS-ICP run from a timer, so every topic's
         # queue is drained promptly and the sync's wall-time waits measure real arrival.
         self.end.count(topic)
+        if self.tf_live and topic not in self.cloud_frames:
+            self.cloud_frames[topic] = normalise_frame(msg.header.frame_id)
+            self._resolve_extrinsics()
         self._queue(self.sync.add(topic, stamp_to_ns(msg.header.stamp), msg))
         self._report_unmatched()
 
@@ -188,7 +225,7 @@ class OdometryNode(Node):
             self.skip_notices.append(notice)
         # block: process here, before this callback returns, so the executor takes no more clouds
         # than the node processes and the overflow stays in DDS's bounded queue.
-        while self.ready_frames.over_limit and not self._waiting_for_imu(self.ready_frames.head):
+        while self.ready_frames.over_limit and not self._held(self.ready_frames.head):
             self._publish_next()
         if self.ready_frames and self.process_timer.is_canceled():
             self.process_timer.reset()
@@ -206,7 +243,7 @@ class OdometryNode(Node):
                                       f"left out ({self.gyro.rejected} so far)")
 
     def process_next(self) -> None:
-        if self.ready_frames and self._window_allows() and not self._waiting_for_imu(self.ready_frames.head):
+        if self.ready_frames and self._window_allows() and not self._held(self.ready_frames.head):
             self._publish_next()
         if not self.ready_frames:
             self.process_timer.cancel()
@@ -227,6 +264,55 @@ class OdometryNode(Node):
                 f"frame {self.frame_index}: no acknowledgement on /salt/ack for {self.window.timeout_s:.0f} s with "
                 f"{self.window.in_flight()} frames in flight; publishing one more anyway")
         return allowed
+
+    def _held(self, frame: PendingFrame) -> bool:
+        return self._waiting_for_tf(frame) or self._waiting_for_imu(frame)
+
+    def on_tf_static(self, msg) -> None:  # tf2_msgs/TFMessage
+        for refused in self.tf_tree.add_message(msg):
+            self.get_logger().warning(f"topic '{self.params['tf_static_topic']}': {refused}")
+        self._resolve_extrinsics()
+
+    def _resolve_extrinsics(self) -> None:
+        """T_base_sensor for every LiDAR whose frame_id is known and now in the tree (also after a
+        give-up: a late /tf_static still corrects the frames that follow)."""
+        base = self.params["base_frame"]
+        for topic, frame in self.cloud_frames.items():
+            if topic in self.extrinsics:
+                continue
+            matrix = self.tf_tree.lookup(base, frame) if frame else None
+            if matrix is not None:
+                self.extrinsics[topic] = matrix
+                x, y, z = matrix[:3, 3]
+                self.get_logger().info(f"topic '{topic}': frame '{frame}' at ({x:.3f}, {y:.3f}, {z:.3f}) m in "
+                                       f"'{base}' from {self.params['tf_static_topic']}")
+
+    def _waiting_for_tf(self, frame: PendingFrame) -> bool:
+        """Hold the first frames (at most tf_wait_s) until every LiDAR of the frame has its transform:
+        /tf_static may arrive after the first clouds. Then go on with identity, saying so."""
+        if not self.tf_live or self.tf_gave_up:
+            return False
+        base = normalise_frame(self.params["base_frame"])
+        missing = [t for t in frame.clouds if t not in self.extrinsics and self.cloud_frames.get(t) != base]
+        if not missing:
+            return False
+        now = time.monotonic()
+        self.tf_wait_started = self.tf_wait_started or now
+        if now - self.tf_wait_started < self.params["tf_wait_s"]:
+            return True
+        self.tf_gave_up = True
+        tree = ", ".join(sorted(self.tf_tree.frames)) or "nothing received"
+        for topic in missing:
+            self.get_logger().warning(
+                f"topic '{topic}': frame_id '{self.cloud_frames.get(topic, '')}' has no transform to "
+                f"'{self.params['base_frame']}' on {self.params['tf_static_topic']} after "
+                f"{self.params['tf_wait_s']:.1f} s (frames: {tree}); its points are merged as in the base frame "
+                "(identity) until it comes")
+        if len(self.topics) > 1:
+            self.get_logger().warning(
+                f"{len(missing)} of {len(self.topics)} LiDARs merged with identity extrinsics: give "
+                "odometry.lidar_extrinsics (7 numbers [x, y, z, qx, qy, qz, qw] per topic) or publish /tf_static")
+        return False
 
     def _waiting_for_imu(self, frame: PendingFrame) -> bool:
         """Hold a frame (at most imu_wait_s) until an IMU sample at or after its stamp has arrived, so
