@@ -43,7 +43,7 @@ def env(tmp_path: Path) -> dict[str, str]:
                 OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", MKL_NUM_THREADS="1")
 
 
-def wait_exit(process, timeout_s: float = 20.0) -> int:
+def wait_exit(process, timeout_s: float = 120.0) -> int:  # generous: a busy 2-core machine
     deadline = time.monotonic() + timeout_s
     while process.poll() is None:
         assert time.monotonic() < deadline, "child did not exit"
@@ -77,7 +77,7 @@ def test_a_killed_child_reads_like_popen_and_its_title_names_its_module(env, tmp
     server = ForkServer(env, tmp_path / "server.log")
     try:
         child = server.spawn(["fork_probe", "sleep", "60"], tmp_path / "sleep.log")
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + 120
         while "preloaded" not in (tmp_path / "sleep.log").read_text():
             assert time.monotonic() < deadline
             time.sleep(0.02)
@@ -90,6 +90,14 @@ def test_a_killed_child_reads_like_popen_and_its_title_names_its_module(env, tmp
         server.close()
 
 
+def _running(pid: int) -> bool:
+    """The process exists and is not a zombie; /proc/PID can vanish between two reads (reaped by init)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+
+
 def test_children_die_with_the_server_and_bad_requests_get_an_answer(env, tmp_path):
     server = ForkServer(env, tmp_path / "server.log")
     child = server.spawn(["fork_probe", "sleep", "60"], tmp_path / "orphan.log")
@@ -97,8 +105,8 @@ def test_children_die_with_the_server_and_bad_requests_get_an_answer(env, tmp_pa
         server.spawn([], tmp_path / "empty.log")
     server.process.kill()  # the server dies however it dies: its children get SIGTERM
     server.process.wait()
-    deadline = time.monotonic() + 10
-    while Path(f"/proc/{child.pid}").exists() and Path(f"/proc/{child.pid}/stat").read_text().split()[2] != "Z":
+    deadline = time.monotonic() + 120  # generous: a busy 2-core machine may take long to schedule it
+    while _running(child.pid):
         assert time.monotonic() < deadline, "child outlived the fork server"
         time.sleep(0.05)
     assert child.poll() == -signal.SIGTERM

@@ -20,6 +20,11 @@ SUBCOMMANDS = {
 }
 
 
+FORCE_HELP = ("replace an earlier run in --out: its outputs, report, eval results and pictures are "
+              "removed once this run has labelled a frame (put back if it labels none; other files in the "
+              "folder stay); without it such a folder is refused")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="salt", description="SALT-ROS: 4D presegmentation of LiDAR bags.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -35,10 +40,16 @@ def build_parser() -> argparse.ArgumentParser:
                        "PointCloud2 topics of the bag, sorted)")
     label.add_argument("--indoor", action="store_true", help="indoor scene: the ground split also takes "
                        "out the ceiling")
-    label.add_argument("--force", action="store_true", help="replace the outputs of an earlier run in --out")
+    label.add_argument("--force", action="store_true", help=FORCE_HELP)
+    label.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: a free one, "
+                       "whatever ROS_DOMAIN_ID says: the replay needs no other node, and its own domain keeps "
+                       "it apart from a robot's topics and from other runs)")
     live = sub.add_parser("live", help="run the graph on live topics until Ctrl-C")
     live.add_argument("--out", type=Path, required=True, help="run folder for the outputs")
     _graph_options(live)
+    live.add_argument("--force", action="store_true", help=FORCE_HELP)
+    live.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the robot's topics (default: "
+                      "$ROS_DOMAIN_ID when set, else a free one)")
     for name, (_, help_text) in SUBCOMMANDS.items():
         sub.add_parser(name, help=help_text, add_help=False)
     return parser
@@ -56,7 +67,6 @@ def _graph_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-fork", action="store_true", help="start every node process as an interpreter of "
                         "its own instead of forking it from the fork server that has imported the heavy "
                         "libraries once (~0.5 s of CPU more per process)")
-    parser.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID to use (default: a free one)")
     parser.add_argument("--remote", action="append", metavar="NODE", help="a node of the graph that runs on "
                         "another host (e.g. segmentation on a GPU machine); repeatable")
     parser.add_argument("--static-peers", help="ROS_STATIC_PEERS for a graph split over hosts, e.g. 'gpu-host'")
@@ -77,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, _interrupt)
     try:
         return run_label(args) if args.command == "label" else run_live(args)
-    except (FileNotFoundError, ValueError, RuntimeError) as error:
+    except (OSError, ValueError, RuntimeError) as error:  # a bad argument or input: one line, no traceback
         print(f"salt {args.command}: error: {error}", file=sys.stderr)
         return 2
 
@@ -91,8 +101,10 @@ def print_summary(run_dir: Path) -> None:
     if not summary_path.exists():
         return
     summary = json.loads(summary_path.read_text())
+    names = [s["sequence"] for s in summary.get("semantic_kitti_sequences") or []] or ["00"]  # > 1: > 65,535 ids
+    sequences = names[0] if len(names) == 1 else f"{names[0]}..{names[-1]}, {len(names)} LABELER sequences"
     print(f"frames in {summary['frames_in']}, labels out {summary['frames_out']}; outputs in {run_dir}"
-          f" (labels.mcap, semantic_kitti/sequences/00, run.json)", file=sys.stderr)
+          f" (labels.mcap, semantic_kitti/sequences/{sequences}, run.json)", file=sys.stderr)
     if summary["problems"]:
         print(f"{len(summary['problems'])} problems reported in run.json, first: {summary['problems'][0]}",
               file=sys.stderr)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import fcntl
 import os
 import random
+from collections.abc import Mapping
 from pathlib import Path
 
 LOCK_DIR = Path(os.environ.get("SALT_DOMAIN_LOCK_DIR", "/tmp/salt-ros-domains"))
@@ -38,15 +39,31 @@ class DomainLease:
         self._handle.close()
 
 
+def live_domain_id(requested: int | None, environ: Mapping[str, str] = os.environ) -> int | None:
+    """The domain `salt live` joins: --domain-id, else the exported ROS_DOMAIN_ID (the robot's
+    topics are there), else None (a free one). `salt label` replays its own bag and keeps a free one."""
+    if requested is not None:
+        return requested
+    value = environ.get("ROS_DOMAIN_ID", "").strip()
+    if not value:
+        return None
+    try:
+        return int(value)
+    except ValueError:
+        raise ValueError(f"ROS_DOMAIN_ID={value!r} is not a number within 0..232") from None
+
+
 FASTDDS_PROFILE = Path(__file__).parent / "config" / "fastdds.xml"
 
 
-def ros_environment(domain_id: int, static_peers: str | None = None) -> dict[str, str]:
+def ros_environment(domain_id: int, static_peers: str | None = None, live: bool = False) -> dict[str, str]:
     """Environment of every process `salt` starts: loopback-only automatic discovery, own
     domain; ``static_peers`` ('hostB;10.0.0.7') adds unicast discovery of nodes on other
-    hosts (no multicast) for a graph split over machines."""
+    hosts (no multicast) for a graph split over machines. ``live``: an exported
+    ROS_AUTOMATIC_DISCOVERY_RANGE is kept (a robot's driver may run on another host of its network)."""
     env = dict(os.environ)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if not (live and env.get("ROS_AUTOMATIC_DISCOVERY_RANGE")):
+        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if static_peers:
         env["ROS_STATIC_PEERS"] = static_peers
     env["ROS_DOMAIN_ID"] = str(domain_id)

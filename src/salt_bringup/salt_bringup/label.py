@@ -3,20 +3,35 @@
 from __future__ import annotations
 
 import argparse
+import fcntl
 import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from salt_bringup.bag_index import summarise_bag
-from salt_bringup.domain import DomainLease, ros_environment
+from salt_bringup.bag_index import CLOUD_TYPE, BagSummary, summarise_bag
+from salt_bringup.domain import DomainLease, live_domain_id, ros_environment
 from salt_bringup.graph import GRAPHS, PLAYER, GraphSpec
-from salt_bringup.params_file import dump_params, load_params, resolve_label_params
+from salt_bringup.params_file import dump_params, live_parameter_notes, load_params, resolve_label_params
 from salt_bringup.progress import ProgressBar
-from salt_bringup.runner import ProcessGraph, describe_exit, nodes_to_start, process_groups
+from salt_bringup.runner import ProcessGraph, describe_exit, nodes_to_start, process_groups, record_death
 
-RUN_OUTPUTS = ("labels.mcap", "semantic_kitti", "run.json", "params.yaml", "logs", "labels.mcap.partial")
+if TYPE_CHECKING:  # monitor imports rclpy: only runs that start the graph pay for it
+    from salt_bringup.monitor import TopicWatch
+
+    WatchFactory = Callable[[Callable[[str], list[str]]], TopicWatch]
+
+# What a run writes into --out (the writer's outputs, the pseudo-camera's pictures, `salt eval`'s and
+# `salt report`'s files with their temporaries): --force removes these and nothing else.
+RUN_OUTPUTS = ("labels.mcap", "labels.mcap.partial", "semantic_kitti", "run.json", "params.yaml", "logs",
+               "pictures", "report.html", ".report.html.tmp", "eval.json", ".eval.json.tmp", "logs.failed",
+               ".salt-replaced")
+LOCK_NAME = ".salt.lock"
+REPLACED = ".salt-replaced"  # --force: the earlier run waits here until the new one has labelled a frame
+FAILED_LOGS = "logs.failed"  # the logs of a --force run that labelled nothing (the earlier run is put back)
 
 
 def _graph(name: str) -> GraphSpec:
@@ -25,28 +40,170 @@ def _graph(name: str) -> GraphSpec:
     return GRAPHS[name]
 
 
-def _prepare_out(out: Path, force: bool) -> None:
-    existing = [name for name in RUN_OUTPUTS if (out / name).exists()]
-    if existing and not force:
-        raise RuntimeError(f"{out} already holds a run ({', '.join(existing)}); "
-                           "pass --force to replace it or choose another --out")
-    for name in existing:
-        path = out / name
-        shutil.rmtree(path) if path.is_dir() else path.unlink()
-    out.mkdir(parents=True, exist_ok=True)
+class RunLock:
+    """An flock on RUN/.salt.lock holding the run's pid: one run at a time writes into a folder.
+    The OS drops it when the run ends, however it ends."""
+
+    def __init__(self, out: Path) -> None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            self._handle = open(out / LOCK_NAME, "a+")  # noqa: SIM115 - held for the run; "a+": keep the holder's pid
+        except OSError as error:
+            raise ValueError(f"--out {out}: cannot write there ({error.strerror or error})") from error
+        try:
+            fcntl.flock(self._handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._handle.seek(0)
+            holder = self._handle.read().strip() or "?"
+            self._handle.close()
+            raise RuntimeError(f"--out {out} is in use by another salt run (pid {holder}); wait for it to "
+                               "end or choose another --out") from None
+        self._handle.seek(0)
+        self._handle.truncate()
+        self._handle.write(f"{os.getpid()}\n")
+        self._handle.flush()
+
+    def release(self) -> None:
+        self._handle.close()
+
+
+def _remove(path: Path) -> None:
+    shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
+
+
+def _claim_out(out: Path, force: bool) -> tuple[RunLock, list[str]]:
+    """Lock ``out``, then refuse an earlier run in it, or with ``force`` move that run's outputs (only
+    those: a user's own files in the folder stay) aside into RUN/.salt-replaced; returns the lock and
+    the names moved, for ``_settle_replaced``."""
+    lock = RunLock(out)
+    try:
+        existing = [name for name in RUN_OUTPUTS if (out / name).exists() or (out / name).is_symlink()]
+        if existing and not force:
+            edits = (" (labels saved from `salt ui` are in semantic_kitti/ and would be lost)"
+                     if "semantic_kitti" in existing else "")
+            raise RuntimeError(f"{out} already holds a run ({', '.join(existing)}){edits}; "
+                               "pass --force to replace it or choose another --out")
+        if REPLACED in existing:  # left by a --force run that was killed: what it replaced goes now
+            _remove(out / REPLACED)
+            existing.remove(REPLACED)
+        if existing:
+            (out / REPLACED).mkdir()
+            for name in existing:
+                os.rename(out / name, out / REPLACED / name)
+    except OSError as error:
+        lock.release()
+        raise ValueError(f"--out {out}: cannot replace the earlier run ({error})") from error
+    except BaseException:
+        lock.release()
+        raise
+    return lock, existing
+
+
+def _settle_replaced(out: Path, moved: list[str], command: str) -> None:
+    """After a --force run: the earlier run goes once the new one has labelled a frame; a run that
+    labelled nothing (a parameter a node refused, Ctrl-C at start-up, no cloud) puts it back, and
+    keeps its own logs in RUN/logs.failed."""
+    if not moved:
+        return
+    try:
+        _put_back_or_drop(out, moved, command)
+    except OSError as error:  # never a traceback over the run's own messages; nothing is deleted blindly
+        print(f"{command}: could not settle the earlier run ({error}); what is left of it is in {out / REPLACED}",
+              file=sys.stderr)
+
+
+def _put_back_or_drop(out: Path, moved: list[str], command: str) -> None:
+    import json
+
+    aside = out / REPLACED
+    try:
+        run = json.loads((out / "run.json").read_text())
+        labelled = int(run.get("frames_out") or 0) > 0
+    except (OSError, ValueError):
+        labelled = False
+    if labelled:
+        _remove(aside)
+        return
+    if (out / "logs").exists():
+        if "logs.failed" in moved:
+            _remove(aside / FAILED_LOGS)
+            moved.remove(FAILED_LOGS)
+        if (out / FAILED_LOGS).exists():
+            _remove(out / FAILED_LOGS)
+        os.rename(out / "logs", out / FAILED_LOGS)
+    for name in RUN_OUTPUTS:
+        if name not in (FAILED_LOGS, REPLACED) and ((out / name).exists() or (out / name).is_symlink()):
+            _remove(out / name)
+    for name in moved:
+        os.rename(aside / name, out / name)
+    aside.rmdir()
+    print(f"{command}: this run labelled nothing: the earlier run in {out} is kept (this run's logs: "
+          f"{out / FAILED_LOGS})", file=sys.stderr)
+
+
+def _out_dir(out: Path) -> Path:
+    """The absolute --out, refused at once if no file can ever be created under it."""
+    out = out.expanduser().absolute()
+    for part in out.parts:  # checked first: stat() of such a path fails too
+        if len(os.fsencode(part)) > 255:
+            raise ValueError(f"--out {out}: a folder name is longer than 255 bytes")
+    if len(os.fsencode(out)) > 3800:  # PATH_MAX 4096, less room for the run's own files
+        raise ValueError(f"--out {out}: the path is too long")
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out}: is a file, not a folder")
+    return out.resolve()
+
+
+def _load_user_params(path: Path | None) -> dict:
+    if path is None:
+        return {}
+    import yaml
+
+    try:
+        return load_params(path)
+    except FileNotFoundError:
+        raise ValueError(f"--params {path}: no such file") from None
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        what = getattr(error, "problem", None) or " ".join(str(error).split())
+        raise ValueError(f"--params {path}: not valid YAML ({where}{what})") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise ValueError(f"--params {path}: cannot be read ({error})") from None
+    except (AttributeError, TypeError) as error:
+        raise ValueError(f"--params {path}: expected {{node: {{ros__parameters: {{...}}}}}} ({error})") from None
+
+
+def _check_lidar_topics(bag: Path, summary: BagSummary, topics: list[str]) -> None:
+    for topic in topics:
+        if topic not in summary.topics:
+            raise ValueError(f"bag {bag} has no topic '{topic}'; its LiDAR (PointCloud2) topics: "
+                             f"{summary.lidar_topics}")
+        if summary.topics[topic] != CLOUD_TYPE:
+            raise ValueError(f"topic '{topic}' of bag {bag} is a {summary.topics[topic]}, not a PointCloud2")
+
+
+def _check_graph_options(graph: GraphSpec, args: argparse.Namespace, with_player: bool) -> None:
+    """--remote and --group are checked before the output is touched (they are used only later)."""
+    specs = nodes_to_start(graph, with_player, tuple(args.remote or ()))
+    process_groups(graph, specs, getattr(args, "group", None))
 
 
 def run_label(args: argparse.Namespace) -> int:
     graph = _graph(args.graph)
     bag = args.bag.resolve()
     summary = summarise_bag(bag)
+    if not summary.topics:
+        why = f" ({'; '.join(summary.notes)})" if summary.notes else ""
+        raise ValueError(f"bag {bag} holds no readable message{why}")
     if not summary.lidar_topics and not args.lidar_topics:
         raise ValueError(f"bag {bag} has no PointCloud2 (LiDAR) topic; topics: {sorted(summary.topics)}")
-    for note in summary.notes:
-        print(f"note: {note}", file=sys.stderr)
-    out = args.out.resolve()
-    _prepare_out(out, args.force)
-    user = load_params(args.params) if args.params else {}
+    _check_lidar_topics(bag, summary, args.lidar_topics or [])
+    out = _out_dir(args.out)
+    user = _load_user_params(args.params)
+    for node in ("player", "odometry", "writer"):
+        given = user.get(node, {}).get("lidar_topics") or []
+        _check_lidar_topics(bag, summary, [given] if isinstance(given, str) else list(given))
     params = resolve_label_params(graph, user, summary, bag, out, args.lidar_topics)
     if args.rate is not None:
         params["player"]["rate"] = args.rate
@@ -58,11 +215,26 @@ def run_label(args: argparse.Namespace) -> int:
         params["odometry"]["overload_policy"] = "block" if params["player"].get("lockstep", True) else "drop_oldest"
     if args.indoor and "ground_split" in params:
         params["ground_split"]["indoor"] = True
-    params_file = out / "params.yaml"
-    dump_params(params, params_file)
-    total = summary.counts.get(params["player"]["lidar_topics"][0], 0)
-    status = _run(graph, params_file, out, args, total, with_player=True)
-    _record_bag_problems(out, summary)
+    _check_graph_options(graph, args, with_player=True)
+    for note in summary.notes:
+        print(f"note: {note}", file=sys.stderr)
+    lease = DomainLease(args.domain_id)  # a replay keeps a free domain of its own
+    try:
+        lock, moved = _claim_out(out, args.force)  # every argument checked: only now is the old run replaced
+    except BaseException:
+        lease.release()
+        raise
+    try:
+        # A frame per cloud of the busiest LiDAR (clouds of the others join its frames): a lower
+        # bound, the bar never shows more done than in total.
+        total = max((summary.counts.get(t, 0) for t in params["player"]["lidar_topics"]), default=0)
+        status = _run(graph, params, out, args, total, lease, with_player=True)
+        _record_bag_problems(out, summary)
+        status = _check_something_labelled(out, status, "salt label")
+    finally:
+        lease.release()
+        _settle_replaced(out, moved, "salt label")
+        lock.release()
     return status
 
 
@@ -89,24 +261,78 @@ def _record_bag_problems(out: Path, summary) -> None:
 
 def run_live(args: argparse.Namespace) -> int:
     graph = _graph(args.graph)
-    out = args.out.resolve()
-    _prepare_out(out, force=True)
-    user = load_params(args.params) if args.params else {}
+    out = _out_dir(args.out)
+    user = _load_user_params(args.params)
     params = resolve_label_params(graph, user, None, None, out, None)
     if not params.get("odometry", {}).get("lidar_topics"):
         raise ValueError("salt live: give odometry.lidar_topics in --params")
     params["writer"].setdefault("lidar_topics", params["odometry"]["lidar_topics"])
-    params_file = out / "params.yaml"
-    dump_params(params, params_file)
-    return _run(graph, params_file, out, args, total=0, with_player=False)
+    _check_graph_options(graph, args, with_player=False)
+    for note in live_parameter_notes(params, user):  # what a bag would have told `salt label`
+        print(f"salt live: {note}", file=sys.stderr)
+    lease = DomainLease(live_domain_id(args.domain_id))  # the robot's domain when one is exported
+    try:
+        lock, moved = _claim_out(out, args.force)
+    except BaseException:
+        lease.release()
+        raise
+    try:
+        status = _run(graph, params, out, args, 0, lease, with_player=False,
+                      detect_qos="sensor_reliability" not in user.get("odometry", {}))
+        return _check_something_labelled(out, status, "salt live")
+    finally:
+        lease.release()
+        _settle_replaced(out, moved, "salt live")
+        lock.release()
 
 
-def _run(graph: GraphSpec, params_file: Path, out: Path, args: argparse.Namespace, total: int,
-         with_player: bool) -> int:
-    lease = DomainLease(args.domain_id)
-    env = ros_environment(lease.domain_id, args.static_peers)
+def _check_something_labelled(out: Path, status: int, command: str) -> int:
+    """A run that labelled no frame, or only frames without a usable point (empty clouds, all
+    coordinates non-finite), is a failure: exit 5 when nothing else failed, and run.json says so
+    (`complete: true` with 0 frames hid a live run that never received a cloud)."""
+    import json
+
+    from salt_common.semantic_kitti import atomic_write_text
+
+    run_json = out / "run.json"
+    run = json.loads(run_json.read_text()) if run_json.exists() else None
+    if status not in (0, 130):
+        return status  # a failed run has said why already
+    frames = (run or {}).get("frames") or []
+    if run is not None and run.get("frames_out", 0) > 0:
+        if not frames or any(frame.get("points", 0) > 0 for frame in frames):
+            return status
+        why = (f"none of the {len(frames)} frames has a usable point (empty clouds or non-finite "
+               "coordinates; run.json lists each frame's warnings)")
+    elif command == "salt live":
+        why = "no frame was labelled: no cloud arrived on the LiDAR topics (see the warnings above)"
+    else:
+        why = "no frame was labelled: none came through the graph"
+    if run is not None:
+        run["complete"] = False
+        run["problems"] = [*run.get("problems", []), why]
+        atomic_write_text(run_json, json.dumps(run, indent=2, sort_keys=True) + "\n")
+    print(f"{command}: error: {why}", file=sys.stderr)
+    return 5 if status == 0 else status
+
+
+def _run(graph: GraphSpec, params: dict, out: Path, args: argparse.Namespace, total: int, lease: DomainLease,
+         with_player: bool, detect_qos: bool = False) -> int:
+    env = ros_environment(lease.domain_id, args.static_peers, live=not with_player)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_STATIC_PEERS",
                                            "FASTRTPS_DEFAULT_PROFILES_FILE") if k in env})
+    params_file = out / "params.yaml"
+    sensors: list[str] = []
+    if not with_player:
+        odometry = params.get("odometry", {})
+        sensors = [*odometry.get("lidar_topics", []), *([odometry["imu_topic"]] if odometry.get("imu_topic") else [])]
+        try:
+            if detect_qos and "odometry" in params:
+                odometry["sensor_reliability"] = _detect_sensor_qos(sensors, lease.domain_id)
+        except KeyboardInterrupt:
+            print("\nsalt live: interrupted before the graph started", file=sys.stderr)
+            return 130
+    dump_params(params, params_file)
     if args.remote:
         modules = {node.name: node.module for node in graph.nodes}
         for name in args.remote:
@@ -117,22 +343,52 @@ def _run(graph: GraphSpec, params_file: Path, out: Path, args: argparse.Namespac
     print(f"salt: graph '{graph.name}', ROS_DOMAIN_ID {lease.domain_id}, "
           f"{'one process' if args.single_process else 'a process per node or group'}; logs in {out / 'logs'}",
           file=sys.stderr)
+    from salt_bringup.monitor import TopicWatch
+
+    reliability = params.get("odometry", {}).get("sensor_reliability", "reliable")
+    watch = (lambda publishers: TopicWatch(sensors, reliability, publishers, lease.domain_id)) if sensors else None
+    if args.single_process:
+        return _run_single_process(graph, params_file, out, args, total, with_player, watch)
+    return _run_processes(graph, params_file, out, args, total, with_player, env, watch)
+
+
+def _detect_sensor_qos(topics: list[str], domain_id: int, wait_s: float = 10.0) -> str:
+    """The reliability to subscribe to live sensor topics with, from their publishers' QoS: waits up
+    to ``wait_s`` for every topic to have a publisher (a driver starting with `salt live`)."""
+    from salt_bringup.monitor import Monitor, choose_sensor_reliability
+
+    monitor = Monitor()
     try:
-        if args.single_process:
-            return _run_single_process(graph, params_file, out, args, total, with_player)
-        return _run_processes(graph, params_file, out, args, total, with_player, env)
+        began, told = time.monotonic(), False
+        while True:
+            publishers = {topic: monitor.node.publisher_reliabilities(topic) for topic in topics}
+            waited = time.monotonic() - began
+            if all(publishers.values()) or waited > wait_s:
+                break
+            if waited > 3.0 and not told:
+                told = True
+                print(f"salt live: waiting up to {wait_s:.0f} s for publishers on "
+                      f"{', '.join(t for t, p in publishers.items() if not p)} (ROS_DOMAIN_ID {domain_id})",
+                      file=sys.stderr)
+            time.sleep(0.2)
     finally:
-        lease.release()
+        monitor.close()
+    choice = choose_sensor_reliability(publishers)
+    found = "; ".join(f"{t}: {', '.join(p) or 'no publisher yet'}" for t, p in publishers.items())
+    print(f"salt live: subscribing to the sensors {choice} (publishers {found}; set "
+          "odometry.sensor_reliability to choose)", file=sys.stderr)
+    return choice
 
 
 def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argparse.Namespace, total: int,
-                   with_player: bool, env: dict[str, str]) -> int:
+                   with_player: bool, env: dict[str, str], watch: WatchFactory | None = None) -> int:
     from salt_bringup.monitor import Monitor
 
     processes = ProcessGraph(params_file, env, out / "logs", fork=not getattr(args, "no_fork", False))
     monitor = Monitor()
+    topic_watch = watch(monitor.node.publisher_reliabilities) if watch else None
     progress = ProgressBar(total)
-    status = 1
+    status, death = 1, None
     try:
         specs = nodes_to_start(graph, with_player, tuple(args.remote or ()))
         groups = process_groups(graph, specs, getattr(args, "group", None))
@@ -154,9 +410,15 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
             if monitor.frames_done != last_done:
                 last_done, last_progress = monitor.frames_done, time.monotonic()
             progress.update(monitor.frames_done)
+            _warn(topic_watch)
             if time.monotonic() > flush_deadline:
                 print(f"\nsalt live: the graph did not flush within {args.stall_timeout} s", file=sys.stderr)
                 status = 4
+                break
+            death = processes.death()  # fork server, killed writer, stage node: named, with its own exit code
+            if death is not None:
+                print(f"\nsalt: {death.describe()}\n{death.tail()}", file=sys.stderr)
+                status = death.status
                 break
             dead = {p.spec.name: p for p in processes.exited()}
             if "writer" in dead:
@@ -192,14 +454,25 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
         progress.close()
         processes.stop_all()
         monitor.close()
+    if death is not None:
+        record_death(out, death)  # run.json says what died; the run folder opens up to its last frame
     from salt_bringup.cli import print_summary
 
     print_summary(out)
     return status
 
 
+def _warn(watch: TopicWatch | None) -> None:
+    """Configured sensor topics nobody publishes (or with a QoS not received), said every half
+    minute while it lasts: a live run otherwise waits in silence."""
+    if watch is not None and time.monotonic() - watch.last_check >= 1.0:
+        watch.last_check = time.monotonic()
+        for warning in watch.check():
+            print(f"\nsalt live: warning: {warning}", file=sys.stderr)
+
+
 def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: argparse.Namespace, total: int,
-                        with_player: bool) -> int:
+                        with_player: bool, watch: WatchFactory | None = None) -> int:
     import rclpy
     from rclpy.executors import MultiThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
@@ -215,6 +488,7 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
 
         monitor = MonitorNode()
         executor.add_node(monitor)
+        topic_watch = watch(monitor.publisher_reliabilities) if watch else None
         from salt_common.params import refuse_unknown_parameters
         from salt_common.ros_stage import ReadinessReporter
 
@@ -243,6 +517,7 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
             if monitor.frames_done != last_done:
                 last_done, last_progress = monitor.frames_done, time.monotonic()
             progress.update(monitor.frames_done)
+            _warn(topic_watch)
             if player is not None and player.failed:
                 print(f"\nsalt: player failed: {player.failed}", file=sys.stderr)
                 status = 3

@@ -3,9 +3,14 @@ end-of-stream signal for live runs."""
 
 from __future__ import annotations
 
+import os
+import time
+from collections.abc import Callable
+
 import rclpy
 import rclpy.executors
 from rclpy.node import Node
+from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from salt_common.ros_stage import control_qos, data_qos, make_stream_end
@@ -25,6 +30,66 @@ class MonitorNode(Node):
     def end_stream(self) -> None:
         """Live mode: nothing more comes; every stage flushes what it has."""
         self.end_pub.publish(make_stream_end(self, {}, 0, "shutdown"))
+
+    def publisher_reliabilities(self, topic: str) -> list[str]:
+        """'reliable' / 'best_effort' for each publisher of ``topic`` the DDS discovery knows of."""
+        return [_RELIABILITY.get(info.qos_profile.reliability, "reliable")
+                for info in self.get_publishers_info_by_topic(topic)]
+
+
+_RELIABILITY = {ReliabilityPolicy.BEST_EFFORT: "best_effort", ReliabilityPolicy.RELIABLE: "reliable"}
+
+
+def choose_sensor_reliability(publishers: dict[str, list[str]]) -> str:
+    """The subscription reliability for live sensor topics, from their publishers' (topic -> one
+    entry per publisher): reliable only when every topic has publishers and all are reliable;
+    else best effort, which also receives from reliable publishers (one that appears later too),
+    while a reliable subscription never receives from a best-effort driver."""
+    found = [kind for kinds in publishers.values() for kind in kinds]
+    if all(publishers.values()) and found and all(kind == "reliable" for kind in found):
+        return "reliable"
+    return "best_effort"
+
+
+class TopicWatch:
+    """Warnings about live sensor topics that nobody publishes, or only with a QoS the subscription
+    cannot receive from: the first ``first_after_s`` after start (discovery takes a moment), then
+    every ``repeat_s`` while it lasts (pure core: ``publishers`` gives the reliabilities of a topic's
+    publishers)."""
+
+    def __init__(self, topics: list[str], subscribed: str, publishers: Callable[[str], list[str]],
+                 domain_id: int, started: float | None = None, first_after_s: float = 3.0,
+                 repeat_s: float = 30.0) -> None:
+        self.topics, self.subscribed, self.publishers = list(topics), subscribed, publishers
+        self.domain_id, self.first_after_s, self.repeat_s = domain_id, first_after_s, repeat_s
+        self.started = time.monotonic() if started is None else started
+        self._last_warned: dict[str, float] = {}
+        self.last_check = -float("inf")  # the caller's rate limit on graph queries
+
+    def problem(self, topic: str) -> str | None:
+        kinds = self.publishers(topic)
+        if not kinds:
+            return (f"no publisher on '{topic}' (ROS_DOMAIN_ID {self.domain_id}, discovery "
+                    f"{os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')}): is the driver running, on this "
+                    "domain? On another host: export ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET or give --static-peers")
+        if self.subscribed == "reliable" and "reliable" not in kinds:
+            return (f"incompatible QoS on '{topic}': its publisher is best_effort and the subscription reliable, "
+                    "so no cloud arrives; set odometry.sensor_reliability: best_effort (or leave it unset)")
+        return None
+
+    def check(self, now: float | None = None) -> list[str]:
+        now = time.monotonic() if now is None else now
+        if now - self.started < self.first_after_s:
+            return []
+        warnings = []
+        for topic in self.topics:
+            problem = self.problem(topic)
+            if problem is None:
+                self._last_warned.pop(topic, None)
+            elif now - self._last_warned.get(topic, -float("inf")) >= self.repeat_s:
+                self._last_warned[topic] = now
+                warnings.append(problem)
+        return warnings
 
 
 class Monitor:

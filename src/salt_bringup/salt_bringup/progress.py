@@ -27,11 +27,14 @@ class ProgressBar:
     def line(self, now: float | None = None) -> str:
         elapsed = max((now or time.monotonic()) - self.started, 1e-6)
         rate = self.done / elapsed
-        fraction = self.done / self.total if self.total else 0.0
-        filled = int(round(self.width * min(fraction, 1.0)))
-        eta = (self.total - self.done) / rate if rate > 0 else float("inf")
+        if not self.total:  # live: no end known, frames done and rate only
+            return f"{self.done} frames {rate:5.1f} fr/s"
+        # The total is an estimate (a frame per cloud of the busiest LiDAR): never below what is done.
+        total = max(self.total, self.done)
+        filled = int(round(self.width * self.done / total))
+        eta = (total - self.done) / rate if rate > 0 else float("inf")
         eta_text = f"{eta:5.0f}s" if eta != float("inf") else "    ?s"
-        return (f"[{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{self.total} frames "
+        return (f"[{'#' * filled}{'.' * (self.width - filled)}] {self.done}/{total} frames "
                 f"{rate:5.1f} fr/s ETA {eta_text}")
 
     def close(self) -> None:

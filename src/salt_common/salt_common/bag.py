@@ -95,14 +95,36 @@ class BagWriter:
         self._writer.write(connection, int(stamp_ns), bytes(cdr))
 
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+class BagOpenError(ValueError):
+    """A path that is not a readable rosbag2 (one sentence naming the file, for the user)."""
+
+
 def open_reader(path: str | Path) -> AnyReader:
-    """An opened AnyReader for a rosbag2 folder or a single .mcap/.db3 file."""
+    """An opened AnyReader for a rosbag2 folder or a single .mcap/.db3 file; BagOpenError (naming
+    the path and what is wrong) for anything rosbags cannot open."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"bag not found: {path}")
-    reader = AnyReader([path], default_typestore=get_typestore())
-    reader.open()
+    if path.is_dir() and not (path / "metadata.yaml").is_file():
+        inside = sorted(p.name for p in path.iterdir() if p.suffix in SINGLE_FILE_SUFFIXES)
+        hint = f"; give the storage file itself, e.g. {path / inside[0]}" if inside else ""
+        raise BagOpenError(f"{path}: a rosbag2 folder needs a metadata.yaml, and this one has none{hint}")
+    if path.is_file() and path.suffix not in SINGLE_FILE_SUFFIXES:
+        raise BagOpenError(f"{path}: not a bag (expected a .mcap or .db3 file, or a rosbag2 folder "
+                           "with metadata.yaml)")
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore())
+        reader.open()
+    except Exception as error:  # rosbags raises its own errors and, for odd bytes, plain ones
+        raise BagOpenError(f"{path}: not a readable rosbag2 ({_reason(error)})") from error
     return reader
+
+
+def _reason(error: BaseException) -> str:
+    return " ".join(str(error).split()) or type(error).__name__
 
 
 def list_topics(path: str | Path) -> dict[str, str]:
@@ -127,7 +149,9 @@ def read_messages(path: str | Path, topics: list[str] | None = None, raw: bool =
     record: every readable message comes out and what was lost goes into ``damage``.
     """
     if is_damaged_mcap(path):
-        yield from salvage_mcap(path, topics, raw, damage if damage is not None else BagDamage())
+        damage = damage if damage is not None else BagDamage()
+        for file in _mcap_files(path):
+            yield from salvage_mcap(file, topics, raw, damage)
         return
     reader = open_reader(path)
     try:
@@ -140,15 +164,37 @@ def read_messages(path: str | Path, topics: list[str] | None = None, raw: bool =
 
 
 def is_damaged_mcap(path: str | Path) -> bool:
-    """True for a single .mcap file that the indexed reader cannot open."""
-    path = Path(path)
-    if not (path.is_file() and path.suffix == ".mcap"):
+    """True for an MCAP bag (a single .mcap file, or a rosbag2 folder of them whose metadata.yaml
+    reads) that the indexed reader cannot open: it is then salvaged record by record."""
+    files = _mcap_files(path)
+    if not files:
         return False
     try:
         open_reader(path).close()
     except Exception:
         return True
     return False
+
+
+def _mcap_files(path: str | Path) -> list[Path]:
+    """The .mcap files of a bag that can be salvaged without rosbags: the file itself, or a
+    folder's files in metadata.yaml order ([] for anything else, a folder whose metadata.yaml
+    does not read included: that is an error to report, not damage to work around)."""
+    path = Path(path)
+    if path.is_file():
+        return [path] if path.suffix == ".mcap" else []
+    metadata = path / "metadata.yaml"
+    if not (path.is_dir() and metadata.is_file()):
+        return []
+    import yaml
+
+    try:
+        info = yaml.safe_load(metadata.read_text())["rosbag2_bagfile_information"]
+        names = [str(name) for name in info.get("relative_file_paths") or []]
+    except Exception:
+        return []
+    files = [path / Path(name).name for name in names if name.endswith(".mcap")]
+    return [f for f in files if f.is_file()] or sorted(path.glob("*.mcap"))
 
 
 def salvage_mcap(path: str | Path, topics: list[str] | None, raw: bool,
@@ -181,6 +227,9 @@ def salvage_mcap(path: str | Path, topics: list[str] | None, raw: bool,
                                       f"does not decode as {msgtype}: {error}")
 
     with open(path, "rb") as handle_file:
+        if handle_file.read(8) != MCAP_MAGIC:
+            raise BagOpenError(f"{path}: not an MCAP file (it does not start with the MCAP magic bytes)")
+        handle_file.seek(0)
         stream = StreamReader(handle_file, emit_chunks=True, validate_crcs=False)
         good_offset = 8  # after the magic: where the last complete record ended
         try:

@@ -291,10 +291,26 @@ class SaltUiHandler(BaseHTTPRequestHandler):
         elif path == "/api/redo":
             result = model.redo()
         elif path == "/api/save":
-            result = model.save(body.get("folder", "labels"))
+            folder = body.get("folder", "labels")
+            _refuse_a_file_as_folder(model.directory, folder)
+            result = model.save(folder)
         else:
             result = {"class": model.add_user_class(body).to_json(), "classes": model.class_list(),
                       "palette": model.palette.tolist()}
         result.update(model.status())
         result["server_ms"] = round((time.perf_counter() - began) * 1000, 1)
         self._json(HTTPStatus.OK, result)
+
+
+def _refuse_a_file_as_folder(directory: Path, folder: object) -> None:
+    """A save into a path that is (or runs through) an existing file is the client's mistake: 409, not
+    the 500 that mkdir's FileExistsError gave."""
+    if not isinstance(folder, str) or not folder or "\x00" in folder or Path(folder).is_absolute() \
+            or directory.resolve() not in (directory / folder).resolve().parents:
+        return  # the model refuses it with its own message (and nothing outside the sequence is probed)
+    target = directory
+    for part in Path(folder).parts:
+        target = target / part
+        if target.exists() and not target.is_dir():
+            raise RequestError(HTTPStatus.CONFLICT, f"cannot save into {folder!r}: "
+                               f"{target.relative_to(directory)} is a file, not a folder")
