@@ -82,10 +82,10 @@ def cases() -> list[tuple[str, object, float, str | None]]:
         ("big_endian", lambda s: cloud(big_endian(base), s), 11, None),
         ("point_step_padding", lambda s: cloud(padded(base), s), 12, None),
         ("organised", lambda s: cloud(base[: 64 * 300], s, height=64), 13, None),
-        ("duplicate_stamp", lambda s: cloud(base, s), 13, None),
-        ("zero_stamp", lambda s: cloud(base, 0), 14, None),
+        ("duplicate_stamp", lambda s: cloud(base, s), 13, "duplicate stamp"),
+        ("zero_stamp", lambda s: cloud(base, 0), 14, "stamp 0 (the driver sets no time)"),
         ("after_5s_gap", lambda s: cloud(base, s), 64, None),
-        ("out_of_order", lambda s: cloud(base, s), 63, None),
+        ("out_of_order", lambda s: cloud(base, s), 63, "out of order"),
     ]
 
 

@@ -30,6 +30,9 @@ OVERLOAD_POLICIES = ("drop_oldest", "block")
 # Key of the odometry's StreamEnd counts that says how many frames it dropped (the stages read
 # only their input topic's count, so the extra key is ignored by them).
 DROPPED_FRAMES_KEY = "dropped_frames"
+# Prefix of the odometry's StreamEnd counts of clouds its sender announced and it never received
+# ("lost:/lidar/top/points": n): lost between the processes (a replay without lockstep outran it).
+LOST_CLOUDS_PREFIX = "lost:"
 _NOTICE_PREFIX = "skipped frame stamped "
 _NOTICE = re.compile(r"^skipped frame stamped (?P<stamp>-?\d+) ns \(topics (?P<topics>[^)]*)\) by (?P<stage>\w+): "
                      r"(?P<reason>.*)$")

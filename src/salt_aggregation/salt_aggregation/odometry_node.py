@@ -15,10 +15,17 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, PointCloud2
 
-from salt_aggregation.frame_queue import DROPPED_FRAMES_KEY, OVERLOAD_POLICIES, FrameQueue, InFlightWindow
+from salt_aggregation.frame_queue import (
+    DROPPED_FRAMES_KEY,
+    LOST_CLOUDS_PREFIX,
+    OVERLOAD_POLICIES,
+    FrameQueue,
+    InFlightWindow,
+)
 from salt_aggregation.imu_prior import GyroIntegrator
 from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_clouds
 from salt_aggregation.odometry import Odometry, OdometryConfig
+from salt_aggregation.stamps import StampCheck
 from salt_aggregation.sync import FrameSynchroniser, PendingFrame
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array
@@ -133,6 +140,7 @@ class OdometryNode(Node):
             min_range_m=self.params["min_range_m"], voxel_size_m=self.params["voxel_size_m"]))
         self.frame_index = 0
         self.previous_stamp_ns: int | None = None
+        self.stamp_check = StampCheck()  # duplicate, out-of-order and zero stamps are named
         self.gyro: GyroIntegrator | None = None
         self.frames_without_imu = 0
         self.imu_wait_started: float | None = None
@@ -347,13 +355,15 @@ class OdometryNode(Node):
         if self.ready_frames:
             return  # frames still to process before the end can be announced
         if self.end.ready(self.params["end_timeout_s"]):
-            for topic, n in self.end.missing().items():
+            lost = self.end.missing()  # announced by the sender, never received (lost in transport)
+            for topic, n in lost.items():
                 self.get_logger().error(f"end of stream: {n} clouds of '{topic}' never arrived")
             for frame in self.sync.flush():
                 self.publish_frame(frame)
             self._report_unmatched()
             dropped = self.ready_frames.dropped
-            self.end_pub.publish(make_stream_end(self, {"/salt/scan": self.frame_index, DROPPED_FRAMES_KEY: dropped},
+            self.end_pub.publish(make_stream_end(self, {"/salt/scan": self.frame_index, DROPPED_FRAMES_KEY: dropped,
+                                                        **{LOST_CLOUDS_PREFIX + t: n for t, n in lost.items()}},
                                                  self.frame_index, "end_of_stream", self.stage_ms))
             median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
             self.get_logger().info(f"end of stream after {self.frame_index} frames; median {median:.1f} ms/frame")
@@ -370,11 +380,20 @@ class OdometryNode(Node):
         while self.sync.unmatched:
             self.get_logger().warning(self.sync.unmatched.pop(0))
 
+    def _stamp_topic(self, frame: PendingFrame) -> str:
+        """The topic whose cloud gave the frame its stamp: the primary LiDAR's, else the earliest cloud's."""
+        if self.topics[0] in frame.clouds:
+            return self.topics[0]
+        return min(frame.clouds, key=lambda topic: frame.clouds[topic][0]) if frame.clouds else self.topics[0]
+
     def publish_frame(self, frame: PendingFrame) -> None:
         started = time.perf_counter()
         index = self.frame_index
         self.frame_index += 1
         sources, warnings = [], []
+        stamp_problem = self.stamp_check.check(index, frame.stamp_ns, self._stamp_topic(frame))
+        if stamp_problem:
+            warnings.append(stamp_problem)
         scan = Scan()
         for topic in self.topics:
             if topic not in frame.clouds:

@@ -13,7 +13,7 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import PointCloud2
 
-from salt_aggregation.frame_queue import DROPPED_FRAMES_KEY, is_skip_notice, parse_skip_notice
+from salt_aggregation.frame_queue import DROPPED_FRAMES_KEY, LOST_CLOUDS_PREFIX, is_skip_notice, parse_skip_notice
 from salt_bringup.writer_core import SemanticKittiWriter, split_labels, write_run_summary
 from salt_common.bag import BagWriter
 from salt_common.params import ParamSpec, declare_parameters
@@ -101,6 +101,7 @@ class WriterNode(Node):
         self.problems: list[str] = []
         self.stage_times: dict[str, float] = {}
         self.player_counts: dict[str, int] = {}
+        self.clouds_lost: dict[str, int] = {}  # per LiDAR topic: sent by the player, never received upstream
         self.end = EndOfStream(required=("/salt/scan", self.labels_topic))
         self.finished = False
         self.started = time.monotonic()
@@ -142,7 +143,14 @@ class WriterNode(Node):
 
     def on_scan_end(self, msg: StreamEnd) -> None:
         self.end.announce({"/salt/scan": int(msg.frames_sent)})
-        self.frames_dropped_upstream = stream_end_counts(msg).get(DROPPED_FRAMES_KEY, 0)
+        counts = stream_end_counts(msg)
+        self.frames_dropped_upstream = counts.get(DROPPED_FRAMES_KEY, 0)
+        self.clouds_lost = {topic[len(LOST_CLOUDS_PREFIX):]: n for topic, n in counts.items()
+                            if topic.startswith(LOST_CLOUDS_PREFIX) and n > 0}
+        for topic, n in self.clouds_lost.items():
+            self.problems.append(f"{n} clouds of '{topic}' that the player sent never reached the odometry (lost "
+                                 "between the processes: without lockstep the replay outran the graph; replay "
+                                 "with lockstep, the default, or a lower --rate)")
 
     def on_labels_end(self, msg: StreamEnd) -> None:
         self.end.announce({self.labels_topic: int(msg.frames_sent)})
@@ -363,11 +371,12 @@ class WriterNode(Node):
         if self._bag():  # opened now when no frame came: an empty, valid labels.mcap
             self.bag.close()
         summary = {
-            "complete": not interrupted and self.frames_done == frames_in,
+            "complete": not interrupted and self.frames_done == frames_in and not self.clouds_lost,
             "bag": self.params["source_bag"] or None,
             "frames_in": frames_in,  # frames the odometry formed: published + dropped by its overload policy
             "frames_out": self.frames_done,
             "frames_dropped": dropped,
+            "clouds_lost": self.clouds_lost,  # sent, never received by the odometry: frames_in does not count them
             "skipped_frames": self.skipped_frames,
             "player_messages": self.player_counts,
             "stage_ms_median": self.stage_times,
