@@ -1,7 +1,7 @@
 """Parameters that must agree across nodes come from one place (issue 19, item 6): a user sets any
 one of them and the others follow; two set differently are refused, naming both keys. Before, a
 ``segmentation.cameras`` that differed from ``pseudo_camera.cameras`` ran with ``problems: []``
-(PQ 19.9, LSTQ 0)."""
+(PQ 19.9, LSTQ 0); that count is now carried by the pseudo-images themselves."""
 
 from __future__ import annotations
 
@@ -24,26 +24,12 @@ def live(user: dict, graph: str = "salt") -> dict:
     return resolve_label_params(GRAPHS[graph], user, None, None, Path("/tmp/salt-agreement-run"), None)
 
 
-@pytest.mark.parametrize("user, cameras", [
-    ({"segmentation": {"cameras": 4}}, 4),
-    ({"pseudo_camera": {"cameras": 6}}, 6),
-    ({"pseudo_camera": {"cameras": 5}, "segmentation": {"cameras": 5}}, 5),
-])
-def test_either_camera_count_sets_both(user, cameras):
-    params = live(user)
-    assert params["pseudo_camera"]["cameras"] == params["segmentation"]["cameras"] == cameras
-
-
-def test_different_camera_counts_are_refused_naming_both_keys():
-    with pytest.raises(ValueError, match=r"segmentation\.cameras = 4 disagrees with pseudo_camera\.cameras = 8"):
+def test_the_camera_count_is_said_once_the_segmentation_takes_it_from_the_images():
+    """Each PseudoImage carries camera_count: no second count exists to disagree (a mismatch ran at PQ 19.9)."""
+    params = live({"pseudo_camera": {"cameras": 6}})
+    assert params["pseudo_camera"]["cameras"] == 6 and "cameras" not in params["segmentation"]
+    with pytest.raises(ValueError, match=r"segmentation\.cameras is no longer a parameter.*pseudo_camera\.cameras"):
         live({"pseudo_camera": {"cameras": 8}, "segmentation": {"cameras": 4}})
-
-
-def test_single_camera_views_make_the_segmentation_wait_for_one_image():
-    assert live({"pseudo_camera": {"view": "bev"}})["segmentation"]["cameras"] == 1
-    assert live({"pseudo_camera": {"view": "origin"}, "segmentation": {"cameras": 1}})["segmentation"]["cameras"] == 1
-    with pytest.raises(ValueError, match=r"segmentation\.cameras = 8 disagrees with pseudo_camera\.view = 'bev'"):
-        live({"pseudo_camera": {"view": "bev"}, "segmentation": {"cameras": 8}})
 
 
 def test_sensor_height_and_ground_height_follow_each_other():

@@ -54,6 +54,7 @@ def frame_messages(index: int):
     image.header = superframe.header
     image.frame_index = index
     image.camera_index = 0
+    image.camera_count = 1  # the segmentation waits for as many images as the renderer says
     image.rgb.height = image.rgb.width = SIZE
     image.rgb.encoding = "rgb8"
     image.rgb.step = SIZE * 3
@@ -71,8 +72,7 @@ def test_a_failing_frame_gets_fallback_labels_once(ros, monkeypatch):
     from salt_common.ros_stage import FAILED_FRAMES_KEY
     from salt_segmentation.segmentation_node import SegmentationNode
 
-    node = SegmentationNode(context=ros, parameter_overrides=[Parameter("cameras", value=1),
-                                                              Parameter("window_frames", value=1)])
+    node = SegmentationNode(context=ros, parameter_overrides=[Parameter("window_frames", value=1)])
     sent: list[tuple[int, np.ndarray]] = []
     monkeypatch.setattr(node, "_send", lambda labels, header, index: sent.append((index, labels.copy())))
     push = node.pipeline.push
@@ -142,7 +142,7 @@ def test_node_labels_a_prompted_object_with_either_backend(ros, monkeypatch, bac
 
     from salt_segmentation.segmentation_node import SegmentationNode
 
-    overrides = [Parameter("cameras", value=1), Parameter("window_frames", value=2),
+    overrides = [Parameter("window_frames", value=2),
                  Parameter("fine_min_samples", value=5), Parameter("coarse_min_samples", value=5),
                  Parameter("backend", value=backend)]
     if backend == "sam2":

@@ -91,6 +91,7 @@ class PseudoCameraNode(Node):
             msg.header.frame_id = f"pseudo_camera_{view.camera_index}"
             msg.frame_index = superframe.frame_index
             msg.camera_index = view.camera_index
+            msg.camera_count = len(views)
             msg.rgb = self._image(view.rgb, msg.header)
             msg.voxel_index = u32_array(view.render.voxel_index.reshape(-1))
             msg.depth_m = f32_array(view.render.depth.reshape(-1))

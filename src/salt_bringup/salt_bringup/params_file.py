@@ -97,7 +97,6 @@ def estimate_base_height(bag: Path, extrinsics: dict[str, np.ndarray], topic: st
 # Node parameters that name one fact of the run: a user may set any of them, the others follow; set
 # to different values they are refused, naming every key (a mismatch ran silently: PQ 19.9, LSTQ 0).
 LIDAR_TOPIC_KEYS = (("odometry", "lidar_topics"), ("player", "lidar_topics"), ("writer", "lidar_topics"))
-SINGLE_CAMERA_VIEWS = ("bev", "origin")  # pseudo_camera views that render one camera whatever 'cameras' says
 
 
 def _given(user: dict, node: str, key: str) -> bool:
@@ -123,27 +122,13 @@ def agreed_lidar_topics(user: dict, cli_topics: list[str] | None) -> list[str] |
 def derive_agreeing_params(params: dict, user: dict) -> None:
     """Make the parameters that must agree across nodes agree (in place), from the one the user set.
 
-    * ``segmentation.cameras`` = the pseudo-images per superframe that ``pseudo_camera`` renders
-      (``cameras``, or 1 for the bev / origin views): it waits for that many images per frame.
     * ``pseudo_camera.ground_height_m`` = -``ground_split.sensor_height_m`` (z of the ground in the
       base frame vs. height of the base frame above the ground).
     """
-    if "pseudo_camera" in params and "segmentation" in params:
-        pseudo, segmentation = params["pseudo_camera"], params["segmentation"]
-        single = pseudo.get("view", "pseudo") in SINGLE_CAMERA_VIEWS
-        rendered = 1 if single else pseudo.get("cameras", 8)
-        rendered_by = f"pseudo_camera.view = {pseudo.get('view')!r}" if single else \
-            f"pseudo_camera.cameras = {pseudo.get('cameras', 8)}"
-        renderer_given = _given(user, "pseudo_camera", "cameras") or _given(user, "pseudo_camera", "view")
-        if _given(user, "segmentation", "cameras"):
-            wanted = segmentation["cameras"]
-            if wanted != rendered and (renderer_given or single):
-                raise ValueError(f"segmentation.cameras = {wanted} disagrees with {rendered_by} (it renders "
-                                 f"{rendered} pseudo-images per superframe): set one of them, the other follows")
-            if not single:
-                pseudo["cameras"] = wanted
-        else:
-            segmentation["cameras"] = rendered
+    if _given(user, "segmentation", "cameras"):
+        # gone: each PseudoImage carries camera_count, so no second count can disagree with the renderer's
+        raise ValueError("segmentation.cameras is no longer a parameter: the pseudo-images say how many "
+                         "cameras rendered them; set pseudo_camera.cameras (or pseudo_camera.view)")
     if "ground_split" in params and "pseudo_camera" in params:
         split, pseudo = params["ground_split"], params["pseudo_camera"]
         height_given, ground_given = _given(user, "ground_split", "sensor_height_m"), \

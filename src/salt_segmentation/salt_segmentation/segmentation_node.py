@@ -41,8 +41,6 @@ PARAMS = [
     ParamSpec("image_topic", "/salt/pseudo_image", "pseudo-images of the superframes"),
     ParamSpec("ground_topic", "/salt/ground_labels", "ground cluster ids per merged-cloud point"),
     ParamSpec("output_topic", "/salt/labels", "segment ids aligned with the merged /salt/scan cloud"),
-    ParamSpec("cameras", 8, "pseudo-images per superframe (8 for the rig, 1 for the bev/origin views)",
-              min_value=1, max_value=64),
     ParamSpec("backend", "watershed", "promptable segmenter: 'watershed' (weights-free) or 'sam2'",
               choices=("watershed", "sam2")),
     ParamSpec("sam2_checkpoint", "", "SAM2 checkpoint (.pt) for backend 'sam2'"),
@@ -165,9 +163,16 @@ class SegmentationNode(Node):
         self.ground[msg.frame_index] = msg
         self._advance()
 
+    def _images_wanted(self, index: int) -> int | None:
+        """Pseudo-images the frame has (every PseudoImage says how many were rendered: no parameter of
+        this node must agree with the renderer's), None before the first of them arrived."""
+        images = self.views.get(index)
+        return max(1, *(int(image.camera_count) for image in images.values())) if images else None
+
     def _ready(self, index: int) -> bool:
-        return (index in self.superframes and index in self.ground
-                and len(self.views.get(index, {})) >= self.params["cameras"])
+        wanted = self._images_wanted(index)
+        return (index in self.superframes and index in self.ground and wanted is not None
+                and len(self.views[index]) >= wanted)
 
     def _advance(self, final: bool = False) -> None:
         while self._ready(self.next_frame) or (final and self._any_left()):
@@ -175,9 +180,10 @@ class SegmentationNode(Node):
             self.next_frame += 1
             if not self._ready(index):
                 if index in self.superframes or index in self.ground:
+                    images = f"{len(self.views.get(index, {}))} of {self._images_wanted(index) or '?'} images"
                     self.get_logger().error(f"frame {index}: inputs incomplete at the end of stream "
                                             f"(superframe {index in self.superframes}, ground {index in self.ground}, "
-                                            f"{len(self.views.get(index, {}))} of {self.params['cameras']} images)")
+                                            f"{images})")
                     self._publish_fallback(index)
                 continue
             started = time.perf_counter()
@@ -218,7 +224,7 @@ class SegmentationNode(Node):
             self.get_logger().error(f"frame {index}: {error}; no object voxels")
             centres, counts = np.zeros((0, 3)), None
         views = []
-        for camera in sorted(images)[: self.params["cameras"]]:
+        for camera in sorted(images):
             image = images[camera]
             h, w = int(image.rgb.height), int(image.rgb.width)
             views.append(RenderedView(

@@ -74,7 +74,6 @@ pseudo_camera:
     end_timeout_s: 120.0
 segmentation:
   ros__parameters:
-    cameras: 8                # 1 for the bev / origin views
     backend: watershed        # watershed (weights-free) | sam2 (give sam2_checkpoint)
     segmenter_threads: 1      # watershed images of the cameras on N threads (same masks): 2 on a machine
                               # with cores to spare (the node's own wall time 141 -> 128 ms/frame here)
