@@ -501,7 +501,7 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
             executor.add_node(nodes[spec.name])
         writer, player = nodes["writer"], nodes.get(PLAYER.name)
         last_progress, last_done, flush_deadline = time.monotonic(), 0, float("inf")
-        while not writer.finished:
+        while not writer.summary_written:  # finish() runs on an executor thread: wait for its run.json
             try:
                 executor.spin_once(timeout_sec=0.1)
             except KeyboardInterrupt:

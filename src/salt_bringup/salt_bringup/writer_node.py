@@ -103,7 +103,8 @@ class WriterNode(Node):
         self.player_counts: dict[str, int] = {}
         self.clouds_lost: dict[str, int] = {}  # per LiDAR topic: sent by the player, never received upstream
         self.end = EndOfStream(required=("/salt/scan", self.labels_topic))
-        self.finished = False
+        self.finished = False  # finish() has begun (it runs once)
+        self.summary_written = False  # ... and run.json is on disk: what a launcher in this process waits for
         self.started = time.monotonic()
         self.label_pubs: dict[str, object] = {}
         for topic in [t for t in self.params["lidar_topics"] if t]:
@@ -388,6 +389,7 @@ class WriterNode(Node):
             "tf_static": {child: parent for child, (parent, _) in sorted(self.tf_static.items())},
         }
         write_run_summary(self.run_dir / "run.json", summary)
+        self.summary_written = True
         if not interrupted:
             self.end_pub.publish(make_stream_end(self, {"frames": self.frames_done}, self.frames_done,
                                                  "complete" if self.ok else "incomplete"))
