@@ -49,7 +49,7 @@ def kitti_stream(n_frames: int):
 def sim_stream(n_frames: int):
     from salt_sim.simulate import simulate
 
-    splitter = GroundSplitter(GroundSplitConfig.for_beams(64, sensor_height_m=0.0))
+    splitter = GroundSplitter(GroundSplitConfig(beams=64, sensor_height_m=0.0))
     for frame in simulate("urban", "hdl64", n_frames, imu=False):
         sensor = frame.sensors[0]
         local = np.stack([sensor.points[c] for c in "xyz"], 1).astype(np.float64)

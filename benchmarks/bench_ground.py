@@ -125,8 +125,7 @@ def main(argv: list[str] | None = None) -> int:
 
     frames = {name: list(sim_frames(name, rig, args.frames)) for name, (rig, _, _) in SCENARIOS.items()}
     urban_xyz = [f[0] for f in frames["urban"]]
-    split, with_field, fastest = time_split(urban_xyz, GroundSplitConfig.for_beams(64, sensor_height_m=0.0),
-                                            args.repeat)
+    split, with_field, fastest = time_split(urban_xyz, GroundSplitConfig(beams=64, sensor_height_m=0.0), args.repeat)
     print(f"sim urban hdl64 ({np.mean([len(x) for x in urban_xyz]):.0f} pts): split {split:.1f} ms "
           f"(min {fastest:.1f}), "
           f"split + field {with_field:.1f} ms")
@@ -134,9 +133,8 @@ def main(argv: list[str] | None = None) -> int:
     print("\n== ground split quality vs simulator truth (all frames pooled) ==")
     cluster_inputs: dict[str, list] = {}
     for name, (rig, beams, indoor) in SCENARIOS.items():
-        # as the ground_split node configures it (base_link on the ground; flat band indoors)
-        config = GroundSplitConfig.for_beams(beams, sensor_height_m=0.0, indoor=indoor, ceiling_height_m=2.8,
-                                             flat_band_m=0.1 if indoor else 0.0)
+        # as the ground_split node configures it: its defaults (base_link on the ground; flat band indoors)
+        config = GroundSplitConfig(beams=beams, indoor=indoor)
         splitter = GroundSplitter(config)
         labels = [splitter.classify(f[0]) for f in frames[name]]
         predicted = np.concatenate(labels)

@@ -51,9 +51,9 @@ VARIANTS = {  # name -> (graph, parameter overrides[, extra `salt label` options
     "salt": ("salt", {}),
     "bev_view": ("salt", {"pseudo_camera": {"view": "bev"}}),
     "origin_view": ("salt", {"pseudo_camera": {"view": "origin"}}),
-    "3d_nms_only": ("salt", {"segmentation": {"use_4d_nms": False, "use_smoothing": False}}),
-    "4d_nms_no_smoothing": ("salt", {"segmentation": {"use_smoothing": False}}),
-    "no_4d_nms": ("salt", {"segmentation": {"use_4d_nms": False}}),
+    "3d_nms_only": ("salt", {"segmentation": {"fusion": {"use_4d_nms": False, "use_smoothing": False}}}),
+    "4d_nms_no_smoothing": ("salt", {"segmentation": {"fusion": {"use_smoothing": False}}}),
+    "no_4d_nms": ("salt", {"segmentation": {"fusion": {"use_4d_nms": False}}}),
     "images_640x480": ("salt", {"pseudo_camera": {"image_width_px": 640, "image_height_px": 480}}),
     "images_480x360": ("salt", {"pseudo_camera": {"image_width_px": 480, "image_height_px": 360}}),
     "images_320x240": ("salt", {"pseudo_camera": {"image_width_px": 320, "image_height_px": 240}}),
@@ -76,7 +76,7 @@ VARIANTS = {  # name -> (graph, parameter overrides[, extra `salt label` options
     "one_process_per_node": ("salt", {}, ["--group", "none"]),
     "no_fork": ("salt", {}, ["--no-fork"]),  # every node process its own interpreter (no fork server)
     # the cameras on 2 threads in pseudo_camera and segmentation (the default: one after another)
-    "threads_2": ("salt", {"pseudo_camera": {"threads": 2}, "segmentation": {"segmenter_threads": 2}}),
+    "threads_2": ("salt", {"pseudo_camera": {"threads": 2}, "segmentation": {"threads": 2}}),
     # lockstep window (frames in flight; the default is 36): speed against memory
     "window_24": ("salt", {"player": {"window_frames": 24}, "odometry": {"in_flight_frames": 24}}),
     "window_36": ("salt", {"player": {"window_frames": 36}, "odometry": {"in_flight_frames": 36}}),

@@ -48,7 +48,8 @@ def test_selector_reports_latest_keyframe():
 
 
 def test_bad_config_is_refused():
-    for bad, name in (({"window_frames": 0}, "window_frames"), ({"min_translation_m": 0.0}, "min_translation_m"),
-                      ({"min_rotation_deg": 270.0}, "min_rotation_deg")):
+    for bad, name in (({"window_frames": 0}, "window_frames"),
+                      ({"keyframe_translation_m": 0.0}, "keyframe_translation_m"),
+                      ({"keyframe_rotation_deg": 270.0}, "keyframe_rotation_deg")):
         with pytest.raises(ValueError, match=name):
             KeyframeSelector(KeyframeConfig(**bad))

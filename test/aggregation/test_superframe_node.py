@@ -15,7 +15,7 @@ def defaults() -> dict:
 
 
 def test_superframe_parameters():
-    config = superframe_node.config_from_params(defaults())
+    config = superframe_node.stage_config(defaults())
     assert (config.window_frames, config.voxel_size_m, config.half_window) == (7, 0.2, 3)
     spec = {s.name: s for s in superframe_node.PARAMS}
     with pytest.raises(ParameterValueError, match="'superframe.window_frames'.*below the minimum"):

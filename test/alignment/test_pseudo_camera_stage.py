@@ -44,7 +44,7 @@ def test_same_field_of_view_at_every_size() -> None:
 
 
 def test_image_size_is_validated() -> None:
-    with pytest.raises(ValueError, match="image size"):
+    with pytest.raises(ValueError, match="image_width_px=8: 8 is below the minimum 32"):
         PseudoCameraStage(PseudoCameraConfig(image_width_px=8, image_height_px=480))
 
 

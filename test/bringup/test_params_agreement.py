@@ -106,11 +106,11 @@ def test_a_window_of_frames_in_flight_too_small_for_the_stages_is_refused(tmp_pa
         return resolve_label_params(GRAPHS["salt"], user, summary, CAMPUS, tmp_path, None)
 
     with pytest.raises(ValueError, match=r"player\.window_frames = 13 must be larger than .*"
-                                         r"superframe\.window_frames // 2 \+ segmentation\.window_frames = 13"):
+                                         r"superframe\.window_frames // 2 \+ segmentation\.fusion\.window_frames = 13"):
         label({"player": {"window_frames": 13}})
     assert label({"player": {"window_frames": 14}})["player"]["window_frames"] == 14
     with pytest.raises(ValueError, match=r"player\.window_frames = 15 .* = 15"):
-        label({"player": {"window_frames": 15}, "segmentation": {"window_frames": 12}})
+        label({"player": {"window_frames": 15}, "segmentation": {"fusion": {"window_frames": 12}}})
     with pytest.raises(ValueError, match=r"odometry\.in_flight_frames = 10 must be larger"):
         live({"odometry": {"lidar_topics": ["/a"], "in_flight_frames": 10}})
     live({"odometry": {"lidar_topics": ["/a"], "in_flight_frames": 0}})  # 0 = no limit

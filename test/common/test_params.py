@@ -41,3 +41,21 @@ def test_declared_on_a_real_node():
         node.destroy_node()
     finally:
         rclpy.shutdown(context=context)
+
+
+def test_an_empty_list_default_is_declared_and_a_list_overrides_it():
+    """rclpy refuses a typed declaration with dynamic typing: an empty-list default needs its type."""
+    import rclpy
+    from rclpy.node import Node
+
+    from salt_common.params import declare_parameters
+
+    context = rclpy.Context()
+    rclpy.init(context=context, args=["x", "--ros-args", "-p", "given:=['/a', '/b']"])
+    try:
+        node = Node("empty_list_test", context=context)
+        values = declare_parameters(node, [ParamSpec("empty", [], "nothing yet"), ParamSpec("given", [], "two")])
+        assert values == {"empty": [], "given": ["/a", "/b"]}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=context)

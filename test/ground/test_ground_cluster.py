@@ -78,7 +78,7 @@ def test_transform_points_and_config_validation():
     pose = np.eye(4)
     pose[:3, 3] = [1.0, 2.0, 3.0]
     np.testing.assert_allclose(transform_points(pose, np.zeros((1, 3))), [[1.0, 2.0, 3.0]])
-    for bad in ({"window": 4}, {"clusters": 1}, {"fuzziness": 1.0}, {"cell_size_m": 0.0}):
+    for bad in ({"window_cells": 4}, {"clusters": 1}, {"fuzziness": 1.0}, {"cell_size_m": 0.0}):
         with pytest.raises(ValueError, match=next(iter(bad))):
             GroundClusterer(GroundClusterConfig(**bad))
 

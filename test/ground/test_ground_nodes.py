@@ -23,28 +23,28 @@ def test_every_parameter_has_a_description():
 
 
 def test_split_parameters():
-    config = ground_split_node.config_from_params(defaults(ground_split_node.PARAMS))
-    assert config.max_range_m == 80.0 and not config.indoor
-    sparse = ground_split_node.config_from_params({**defaults(ground_split_node.PARAMS), "beams": 16,
-                                                   "indoor": True, "sensor_height_m": 0.8})
-    assert sparse.num_min_pts == 5 and sparse.max_range_m == 50.0 and sparse.indoor
-    assert sparse.flat_band_m == 0.1 and config.flat_band_m == 0.0  # the flat band is for indoors only
+    config = ground_split_node.stage_config(defaults(ground_split_node.PARAMS))
+    assert config.preset.max_range_m == 80.0 and not config.indoor
+    sparse = ground_split_node.stage_config({**defaults(ground_split_node.PARAMS), "beams": 16,
+                                             "indoor": True, "sensor_height_m": 0.8})
+    assert sparse.preset.num_min_pts == 5 and sparse.preset.max_range_m == 50.0 and sparse.indoor
+    assert sparse.flat_band_m == 0.1  # the core applies the flat band indoors only
     with pytest.raises(ParameterValueError, match="'ground_split.beams'.*below the minimum"):
         spec(ground_split_node.PARAMS, "beams").validate(0, "ground_split")
     with pytest.raises(ParameterValueError, match="'ground_split.indoor': expected bool"):
         spec(ground_split_node.PARAMS, "indoor").validate("yes", "ground_split")
     with pytest.raises(ValueError, match="max_range_m"):
-        ground_split_node.config_from_params({**defaults(ground_split_node.PARAMS), "min_range_m": 30.0,
-                                              "max_range_m": 20.0})
+        ground_split_node.stage_config({**defaults(ground_split_node.PARAMS), "min_range_m": 30.0,
+                                        "max_range_m": 20.0})
 
 
 def test_cluster_parameters():
-    config = ground_cluster_node.config_from_params(defaults(ground_cluster_node.PARAMS))
-    assert (config.clusters, config.window, config.bins, config.cell_size_m) == (20, 5, 10, 0.2)
-    big = ground_cluster_node.config_from_params({**defaults(ground_cluster_node.PARAMS), "clusters": 600})
+    config = ground_cluster_node.cmeans_config(defaults(ground_cluster_node.PARAMS))
+    assert (config.clusters, config.window_cells, config.bins, config.cell_size_m) == (20, 5, 10, 0.2)
+    big = ground_cluster_node.cmeans_config({**defaults(ground_cluster_node.PARAMS), "clusters": 600})
     assert big.min_fit_cells >= 600
-    with pytest.raises(ValueError, match="window"):
-        ground_cluster_node.config_from_params({**defaults(ground_cluster_node.PARAMS), "window_cells": 4})
+    with pytest.raises(ValueError, match="window_cells=4: must be odd"):
+        ground_cluster_node.cmeans_config({**defaults(ground_cluster_node.PARAMS), "window_cells": 4})
     with pytest.raises(ParameterValueError, match="'ground_cluster.clusters'.*below the minimum"):
         spec(ground_cluster_node.PARAMS, "clusters").validate(1, "ground_cluster")
 
@@ -71,11 +71,11 @@ def test_region_parameters():
     """method=regions (default) reads regions.* into GroundRegionConfig; a bad one is refused by name."""
     values = defaults(ground_cluster_node.PARAMS)
     assert values["method"] == "regions"
-    config = ground_cluster_node.region_config_from_params(values)
+    config = ground_cluster_node.region_config(values)
     assert config.cell_size_m == 0.2 and config.max_regions == 996
     assert {s.name for s in ground_cluster_node.PARAMS} >= {f"regions.{n}" for n in ("merge_scale", "vote_cap")}
     with pytest.raises(ValueError, match="regions.intensity_window_cells"):
-        ground_cluster_node.region_config_from_params({**values, "regions.intensity_window_cells": 4})
+        ground_cluster_node.region_config({**values, "regions.intensity_window_cells": 4})
     with pytest.raises(ParameterValueError, match="'ground_cluster.method'"):
         spec(ground_cluster_node.PARAMS, "method").validate("kmeans", "ground_cluster")
 

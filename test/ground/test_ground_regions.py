@@ -185,9 +185,11 @@ def test_empty_and_tiny_frames():
 def test_every_field_but_the_shared_cell_size_is_a_documented_parameter():
     from dataclasses import fields
 
-    from salt_ground.ground_regions import REGION_PARAM_DOCS
+    from salt_common.config import param_specs
 
-    assert set(REGION_PARAM_DOCS) == {f.name for f in fields(GroundRegionConfig)} - {"cell_size_m"}
+    specs = param_specs(GroundRegionConfig)
+    assert {s.name for s in specs} == {f.name for f in fields(GroundRegionConfig)} - {"cell_size_m"}
+    assert all(s.description for s in specs)
 
 
 def test_ray_edges_link_the_first_cell_in_each_direction():

@@ -26,7 +26,7 @@ def test_real_scan_gets_stable_ground_regions_and_effort_figures(name):
     scan, labels = load(name)
     returned = np.linalg.norm(scan[:, :3], axis=1) > 0.5  # RELLIS marks no-return points as (0, 0, 0)
     xyz, intensity = scan[returned, :3].astype(np.float64), scan[returned, 3]
-    config = GroundSplitConfig.for_beams(64, sensor_height_m=estimate_sensor_height(xyz))
+    config = GroundSplitConfig(beams=64, sensor_height_m=estimate_sensor_height(xyz))
     ground = split_ground(xyz, config)
     assert 0.2 < ground.mean() < 0.9
     intensity = np.clip(intensity / np.percentile(intensity, 99), 0.0, 1.0)  # the odometry's normalisation

@@ -9,9 +9,17 @@ from ground_synthetic import room_scan
 from salt_common.pointcloud import structured
 from salt_common.wire import POINT_CEILING, POINT_GROUND, POINT_OBJECT
 from salt_ground.cloud_fields import with_uint8_field
-from salt_ground.ground_split import GroundSplitConfig, GroundSplitter, classify_ground, split_ground, splitter_for
+from salt_ground.ground_split import (
+    GroundSplitConfig,
+    GroundSplitter,
+    classify_ground,
+    patchwork_preset,
+    split_ground,
+    splitter_for,
+)
 
 KITTI = Path("/work/shared/data/kitti-00-real/velodyne/000003.bin")
+STREET = GroundSplitConfig(sensor_height_m=1.73)  # a sensor frame 1.73 m above the street (KITTI)
 
 
 def precision_recall(predicted: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
@@ -41,13 +49,13 @@ def street_scan(seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 
 def test_street_ground_precision_recall():
     xyz, truth = street_scan()
-    precision, recall = precision_recall(split_ground(xyz, GroundSplitConfig()), truth)
+    precision, recall = precision_recall(split_ground(xyz, STREET), truth)
     assert precision >= 0.97 and recall >= 0.9, (precision, recall)
 
 
 def test_splitter_is_shared_per_config_and_scans_are_independent(capfd):
-    config = GroundSplitConfig()
-    assert splitter_for(config) is splitter_for(GroundSplitConfig())
+    config = STREET
+    assert splitter_for(config) is splitter_for(GroundSplitConfig(sensor_height_m=1.73))
     assert splitter_for(config) is not splitter_for(GroundSplitConfig(sensor_height_m=1.5))
     xyz, truth = street_scan()
     splitter = GroundSplitter(config)
@@ -56,7 +64,7 @@ def test_splitter_is_shared_per_config_and_scans_are_independent(capfd):
         splitter.ground_mask(street_scan(seed)[0])
     # by default a scan starts from the configured thresholds: the same scan, the same answer
     np.testing.assert_array_equal(splitter.ground_mask(xyz), first)
-    adaptive = GroundSplitter(GroundSplitConfig(adaptive=True))
+    adaptive = GroundSplitter(GroundSplitConfig(sensor_height_m=1.73, adaptive=True))
     assert adaptive._estimator("ground") is adaptive._estimator("ground")
     assert splitter._estimator("ground") is not splitter._estimator("ground")
     assert "INITIALIZATION" not in capfd.readouterr().out  # Patchwork++'s constructor print is muted
@@ -69,13 +77,17 @@ def test_tiny_scan_is_all_objects():
 
 def test_outdoor_has_no_ceiling():
     xyz, _ = street_scan()
-    labels = classify_ground(xyz, GroundSplitConfig())
+    labels = classify_ground(xyz, STREET)
     assert labels.dtype == np.uint8 and set(np.unique(labels)) <= {POINT_OBJECT, POINT_GROUND}
+    # the flat band (default 0.1 m) is an indoor fact: outdoors it is off, as 0 would be
+    assert STREET.flat_band_m > 0.0
+    unbanded = GroundSplitConfig(sensor_height_m=1.73, flat_band_m=0.0)
+    np.testing.assert_array_equal(labels, classify_ground(xyz, unbanded))
 
 
 def test_ceiling_split_on_synthetic_room():
     xyz, truth = room_scan(floor_z=-1.0, ceiling_z=1.6)
-    config = GroundSplitConfig.for_beams(16, sensor_height_m=1.0, indoor=True, ceiling_height_m=1.6)
+    config = GroundSplitConfig(beams=16, sensor_height_m=1.0, indoor=True, ceiling_height_m=1.6, flat_band_m=0.0)
     labels = classify_ground(xyz, config)
     for label, min_precision in ((POINT_GROUND, 0.9), (POINT_CEILING, 0.8)):
         precision, recall = precision_recall(labels == label, truth == label)
@@ -88,11 +100,11 @@ def test_ceiling_split_on_synthetic_room():
 def test_base_frame_on_the_ground_is_shifted_for_patchwork():
     # the same room seen from a base frame on the floor (sensor 1 m above it): same labels
     xyz, truth = room_scan(floor_z=-1.0, ceiling_z=1.6)
-    in_sensor = classify_ground(xyz, GroundSplitConfig.for_beams(16, sensor_height_m=1.0, indoor=True,
-                                                                  ceiling_height_m=1.6))
+    in_sensor = classify_ground(xyz, GroundSplitConfig(beams=16, sensor_height_m=1.0, indoor=True,
+                                                        ceiling_height_m=1.6, flat_band_m=0.0))
     on_floor = xyz + np.array([0.0, 0.0, 1.0], np.float32)
-    in_base = GroundSplitter(GroundSplitConfig.for_beams(16, sensor_height_m=0.0, indoor=True,
-                                                         ceiling_height_m=2.6)).classify(on_floor)
+    in_base = GroundSplitter(GroundSplitConfig(beams=16, sensor_height_m=0.0, indoor=True,
+                                               ceiling_height_m=2.6, flat_band_m=0.0)).classify(on_floor)
     assert np.mean(in_base == in_sensor) > 0.99
     precision, recall = precision_recall(in_base == POINT_GROUND, truth == POINT_GROUND)
     assert precision >= 0.9 and recall >= 0.95
@@ -104,23 +116,24 @@ def test_flat_band_puts_low_furniture_back_to_objects():
     grid = np.stack(np.meshgrid(np.arange(5.0, 7.0, 0.05), np.arange(-1.0, 1.0, 0.05)), -1).reshape(-1, 2)
     plate = np.column_stack([grid, np.full(len(grid), -0.6)]).astype(np.float32)
     cloud = np.concatenate([xyz, plate])
-    config = GroundSplitConfig.for_beams(16, sensor_height_m=1.0, indoor=True, ceiling_height_m=1.6,
-                                         flat_band_m=0.1)
+    config = GroundSplitConfig(beams=16, sensor_height_m=1.0, indoor=True, ceiling_height_m=1.6, flat_band_m=0.1)
     labels = GroundSplitter(config).classify(cloud)
     assert np.all(labels[len(xyz):] == POINT_OBJECT)
     precision, recall = precision_recall(labels[: len(xyz)] == POINT_GROUND, truth == POINT_GROUND)
     assert precision >= 0.9 and recall >= 0.95
 
 
-def test_sixteen_beam_preset_and_validation():
-    sparse = GroundSplitConfig.for_beams(16)
-    assert sparse.num_min_pts < GroundSplitConfig().num_min_pts
-    assert sum(sparse.num_sectors_each_zone) < sum(GroundSplitConfig().num_sectors_each_zone)
-    assert GroundSplitConfig.for_beams(16, max_range_m=30.0).max_range_m == 30.0
+def test_beams_pick_the_preset_and_validation():
+    sparse, dense = GroundSplitConfig(beams=16).preset, GroundSplitConfig().preset
+    assert sparse.num_min_pts < dense.num_min_pts
+    assert sum(sparse.num_sectors_each_zone) < sum(dense.num_sectors_each_zone)
+    assert (sparse.max_range_m, GroundSplitConfig(beams=32).preset.max_range_m, dense.max_range_m) == (50.0, 70.0, 80.0)
+    assert GroundSplitConfig(beams=16, max_range_m=30.0).preset.max_range_m == 30.0  # 0 = the preset's range
+    assert patchwork_preset(128) == patchwork_preset(64) == dense
     with pytest.raises(ValueError, match="max_range_m"):
         GroundSplitConfig(min_range_m=5.0, max_range_m=2.0).validate()
-    with pytest.raises(ValueError, match="num_sectors_each_zone"):
-        GroundSplitConfig(num_sectors_each_zone=(1, 2)).validate()
+    with pytest.raises(ValueError, match="beams=0: 0 is below the minimum 1"):
+        GroundSplitConfig(beams=0).validate()
     with pytest.raises(ValueError, match="no parameter 'bogus'"):
         split_ground(np.zeros((20, 3)), GroundSplitConfig(extra={"bogus": 1.0}))
 
@@ -128,7 +141,7 @@ def test_sixteen_beam_preset_and_validation():
 @pytest.mark.skipif(not KITTI.exists(), reason="real KITTI scan not in this checkout's shared data")
 def test_real_kitti_scan_ground_is_low_and_flat():
     scan = np.fromfile(KITTI, dtype=np.float32).reshape(-1, 4)
-    mask = split_ground(scan[:, :3], GroundSplitConfig())
+    mask = split_ground(scan[:, :3], STREET)
     assert 0.5 < mask.mean() < 0.65
     height = np.abs(scan[mask, 2] + 1.73)  # KITTI's Velodyne is 1.73 m above the road
     assert np.median(height) < 0.2 and np.percentile(height, 90) < 0.4  # kerbs and slopes: not all flat

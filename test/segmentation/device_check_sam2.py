@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--objects", type=int, default=8)
     parser.add_argument("--checkpoint", default=None)
     parser.add_argument("--config", default="configs/sam2.1/sam2.1_hiera_t.yaml")
-    parser.add_argument("--image-size", type=int, default=None)
+    parser.add_argument("--image-size", type=int, default=0, help="0 = the model's")
     parser.add_argument("--chunk", type=int, default=0)
     parser.add_argument("--reverse", action="store_true")
     args = parser.parse_args(argv)
@@ -40,10 +40,10 @@ def main(argv: list[str] | None = None) -> int:
     ids = list(range(1000, 1000 + args.objects))
     prompts = [[FramePrompt(i, np.array([[40 + 60 * k, 200]]), np.array([[20 + 60 * k, 400]])) for k, i in
                 enumerate(ids)] if f % 4 == 0 else [] for f in range(args.frames)]
-    config = Sam2Config(checkpoint=args.checkpoint, allow_random_weights=args.checkpoint is None, device=args.device,
-                        model_config=args.config, image_size=args.image_size, chunk_frames=args.chunk,
-                        reverse=args.reverse, mask_threshold=-1e9 if args.checkpoint is None else 0.0,
-                        offload_video_to_cpu=True)
+    config = Sam2Config(checkpoint=args.checkpoint or "", allow_random_weights=args.checkpoint is None,
+                        device=args.device, model_config=args.config, image_size_px=args.image_size,
+                        chunk_frames=args.chunk, reverse=args.reverse,
+                        mask_threshold=-1e9 if args.checkpoint is None else 0.0, offload_video_to_cpu=True)
     started = time.perf_counter()
     segmenter = Sam2Segmenter(config)
     built = time.perf_counter() - started

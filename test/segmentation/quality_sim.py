@@ -67,7 +67,8 @@ def main(argv: list[str] | None = None) -> int:
                 pipeline.fusion.overlap_fraction = int(variant[len("overlap"):]) / 100.0
             config = OfflineConfig(pipeline=pipeline, view=view, cameras=args.cameras)
             if args.scenario == "indoor":  # the sim's hall: base_link on the floor, 3 m ceiling
-                config.ground = GroundSplitConfig(sensor_height_m=0.0, indoor=True, ceiling_height_m=3.0)
+                config.ground = GroundSplitConfig(sensor_height_m=0.0, indoor=True, ceiling_height_m=3.0,
+                                                  flat_band_m=0.0)  # as before the flat band's indoor default
             labelled = list(label_frames(((i, xyzi[:, :3], xyzi[:, 3], pose) for i, xyzi, _, pose in frames), config))
             assert [lf.frame_index for lf in labelled] == [f[0] for f in frames]
             pred = np.concatenate([lf.labels for lf in labelled])

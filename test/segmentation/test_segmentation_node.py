@@ -72,7 +72,7 @@ def test_a_failing_frame_gets_fallback_labels_once(ros, monkeypatch):
     from salt_common.ros_stage import FAILED_FRAMES_KEY
     from salt_segmentation.segmentation_node import SegmentationNode
 
-    node = SegmentationNode(context=ros, parameter_overrides=[Parameter("window_frames", value=1)])
+    node = SegmentationNode(context=ros, parameter_overrides=[Parameter("fusion.window_frames", value=1)])
     sent: list[tuple[int, np.ndarray]] = []
     monkeypatch.setattr(node, "_send", lambda labels, header, index: sent.append((index, labels.copy())))
     push = node.pipeline.push
@@ -142,12 +142,12 @@ def test_node_labels_a_prompted_object_with_either_backend(ros, monkeypatch, bac
 
     from salt_segmentation.segmentation_node import SegmentationNode
 
-    overrides = [Parameter("window_frames", value=2),
-                 Parameter("fine_min_samples", value=5), Parameter("coarse_min_samples", value=5),
+    overrides = [Parameter("fusion.window_frames", value=2),
+                 Parameter("prompts.fine_min_samples", value=5), Parameter("prompts.coarse_min_samples", value=5),
                  Parameter("backend", value=backend)]
     if backend == "sam2":
-        overrides += [Parameter("sam2_random_weights", value=True), Parameter("sam2_device", value="cpu"),
-                      Parameter("sam2_image_size_px", value=64), Parameter("sam2_mask_threshold", value=-1e9)]
+        overrides += [Parameter("sam2.allow_random_weights", value=True), Parameter("sam2.device", value="cpu"),
+                      Parameter("sam2.image_size_px", value=64), Parameter("sam2.mask_threshold", value=-1e9)]
     node = SegmentationNode(context=ros, parameter_overrides=overrides)
     sent: list[tuple[int, np.ndarray]] = []
     monkeypatch.setattr(node, "_send", lambda labels, header, index: sent.append((index, labels.copy())))
@@ -172,9 +172,22 @@ def test_sam2_backend_needs_a_checkpoint_or_says_so(ros):
 
     from salt_segmentation.segmentation_node import SegmentationNode
 
-    with pytest.raises(ValueError, match="sam2_checkpoint' is empty"):
+    with pytest.raises(ValueError, match=r"'segmentation\.sam2\.checkpoint' is empty"):
         SegmentationNode(context=ros, parameter_overrides=[Parameter("backend", value="sam2")])
-    with pytest.raises(ValueError, match="sam2_image_size_px"):
+    with pytest.raises(ValueError, match=r"'segmentation\.sam2\.image_size_px': .*multiple of 16"):
         SegmentationNode(context=ros, parameter_overrides=[Parameter("backend", value="sam2"),
-                                                           Parameter("sam2_random_weights", value=True),
-                                                           Parameter("sam2_image_size_px", value=100)])
+                                                           Parameter("sam2.allow_random_weights", value=True),
+                                                           Parameter("sam2.image_size_px", value=100)])
+
+
+def test_an_old_flat_parameter_name_is_refused_with_its_nested_name(ros):
+    from rclpy.parameter import Parameter
+
+    from salt_common.params import ParameterValueError, refuse_unknown_parameters
+    from salt_segmentation.segmentation_node import SegmentationNode
+
+    node = SegmentationNode(context=ros, parameter_overrides=[Parameter("use_4d_nms", value=False)])
+    hint = r"'segmentation\.use_4d_nms' \(did you mean 'fusion\.use_4d_nms'\?\)"
+    with pytest.raises(ParameterValueError, match=hint):
+        refuse_unknown_parameters(node)
+    node.destroy_node()

@@ -129,7 +129,7 @@ def test_make_segmenter_default_is_watershed():
 
 def test_sam2_without_checkpoint_is_a_clear_error():
     with pytest.raises(Sam2CheckpointError, match="no checkpoint given"):
-        Sam2Segmenter(Sam2Config(checkpoint=None, device="cpu"))
+        Sam2Segmenter(Sam2Config(checkpoint="", device="cpu"))
 
 
 def test_sam2_missing_checkpoint_path_is_a_clear_error(tmp_path):
@@ -169,7 +169,7 @@ def test_sam2_tiny_random_model_runs_the_video_path_on_cpu(tmp_path):
                [FramePrompt(1001, np.array([[12, 10]]), np.zeros((0, 2)))]]
     # threshold far below any logit: every tracked object gets a full mask, so ids and shapes are checked
     # independently of what random weights predict
-    config = Sam2Config(checkpoint=None, allow_random_weights=True, device="cpu", image_size=256,
+    config = Sam2Config(allow_random_weights=True, device="cpu", image_size_px=256,
                         fill_hole_area=0, reverse=True, mask_threshold=-1e9)
     out = Sam2Segmenter(config).segment(frames, prompts)
     assert len(out) == 3
@@ -212,7 +212,7 @@ def test_sam2_workers_take_the_devices_round_robin_and_keep_the_ids():
               for _ in range(2)]
     jobs = [(frames, [[FramePrompt(1001 + camera, np.array([[10, 10]]), np.zeros((0, 2)))], []])
             for camera in range(2)]
-    config = Sam2Config(checkpoint=None, allow_random_weights=True, device="cuda", image_size=64,
+    config = Sam2Config(allow_random_weights=True, device="cuda", image_size_px=64,
                         fill_hole_area=0, mask_threshold=-1e9)
     out = segment_parallel(config, jobs, workers=2, devices=["cpu", "cpu"])  # "cuda" replaced per worker
     for camera, masks_per_frame in enumerate(out):

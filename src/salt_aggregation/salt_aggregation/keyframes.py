@@ -1,7 +1,7 @@
 """Keyframe selection from poses (SALT Sec. 3.2; pure core).
 
 Frame 0 is a keyframe. Frame i becomes the next keyframe when, relative to the last
-keyframe, it has moved >= ``min_translation_m`` or turned >= ``min_rotation_deg``, or when
+keyframe, it has moved >= ``keyframe_translation_m`` or turned >= ``keyframe_rotation_deg``, or when
 ``max_frames_between`` (sn - 1) frames have passed since the last keyframe without one
 (as in the SALT code: with sn = 7 and a still robot, every 7th frame is a keyframe, so
 the +/- floor(sn/2) superframes of the keyframes cover the sequence).
@@ -13,24 +13,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from salt_common.config import check_knobs, knob
+
 
 @dataclass
 class KeyframeConfig:
-    min_translation_m: float = 10.0
-    min_rotation_deg: float = 45.0
-    window_frames: int = 7  # sn: frames in a superframe; a keyframe at least every sn frames
+    """The keyframe rule's parameters (``SuperframeConfig`` extends them: the ``superframe`` node
+    declares every knob under these names)."""
+
+    keyframe_translation_m: float = knob(10.0, "translation since the last keyframe that makes a new "
+                                         "keyframe, m", min_value=0.01, max_value=10000.0)
+    keyframe_rotation_deg: float = knob(45.0, "rotation since the last keyframe that makes a new "
+                                        "keyframe, degrees", min_value=0.01, max_value=180.0)
+    window_frames: int = knob(7, "sn: frames in a superframe (centre +/- floor(sn/2)); also the "
+                              "largest keyframe spacing", min_value=1, max_value=101)
 
     @property
     def max_frames_between(self) -> int:
         return self.window_frames - 1
 
     def validate(self) -> None:
-        if not self.min_translation_m > 0.0:
-            raise ValueError(f"min_translation_m={self.min_translation_m!r}: must be > 0")
-        if not 0.0 < self.min_rotation_deg <= 180.0:
-            raise ValueError(f"min_rotation_deg={self.min_rotation_deg!r}: must be in (0, 180]")
-        if not 1 <= self.window_frames <= 1001:
-            raise ValueError(f"window_frames={self.window_frames!r}: must be in [1, 1001]")
+        check_knobs(self)
 
 
 def relative_motion(pose_a: np.ndarray, pose_b: np.ndarray) -> tuple[float, float]:
@@ -57,8 +60,8 @@ class KeyframeSelector:
         else:
             translation, rotation = relative_motion(self._last_pose, pose)
             is_key = (
-                translation >= self.config.min_translation_m
-                or rotation >= self.config.min_rotation_deg
+                translation >= self.config.keyframe_translation_m
+                or rotation >= self.config.keyframe_rotation_deg
                 or frame_index - self.last_keyframe > self.config.max_frames_between
             )
         if is_key:

@@ -21,30 +21,20 @@ from typing import Any
 import numpy as np
 
 from salt_aggregation.keyframes import KeyframeConfig, KeyframeSelector
+from salt_common.config import knob
 from salt_common.wire import NO_VOXEL
 
 
 @dataclass
-class SuperframeConfig:
-    window_frames: int = 7  # sn: the superframe of i spans i +/- floor(sn / 2)
-    voxel_size_m: float = 0.2
-    keyframe_translation_m: float = 10.0
-    keyframe_rotation_deg: float = 45.0
+class SuperframeConfig(KeyframeConfig):
+    """The superframe stage's parameters: the keyframe rule's (``KeyframeConfig``: window_frames = sn,
+    the superframe of i spans i +/- floor(sn / 2)) and the voxel size."""
+
+    voxel_size_m: float = knob(0.2, "voxel edge, m", min_value=0.01, max_value=10.0)
 
     @property
     def half_window(self) -> int:
         return self.window_frames // 2
-
-    def keyframe_config(self) -> KeyframeConfig:
-        return KeyframeConfig(self.keyframe_translation_m, self.keyframe_rotation_deg, self.window_frames)
-
-    def validate(self) -> None:
-        """Raise ValueError naming the first bad setting."""
-        if not 1 <= self.window_frames <= 101:
-            raise ValueError(f"window_frames={self.window_frames!r}: must be in [1, 101]")
-        if not 0.01 <= self.voxel_size_m <= 10.0:
-            raise ValueError(f"voxel_size_m={self.voxel_size_m!r}: must be in [0.01, 10] m")
-        self.keyframe_config().validate()
 
 
 @dataclass
@@ -168,7 +158,7 @@ class SuperframeBuilder:
 
     def __post_init__(self) -> None:
         self.config.validate()
-        self._keyframes = KeyframeSelector(self.config.keyframe_config())
+        self._keyframes = KeyframeSelector(self.config)
         self._frames: dict[int, _Frame] = {}
         self._pending: deque[int] = deque()
         self._last_index: int | None = None

@@ -14,6 +14,7 @@ import numpy as np
 from rclpy.node import Node
 
 from salt_aggregation.superframe import Superframe, SuperframeBuilder, SuperframeConfig
+from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import (
     PointCloudError,
@@ -30,27 +31,19 @@ from salt_msgs.msg import Superframe as SuperframeMsg
 
 OBJECT = 0  # value of the Scan's 'ground' field on object points
 
-PARAMS = [
+# The stage's parameters come from SuperframeConfig's knobs; these few are the node's own.
+NODE_PARAMS = [
     ParamSpec("input_topic", "/salt/scan_split", "salt_msgs/Scan with the uint8 field 'ground'"),
     ParamSpec("output_topic", "/salt/superframe", "salt_msgs/Superframe output"),
-    ParamSpec("window_frames", 7, "sn: frames in a superframe (centre +/- floor(sn/2)); also the "
-              "largest keyframe spacing", min_value=1, max_value=101),
-    ParamSpec("voxel_size_m", 0.2, "voxel edge, m", min_value=0.01, max_value=10.0),
-    ParamSpec("keyframe_translation_m", 10.0, "translation since the last keyframe that makes a new "
-              "keyframe, m", min_value=0.01, max_value=10000.0),
-    ParamSpec("keyframe_rotation_deg", 45.0, "rotation since the last keyframe that makes a new "
-              "keyframe, degrees", min_value=0.01, max_value=180.0),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
 ]
+PARAMS = param_specs(SuperframeConfig) + NODE_PARAMS
 
 
-def config_from_params(values: dict[str, Any]) -> SuperframeConfig:
+def stage_config(values: dict[str, Any]) -> SuperframeConfig:
     """Superframe config from validated parameter values; ValueError names a bad one."""
-    config = SuperframeConfig(
-        window_frames=int(values["window_frames"]), voxel_size_m=float(values["voxel_size_m"]),
-        keyframe_translation_m=float(values["keyframe_translation_m"]),
-        keyframe_rotation_deg=float(values["keyframe_rotation_deg"]))
+    config = config_from_params(SuperframeConfig, values)
     try:
         config.validate()
     except ValueError as error:
@@ -80,7 +73,7 @@ class SuperframeNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("superframe", **node_kwargs)
         self.params = declare_parameters(self, PARAMS)
-        self.builder = SuperframeBuilder(config_from_params(self.params))
+        self.builder = SuperframeBuilder(stage_config(self.params))
         self.input_topic = self.params["input_topic"]
         self.output_topic = self.params["output_topic"]
         self.published = 0

@@ -5,43 +5,24 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import Any
 
 import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from salt_alignment.pseudo_camera import PseudoCameraConfig, PseudoCameraStage
-from salt_alignment.rig import RIG_MODES
+from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import f32_array, matrix_to_pose, pose_msg_to_matrix, u8_array, u32_array
 from salt_common.ros_stage import StageEnd, StageReport, burst_qos, data_qos, median_ms, run_node
 from salt_msgs.msg import PseudoImage, Superframe
 
-PARAMS = [
+# The stage's parameters come from PseudoCameraConfig's knobs; these few are the node's own.
+NODE_PARAMS = [
     ParamSpec("input_topic", "/salt/superframe", "superframes to render"),
     ParamSpec("output_topic", "/salt/pseudo_image", "one salt_msgs/PseudoImage per camera and superframe"),
-    ParamSpec("view", "pseudo", "'pseudo' = optimised co-visible rig; 'bev' / 'origin' = ablation views",
-              choices=RIG_MODES),
-    ParamSpec("optimise", True, "re-estimate the rig's t and alpha at every keyframe (Eq. t, Eq. r)"),
-    ParamSpec("t_m", 6.0, "initial height of the primary camera along the ground normal, m",
-              min_value=0.5, max_value=100.0),
-    ParamSpec("alpha_deg", 20.0, "initial pitch of the primary camera, deg", min_value=0.0, max_value=89.0),
-    ParamSpec("ground_height_m", 0.0, "z of the ground in the base frame, m (0: base frame on the ground)",
-              min_value=-10.0, max_value=10.0),
-    ParamSpec("image_width_px", 640, "pseudo-image columns (the focal length scales with the size: the same "
-              "field of view)", min_value=32, max_value=8192),
-    ParamSpec("image_height_px", 480, "pseudo-image rows", min_value=32, max_value=8192),
-    ParamSpec("cameras", 8, "co-visible pseudo-cameras of the 'pseudo' view, 360 / cameras deg apart around the "
-              "pivot (bev / origin: 1); segmentation.cameras must match", min_value=1, max_value=64),
-    ParamSpec("t_candidates", 9, "Eq. t search: heights t tried per keyframe and iteration (each one render, "
-              "pseudo-colouring and texture distance)", min_value=2, max_value=101),
-    ParamSpec("alpha_candidates", 9, "Eq. r search: pitches alpha tried per keyframe and iteration (each one "
-              "render)", min_value=2, max_value=101),
-    ParamSpec("threads", 1, "threads rendering and colouring the cameras in parallel (the compiled kernels "
-              "release the GIL; same images): for a machine with cores to spare", min_value=1, max_value=64),
-    ParamSpec("metric_model", "", "texture metric network (.pt from `salt train-metric`); empty = the "
-              "frequency-statistics distance"),
     ParamSpec("pictures_dir", "", "folder for PNG pictures of the first keyframes' pseudo-images (the "
               "report shows them); empty = none"),
     ParamSpec("pictures_keyframes", 3, "keyframes saved as pictures", min_value=0, max_value=1000),
@@ -49,19 +30,14 @@ PARAMS = [
     ParamSpec("end_timeout_s", 60.0, "after the end of stream, how long to wait for superframes in flight, s",
               min_value=0.0, max_value=3600.0),
 ]
+PARAMS = param_specs(PseudoCameraConfig) + NODE_PARAMS
 
 
 class PseudoCameraNode(Node):
-    def __init__(self) -> None:
-        super().__init__("pseudo_camera")
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("pseudo_camera", **node_kwargs)
         self.params = declare_parameters(self, PARAMS)
-        self.stage = PseudoCameraStage(PseudoCameraConfig(
-            mode=self.params["view"], optimise=self.params["optimise"], t_m=self.params["t_m"],
-            alpha_deg=self.params["alpha_deg"], ground_height_m=self.params["ground_height_m"],
-            metric_model=self.params["metric_model"], image_width_px=self.params["image_width_px"],
-            image_height_px=self.params["image_height_px"], cameras=self.params["cameras"],
-            t_candidates=self.params["t_candidates"], alpha_candidates=self.params["alpha_candidates"],
-            threads=self.params["threads"]))
+        self.stage = PseudoCameraStage(config_from_params(PseudoCameraConfig, self.params))
         self.input_topic, self.output_topic = self.params["input_topic"], self.params["output_topic"]
         self.frames_out = 0
         self.images_out = 0

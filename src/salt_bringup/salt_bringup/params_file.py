@@ -144,14 +144,21 @@ def derive_agreeing_params(params: dict, user: dict) -> None:
 
 
 def check_frame_windows(params: dict, live: bool) -> None:
-    """A frame's labels are final only after superframe.window_frames // 2 + segmentation.window_frames
+    """A frame's labels are final only after superframe.window_frames // 2 + segmentation.fusion.window_frames
     more frames: a window of frames in flight (the lockstep player's window_frames; live, the odometry's
     in_flight_frames) no larger than that waits for acknowledgements that never come (measured: the
     campus bag with player.window_frames 13 labels nothing and gives up; 14 labels all 20 frames)."""
-    held = params.get("superframe", {}).get("window_frames", 1) // 2 if "superframe" in params else 0
-    held += params["segmentation"].get("window_frames", 10) if "segmentation" in params else 0
-    parts = " + ".join(f"{n}.window_frames" + (" // 2" if n == "superframe" else "")
-                       for n in ("superframe", "segmentation") if n in params) or "no window"
+    held = 0
+    if "superframe" in params:
+        from salt_aggregation.superframe import SuperframeConfig  # sn's one default
+
+        held = params["superframe"].get("window_frames", SuperframeConfig.window_frames) // 2
+    if "segmentation" in params:
+        from salt_segmentation.fusion import FusionConfig  # the window's one default
+
+        held += (params["segmentation"].get("fusion") or {}).get("window_frames", FusionConfig.window_frames)
+    names = {"superframe": "superframe.window_frames // 2", "segmentation": "segmentation.fusion.window_frames"}
+    parts = " + ".join(names[n] for n in names if n in params) or "no window"
     windows = [("odometry", "in_flight_frames")] if live else [("player", "window_frames")]
     for node, key in windows:
         value = params.get(node, {}).get(key)
@@ -247,6 +254,9 @@ def live_parameter_notes(params: dict, user: dict) -> list[str]:
                      "(`salt label` estimates it from the bag); give ground_split.sensor_height_m (e.g. 1.73 "
                      "for a base frame at a car-roof LiDAR, as in KITTI)")
     if "ground_split" in params and not _given(user, "ground_split", "beams"):
-        notes.append(f"ground_split.beams not given: {params['ground_split'].get('beams')} rings assumed (the "
+        from salt_ground.ground_split import GroundSplitConfig  # the beams' one default
+
+        beams = params["ground_split"].get("beams", GroundSplitConfig.beams)
+        notes.append(f"ground_split.beams not given: {beams} rings assumed (the "
                      "ground split's presets); give the primary LiDAR's ring count")
     return notes

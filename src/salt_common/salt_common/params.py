@@ -51,7 +51,7 @@ class ParamSpec:
 def declare_parameters(node: Any, specs: list[ParamSpec]) -> dict[str, Any]:
     """Declare every spec on ``node`` and return the validated values by name."""
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-    from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+    from rclpy.exceptions import InvalidParameterTypeException, ParameterException, ParameterUninitializedException
     from rclpy.parameter import Parameter
 
     values: dict[str, Any] = {}
@@ -68,12 +68,16 @@ def declare_parameters(node: Any, specs: list[ParamSpec]) -> dict[str, Any]:
                 from_value=int(spec.min_value), to_value=int(spec.max_value))]
         default = spec.default
         if isinstance(default, list) and not default:
-            default = Parameter.Type.STRING_ARRAY  # an empty list has no type of its own
+            default = Parameter.Type.STRING_ARRAY  # an empty list has no type of its own ...
+            descriptor.dynamic_typing = False  # ... and rclpy refuses a typed declaration with dynamic typing
         try:
             node.declare_parameter(spec.name, default, descriptor)
         except (InvalidParameterTypeException, ParameterException) as error:
             raise ParameterValueError(f"parameter '{node.get_name()}.{spec.name}': {error}") from error
-        raw = node.get_parameter(spec.name).value
+        try:
+            raw = node.get_parameter(spec.name).value
+        except ParameterUninitializedException:  # a typed empty-list default that nobody overrode
+            raw = []
         if raw is None and isinstance(spec.default, list):
             raw = []
         values[spec.name] = spec.validate(raw, node.get_name())

@@ -24,6 +24,8 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial.distance import cdist
 from skfuzzy.cluster import cmeans, cmeans_predict
 
+from salt_common.config import check_knobs, knob
+
 # re-exported for callers that move ground points into the world frame with it
 from salt_common.transforms import transform_points
 
@@ -36,38 +38,42 @@ TILE_CELLS = TILE * TILE
 
 @dataclass
 class GroundClusterConfig:
-    cell_size_m: float = 0.2  # BEV cell edge (the superframe voxel xy size)
-    clusters: int = 20  # fuzzy c-means clusters; ground ids are 1..clusters
-    window: int = 5  # odd side of the intensity-histogram window, in cells
-    bins: int = 10  # equal-frequency intensity bins
-    # c-means exponent m: 1.5 rather than the usual 2 -- with m = 2 many of the 20 centres
-    # collapse onto the mean of the 10-D histograms (the known FCM high-dimension problem);
-    # on simulated streets 1.5 uses every cluster and raises purity (bench_ground.py)
-    fuzziness: float = 1.5
+    """The fuzzy c-means clustering's parameters: ``ground_cluster`` declares every knob under its own
+    (flat) name; ``cell_size_m`` is also the region segmentation's cell."""
+
+    cell_size_m: float = knob(0.2, "BEV grid cell edge, m (the superframe voxel size)",
+                              min_value=0.01, max_value=10.0)
+    clusters: int = knob(20, "fuzzy c-means clusters; ground ids are 1..clusters (from 998 reserved)",
+                         min_value=2, max_value=997)
+    window_cells: int = knob(5, "side of the intensity-histogram window, cells (odd)", min_value=1,
+                             max_value=2 * TILE + 1)
+    bins: int = knob(10, "equal-frequency intensity bins of the histogram", min_value=2, max_value=256)
+    # 1.5 rather than the usual 2: with m = 2 many of the 20 centres collapse onto the mean of the 10-D
+    # histograms (the known FCM high-dimension problem); on simulated streets 1.5 uses every cluster and
+    # raises purity (bench_ground.py)
+    fuzziness: float = knob(1.5, "c-means exponent m (2 lets many centres collapse onto one)",
+                            min_value=1.01, max_value=10.0)
+    refit_every_frames: int = knob(50, "refit the centres every this many frames (0 = never)",
+                                   min_value=0, max_value=1_000_000)
+    # internal, not parameters
     fit_error: float = 1e-4  # c-means stopping criterion
     fit_max_iter: int = 100
     predict_max_iter: int = 2  # centres are fixed when predicting: memberships converge at once
     min_fit_cells: int = 200  # cells needed before the first fit
     fit_sample_cells: int = 5000  # at most this many cells in one fit (a fit is O(cells x iterations))
-    refit_every_frames: int = 50  # 0: never refit
     reservoir_cells: int = 5000  # features kept for refits
     seed: int = 0
 
     def validate(self) -> None:
-        """Raise ValueError naming the first bad setting."""
+        """Raise ValueError naming the first bad setting: the knobs' bounds, then what bounds cannot say."""
+        check_knobs(self)
         checks = [
-            ("cell_size_m", 0.01 <= self.cell_size_m <= 10.0, "must be in [0.01, 10] m"),
-            ("clusters", 2 <= self.clusters <= 1000, "must be in [2, 1000]"),
-            ("window", self.window >= 1 and self.window % 2 == 1 and self.window <= 2 * TILE + 1,
-             "must be odd, >= 1"),
-            ("bins", 2 <= self.bins <= 256, "must be in [2, 256]"),
-            ("fuzziness", self.fuzziness > 1.0, "must be > 1"),
+            ("window_cells", self.window_cells % 2 == 1, "must be odd"),
             ("fit_error", self.fit_error > 0.0, "must be > 0"),
             ("fit_max_iter", self.fit_max_iter >= 1, "must be >= 1"),
             ("predict_max_iter", self.predict_max_iter >= 1, "must be >= 1"),
             ("min_fit_cells", self.min_fit_cells >= self.clusters, "must be >= clusters"),
             ("fit_sample_cells", self.fit_sample_cells >= self.min_fit_cells, "must be >= min_fit_cells"),
-            ("refit_every_frames", self.refit_every_frames >= 0, "must be >= 0"),
             ("reservoir_cells", self.reservoir_cells >= self.clusters, "must be >= clusters"),
         ]
         for name, ok, reason in checks:
@@ -172,7 +178,7 @@ class GroundClusterer:
     # ---- features -----------------------------------------------------------------------
     def _window_values(self, cell_i: np.ndarray, cell_j: np.ndarray) -> np.ndarray:
         """(n, window**2) mean intensities around each cell, NaN where empty."""
-        half = self.config.window // 2
+        half = self.config.window_cells // 2
         patch, lo_i, lo_j = self._mean_patch(cell_i, cell_j, half)
         offsets = np.arange(-half, half + 1)
         d_i, d_j = np.meshgrid(offsets, offsets, indexing="ij")

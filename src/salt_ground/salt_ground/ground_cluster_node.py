@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from rclpy.node import Node
 
+from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import (
     PointCloudError,
@@ -29,39 +30,26 @@ from salt_common.ros_stage import StageEnd, StageReport, data_qos, run_node
 from salt_common.transforms import pose_msg_to_matrix, transform_points
 from salt_common.wire import CEILING_ID, POINT_CEILING, POINT_GROUND
 from salt_ground.ground_cluster import GroundClusterConfig, GroundClusterer
-from salt_ground.ground_regions import REGION_PARAM_DOCS, GroundRegionConfig, GroundRegions, beam_groups
+from salt_ground.ground_regions import GroundRegionConfig, GroundRegions, beam_groups
 from salt_msgs.msg import PointLabels, Scan
 
-PARAMS = [
+# The stage's parameters come from the cores' knobs: GroundClusterConfig's flat (cmeans, and the shared
+# cell_size_m), GroundRegionConfig's as regions.*; these few are the node's own.
+NODE_PARAMS = [
     ParamSpec("input_topic", "/salt/scan_split", "salt_msgs/Scan with the uint8 field 'ground'"),
     ParamSpec("output_topic", "/salt/ground_labels", "salt_msgs/PointLabels (segment_id) per Scan"),
     ParamSpec("method", "regions", "regions: graph segmentation that stops at class borders (intensity per "
               "beam, roughness, kerbs); cmeans: the paper's fuzzy c-means on intensity histograms",
               choices=("regions", "cmeans")),
-    ParamSpec("cell_size_m", 0.2, "BEV grid cell edge, m (the superframe voxel size)",
-              min_value=0.01, max_value=10.0),
-    ParamSpec("clusters", 20, "fuzzy c-means clusters; ground ids are 1..clusters (from 998 reserved)",
-              min_value=2, max_value=997),
-    ParamSpec("window_cells", 5, "side of the intensity-histogram window, cells (odd)", min_value=1, max_value=129),
-    ParamSpec("bins", 10, "equal-frequency intensity bins of the histogram", min_value=2, max_value=256),
-    ParamSpec("fuzziness", 1.5, "c-means exponent m (2 lets many centres collapse onto one)",
-              min_value=1.01, max_value=10.0),
-    ParamSpec("refit_every_frames", 50, "refit the centres every this many frames (0 = never)",
-              min_value=0, max_value=1_000_000),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
-    # regions.*: GroundRegionConfig's fields (its defaults; bounds checked by its validate())
-    *(ParamSpec(f"regions.{name}", getattr(GroundRegionConfig(), name), doc)
-      for name, doc in REGION_PARAM_DOCS.items()),
 ]
+PARAMS = param_specs(GroundClusterConfig) + param_specs(GroundRegionConfig, "regions.") + NODE_PARAMS
 
 
-def config_from_params(values: dict[str, Any]) -> GroundClusterConfig:
+def cmeans_config(values: dict[str, Any]) -> GroundClusterConfig:
     """Clustering config from validated parameter values; ValueError names a bad one."""
-    config = GroundClusterConfig(
-        cell_size_m=float(values["cell_size_m"]), clusters=int(values["clusters"]),
-        window=int(values["window_cells"]), bins=int(values["bins"]), fuzziness=float(values["fuzziness"]),
-        refit_every_frames=int(values["refit_every_frames"]))
+    config = config_from_params(GroundClusterConfig, values)
     config.min_fit_cells = max(config.min_fit_cells, 10 * config.clusters)
     config.reservoir_cells = max(config.reservoir_cells, config.min_fit_cells)
     config.fit_sample_cells = max(config.fit_sample_cells, config.min_fit_cells)
@@ -72,10 +60,9 @@ def config_from_params(values: dict[str, Any]) -> GroundClusterConfig:
     return config
 
 
-def region_config_from_params(values: dict[str, Any]) -> GroundRegionConfig:
+def region_config(values: dict[str, Any]) -> GroundRegionConfig:
     """Region config from parameter values (cell_size_m shared with cmeans); ValueError names a bad one."""
-    config = GroundRegionConfig(cell_size_m=float(values["cell_size_m"]),
-                                **{name: values[f"regions.{name}"] for name in REGION_PARAM_DOCS})
+    config = config_from_params(GroundRegionConfig, values, "regions.", cell_size_m=values["cell_size_m"])
     try:
         config.validate()
     except ValueError as error:
@@ -104,11 +91,11 @@ class GroundClusterNode(Node):
         self.params = declare_parameters(self, PARAMS)
         self.clusterer: GroundClusterer | GroundRegions
         if self.params["method"] == "regions":
-            self.clusterer = GroundRegions(region_config_from_params(self.params))
+            self.clusterer = GroundRegions(region_config(self.params))
             _check_id_range(self.clusterer.config.max_regions, "regions.max_regions")
             summary = f"ground regions, ids 1..{self.clusterer.config.max_regions}"
         else:
-            self.clusterer = GroundClusterer(config_from_params(self.params))
+            self.clusterer = GroundClusterer(cmeans_config(self.params))
             _check_id_range(self.clusterer.config.clusters, "clusters")
             summary = f"fuzzy c-means, {self.clusterer.config.clusters} clusters"
         self.input_topic = self.params["input_topic"]

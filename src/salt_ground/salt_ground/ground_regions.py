@@ -36,9 +36,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from salt_common.config import check_knobs, knob
 from salt_ground.region_kernels import first_hits, graph_merge, region_merge, window_sums
 
-__all__ = ["REGION_PARAM_DOCS", "GroundRegionConfig", "GroundRegions", "beam_groups", "beam_normalised",
+__all__ = ["GroundRegionConfig", "GroundRegions", "beam_groups", "beam_normalised",
            "cell_features", "ray_edges"]
 
 TILE_BITS = 6
@@ -51,86 +52,59 @@ ROUGHNESS_SPREAD_FLOOR = 0.5  # log roughness: a factor 1.65
 
 @dataclass
 class GroundRegionConfig:
+    """The region segmentation's parameters: ``ground_cluster`` declares every knob as ``regions.<name>``."""
+
+    # internal: the BEV cell edge, given by the caller (the node: its shared ``cell_size_m``)
     cell_size_m: float = 0.2
-    intensity_window_cells: int = 5  # mean intensity over this odd window (a surface, not a return)
-    roughness_window_cells: int = 5  # plane residual over this odd window
-    directions: int = 16  # graph edges per cell: the first cell in each of these directions
-    link_radius_m: float = 2.0  # no edge longer than this
-    step_slope: float = 0.05  # height change per metre that is slope, not a step
-    step_scale_m: float = 0.1  # a step of this height weighs as much as one intensity spread
-    intensity_weight: float = 1.0
-    roughness_weight: float = 1.0
-    step_weight: float = 1.0
-    merge_scale: float = 1.0  # Felzenszwalb k (larger: larger regions)
-    min_region_points: int = 200  # smaller components join a neighbour ...
-    small_region_max_weight: float = 0.5  # ... through an edge no heavier than this
-    region_merge_threshold: float = 0.15  # adjacent regions with closer mean features merge
-    region_merge_rounds: int = 5
-    strip_border_share: float = 0.8  # a region with this share of border cells is a strip ...
-    strip_passes: int = 3  # ... dissolved into its neighbours, outer cells first (0: keep strips)
-    max_regions: int = 996  # ids 1..max_regions
-    vote_cap: int = 20  # a cell's firmness in its id saturates here (frames to change its mind)
-    shared_id_share: float = 0.9  # a second region of a frame may take a taken id holding this share
-    beam_bin_deg: float = 0.25  # beams told apart by elevation angle when a cloud has no ring field
-    beam_normalise: bool = True
+    intensity_window_cells: int = knob(5, "odd window of the mean intensity, cells (a surface's reflectivity, "
+                                       "not one return's)", min_value=1, max_value=63)
+    roughness_window_cells: int = knob(5, "odd window of the plane residual (roughness), cells",
+                                       min_value=3, max_value=63)
+    directions: int = knob(16, "graph edges per cell: to the first cell in each of these many directions",
+                           min_value=4, max_value=64)
+    link_radius_m: float = knob(2.0, "longest graph edge, m (bridges the gaps between far rings); > 0")
+    step_slope: float = knob(0.05, "height change per metre that is slope, not a kerb", min_value=0.0)
+    step_scale_m: float = knob(0.1, "a kerb step of this height weighs as much as one intensity spread, m; > 0")
+    intensity_weight: float = knob(1.0, "weight of the intensity difference (0: ignore the cue)", min_value=0.0)
+    roughness_weight: float = knob(1.0, "weight of the roughness difference (0: ignore the cue)", min_value=0.0)
+    step_weight: float = knob(1.0, "weight of height steps (0: ignore the cue)", min_value=0.0)
+    merge_scale: float = knob(1.0, "Felzenszwalb scale k: larger gives larger regions", min_value=0.0)
+    min_region_points: int = knob(200, "regions with fewer points join a neighbour ...", min_value=0)
+    small_region_max_weight: float = knob(0.5, "... through an edge no heavier than this (a clearly different "
+                                          "strip stays)", min_value=0.0)
+    region_merge_threshold: float = knob(0.15, "adjacent regions whose mean features differ less merge "
+                                         "(0: no merge)", min_value=0.0)
+    region_merge_rounds: int = knob(5, "passes of the merge by mean features (0: none)", min_value=0)
+    strip_border_share: float = knob(0.8, "a region with at least this share of border cells is a strip along "
+                                     "a border ...; in (0, 1]", max_value=1.0)
+    strip_passes: int = knob(3, "... dissolved into its neighbours in this many passes (0: strips stay regions)",
+                             min_value=0, max_value=20)
+    max_regions: int = knob(996, "ground ids are 1..max_regions (<= 996: the ground part of the label space)",
+                            min_value=2, max_value=65535)
+    vote_cap: int = knob(20, "a cell's firmness in its id saturates here: frames it takes to change its mind",
+                         min_value=1, max_value=255)
+    shared_id_share: float = knob(0.9, "a second region of one frame may take an id already taken when it "
+                                  "holds this share; in (0, 1]", max_value=1.0)
+    beam_bin_deg: float = knob(0.25, "elevation bin that stands for a beam when a cloud has no ring field, "
+                               "deg; > 0")
+    beam_normalise: bool = knob(True, "divide intensity by its beam's median (per-laser gains, range fall-off)")
 
     def validate(self) -> None:
-        """Raise ValueError naming the first bad setting."""
-        odd = lambda v: v >= 1 and v % 2 == 1 and v <= 63  # noqa: E731
+        """Raise ValueError naming the first bad setting: the knobs' bounds, then what bounds cannot say."""
+        check_knobs(self)
         checks = [
-            ("cell_size_m", 0.01 <= self.cell_size_m <= 10.0, "must be in [0.01, 10] m"),
-            ("intensity_window_cells", odd(self.intensity_window_cells), "must be odd, 1..63"),
-            ("roughness_window_cells", odd(self.roughness_window_cells) and self.roughness_window_cells >= 3,
-             "must be odd, 3..63"),
-            ("directions", 4 <= self.directions <= 64, "must be in [4, 64]"),
+            ("cell_size_m", self.cell_size_m > 0.0, "must be > 0 m"),
+            ("intensity_window_cells", self.intensity_window_cells % 2 == 1, "must be odd"),
+            ("roughness_window_cells", self.roughness_window_cells % 2 == 1, "must be odd"),
             ("link_radius_m", self.link_radius_m > 0.0, "must be > 0 m"),
-            ("step_slope", self.step_slope >= 0.0, "must be >= 0"),
             ("step_scale_m", self.step_scale_m > 0.0, "must be > 0 m"),
-            ("intensity_weight", self.intensity_weight >= 0.0, "must be >= 0"),
-            ("roughness_weight", self.roughness_weight >= 0.0, "must be >= 0"),
-            ("step_weight", self.step_weight >= 0.0, "must be >= 0"),
-            ("merge_scale", self.merge_scale >= 0.0, "must be >= 0"),
-            ("min_region_points", self.min_region_points >= 0, "must be >= 0"),
-            ("small_region_max_weight", self.small_region_max_weight >= 0.0, "must be >= 0"),
-            ("region_merge_threshold", self.region_merge_threshold >= 0.0, "must be >= 0"),
-            ("region_merge_rounds", self.region_merge_rounds >= 0, "must be >= 0"),
-            ("strip_border_share", 0.0 < self.strip_border_share <= 1.0, "must be in (0, 1]"),
-            ("strip_passes", 0 <= self.strip_passes <= 20, "must be in [0, 20]"),
-            ("max_regions", 2 <= self.max_regions <= 65535, "must be in [2, 65535]"),
-            ("vote_cap", 1 <= self.vote_cap <= 255, "must be in [1, 255]"),
-            ("shared_id_share", 0.0 < self.shared_id_share <= 1.0, "must be in (0, 1]"),
+            ("strip_border_share", self.strip_border_share > 0.0, "must be in (0, 1]"),
+            ("shared_id_share", self.shared_id_share > 0.0, "must be in (0, 1]"),
             ("beam_bin_deg", self.beam_bin_deg > 0.0, "must be > 0 deg"),
         ]
         for name, ok, reason in checks:
             if not ok:
                 raise ValueError(f"{name}={getattr(self, name)!r}: {reason}")
-
-
-#: ROS parameter descriptions of the fields a user tunes (``ground_cluster`` declares them as
-#: ``regions.<field>`` with the dataclass defaults; cell_size_m is the node's shared ``cell_size_m``)
-REGION_PARAM_DOCS = {
-    "intensity_window_cells": "odd window of the mean intensity, cells (a surface's reflectivity, not one return's)",
-    "roughness_window_cells": "odd window of the plane residual (roughness), cells",
-    "directions": "graph edges per cell: to the first cell in each of these many directions",
-    "link_radius_m": "longest graph edge, m (bridges the gaps between far rings)",
-    "step_slope": "height change per metre that is slope, not a kerb",
-    "step_scale_m": "a kerb step of this height weighs as much as one intensity spread, m",
-    "intensity_weight": "weight of the intensity difference (0: ignore the cue)",
-    "roughness_weight": "weight of the roughness difference (0: ignore the cue)",
-    "step_weight": "weight of height steps (0: ignore the cue)",
-    "merge_scale": "Felzenszwalb scale k: larger gives larger regions",
-    "min_region_points": "regions with fewer points join a neighbour ...",
-    "small_region_max_weight": "... through an edge no heavier than this (a clearly different strip stays)",
-    "region_merge_threshold": "adjacent regions whose mean features differ less merge (0: no merge)",
-    "region_merge_rounds": "passes of the merge by mean features (0: none)",
-    "strip_border_share": "a region with at least this share of border cells is a strip along a border ...",
-    "strip_passes": "... dissolved into its neighbours in this many passes (0: strips stay regions)",
-    "max_regions": "ground ids are 1..max_regions (<= 996: the ground part of the label space)",
-    "vote_cap": "a cell's firmness in its id saturates here: frames it takes to change its mind",
-    "shared_id_share": "a second region of one frame may take an id already taken when it holds this share",
-    "beam_bin_deg": "elevation bin that stands for a beam when a cloud has no ring field, deg",
-    "beam_normalise": "divide intensity by its beam's median (per-laser gains, range fall-off)",
-}
 
 
 def cell_features(xyz: np.ndarray, intensity: np.ndarray, config: GroundRegionConfig

@@ -22,85 +22,89 @@ from dataclasses import astuple, dataclass, field, replace
 import numpy as np
 import pypatchworkpp
 
+from salt_common.config import check_knobs, knob
 from salt_common.wire import POINT_CEILING, POINT_GROUND, POINT_OBJECT  # the `ground` field's values
 
 
-@dataclass
-class GroundSplitConfig:
-    """Patchwork++ settings; defaults are Patchwork++'s own (tuned for 64-beam HDL-64E)."""
+@dataclass(frozen=True)
+class PatchworkPreset:
+    """Patchwork++'s patch settings for one class of sensor (not parameters: ``beams`` picks them).
+    The defaults are Patchwork++'s own, tuned for a 64-beam HDL-64E."""
 
-    sensor_height_m: float = 1.73  # height of the frame origin above the ground (0 for base_footprint)
-    min_range_m: float = 0.5
     max_range_m: float = 80.0
-    indoor: bool = False  # also split off the ceiling (label POINT_CEILING)
-    ceiling_height_m: float = 1.5  # height of the ceiling above the base frame origin (indoor)
     num_min_pts: int = 10  # fewest points a patch needs to be fitted
     th_dist_m: float = 0.125  # largest distance of a ground point to its patch plane
     th_seeds_m: float = 0.125  # seed selection threshold above the lowest points of a patch
     uprightness_thr: float = 0.707  # cos of the steepest patch normal still counted as ground
     num_rings_each_zone: tuple[int, ...] = (2, 4, 4, 4)
     num_sectors_each_zone: tuple[int, ...] = (16, 32, 54, 32)
-    # Patchwork++ needs its origin well above the ground (seed selection and elevation
-    # thresholds are relative to the sensor height): a cloud whose origin is lower (base
-    # frame on the ground) is shifted down so the origin sits this high for the fit.
+
+
+# Sparse sensors put few points in each concentric-zone patch: fewer, larger patches and a lower point
+# minimum keep the patches fittable, a larger distance threshold copes with the larger ring spacing,
+# and the useful range is shorter. Key: the most beams a preset is for.
+PRESETS: dict[int, PatchworkPreset] = {
+    16: PatchworkPreset(max_range_m=50.0, num_min_pts=5, th_dist_m=0.15, th_seeds_m=0.2,
+                        num_rings_each_zone=(2, 3, 3, 3), num_sectors_each_zone=(8, 16, 27, 16)),
+    32: PatchworkPreset(max_range_m=70.0, num_min_pts=7, num_sectors_each_zone=(12, 24, 40, 24)),
+}
+
+
+def patchwork_preset(beams: int, max_range_m: float = 0.0) -> PatchworkPreset:
+    """The one place presets are applied: the preset of a sensor with ``beams`` vertical channels
+    (<= 16, <= 32, else Patchwork++'s own), its range replaced by ``max_range_m`` when > 0."""
+    preset = next((PRESETS[most] for most in sorted(PRESETS) if beams <= most), PatchworkPreset())
+    return replace(preset, max_range_m=float(max_range_m)) if max_range_m > 0.0 else preset
+
+
+@dataclass
+class GroundSplitConfig:
+    """The ground split's parameters (the ``ground_split`` node declares every knob); ``beams`` picks
+    the Patchwork++ patch settings (``patchwork_preset``)."""
+
+    beams: int = knob(64, "vertical channels of the (primary) LiDAR; picks Patchwork++ presets "
+                      "(<= 16: fewer, larger patches)", min_value=1, max_value=512)
+    sensor_height_m: float = knob(0.0, "height of the base frame origin above the ground, m (0: base frame "
+                                  "on the ground, as in the simulator; 1.73 for KITTI's Velodyne frame)",
+                                  min_value=-10.0, max_value=10.0)
+    min_range_m: float = knob(0.5, "points nearer than this (xy, m) are never ground", min_value=0.0, max_value=100.0)
+    max_range_m: float = knob(0.0, "points farther than this (xy, m) are never ground; 0 = preset "
+                              "(80 m for 64 beams, 70 m for 32, 50 m for 16)", min_value=0.0, max_value=1000.0)
+    indoor: bool = knob(False, "also split off the ceiling (ground = 2)")
+    ceiling_height_m: float = knob(2.8, "height of the ceiling above the base frame origin, m (indoor)",
+                                   min_value=0.1, max_value=20.0)
+    # the floor (and ceiling) is one flat level: points farther than this from the median height of
+    # their set go back to objects (low furniture, wall feet that sparse sensors let into tilted patches)
+    flat_band_m: float = knob(0.1, "indoor only: floor and ceiling points farther than this from their "
+                              "median height go back to objects (furniture, wall feet); 0 = off",
+                              min_value=0.0, max_value=5.0)
+    # flat tops of cars and walls that far patches let through (Patchwork++ checks elevation near the
+    # sensor only) go back to objects; slopes and kerbs stay ground
+    local_band_m: float = knob(0.5, "ground points more than this above the lowest ground point of their "
+                               "4 m square go back to objects (car roofs, wall tops in far patches); 0 = off",
+                               min_value=0.0, max_value=10.0)
+    adaptive: bool = knob(False, "keep one Patchwork++ estimator for the stream (its adapted thresholds "
+                          "carry over); false: every scan starts from the configured thresholds")
+    # internal, not parameters:
+    # Patchwork++ needs its origin well above the ground (seed selection and elevation thresholds are
+    # relative to the sensor height): a cloud whose origin is lower (base frame on the ground) is
+    # shifted down so the origin sits this high for the fit.
     min_origin_height_m: float = 1.0
-    # > 0: the floor (and ceiling) is one flat level: ground / ceiling points farther than
-    # this from the median height of their set go back to objects (low furniture, wall feet
-    # that sparse sensors let into tilted patches). Meant for indoor scenes; 0 = off.
-    flat_band_m: float = 0.0
-    # > 0: in each local_cell_m square, ground points more than this above the cell's
-    # lowest ground point go back to objects: flat tops of
-    # cars and walls that far patches let through (Patchwork++ checks elevation near the
-    # sensor only). Slopes and kerbs stay ground. 0 = off.
-    local_band_m: float = 0.5
-    local_cell_m: float = 4.0
-    # Patchwork++'s region-wise vertical plane fitting (RVPF)
-    vertical_plane_fitting: bool = True
-    adaptive: bool = False  # True: one estimator for the stream, its adapted thresholds carried over
-    extra: dict[str, float] = field(default_factory=dict)  # any other Parameters() attribute
+    local_cell_m: float = 4.0  # the square of local_band_m
+    vertical_plane_fitting: bool = True  # Patchwork++'s region-wise vertical plane fitting (RVPF)
+    extra: dict[str, float] = field(default_factory=dict)  # any other Parameters() attribute; keep last
 
-    @classmethod
-    def for_beams(cls, beams: int, **overrides: object) -> GroundSplitConfig:
-        """Settings for a sensor with ``beams`` vertical channels (16, 32, 64, 128).
-
-        Sparse sensors put few points in each concentric-zone patch: fewer, larger patches
-        and a lower point minimum keep the patches fittable, a larger distance threshold
-        copes with the larger ring spacing, and the useful range is shorter.
-        """
-        if beams <= 16:
-            base = cls(
-                max_range_m=50.0,
-                num_min_pts=5,
-                th_dist_m=0.15,
-                th_seeds_m=0.2,
-                num_rings_each_zone=(2, 3, 3, 3),
-                num_sectors_each_zone=(8, 16, 27, 16),
-            )
-        elif beams <= 32:
-            base = cls(max_range_m=70.0, num_min_pts=7, num_sectors_each_zone=(12, 24, 40, 24))
-        else:
-            base = cls()
-        return replace(base, **overrides)  # type: ignore[arg-type]
+    @property
+    def preset(self) -> PatchworkPreset:
+        return patchwork_preset(self.beams, self.max_range_m)
 
     def validate(self) -> None:
         """Raise ValueError naming the first bad setting."""
+        check_knobs(self)
         checks = [
-            ("sensor_height_m", -10.0 <= self.sensor_height_m <= 10.0, "must be in [-10, 10] m"),
-            ("min_range_m", self.min_range_m >= 0.0, "must be >= 0"),
-            ("max_range_m", self.max_range_m > self.min_range_m, "must be > min_range_m"),
-            ("ceiling_height_m", 0.1 <= self.ceiling_height_m <= 20.0, "must be in [0.1, 20] m"),
+            ("max_range_m", self.preset.max_range_m > self.min_range_m, "must be > min_range_m"),
             ("min_origin_height_m", 0.1 <= self.min_origin_height_m <= 10.0, "must be in [0.1, 10] m"),
-            ("flat_band_m", 0.0 <= self.flat_band_m <= 5.0, "must be in [0, 5] m"),
-            ("local_band_m", 0.0 <= self.local_band_m <= 10.0, "must be in [0, 10] m"),
             ("local_cell_m", 0.5 <= self.local_cell_m <= 100.0, "must be in [0.5, 100] m"),
-            ("num_min_pts", self.num_min_pts >= 3, "must be >= 3"),
-            ("th_dist_m", 0.0 < self.th_dist_m <= 1.0, "must be in (0, 1] m"),
-            ("th_seeds_m", 0.0 < self.th_seeds_m <= 2.0, "must be in (0, 2] m"),
-            ("uprightness_thr", 0.0 < self.uprightness_thr < 1.0, "must be in (0, 1)"),
-            ("num_rings_each_zone", len(self.num_rings_each_zone) == 4
-             and min(self.num_rings_each_zone) >= 1, "needs 4 values >= 1"),
-            ("num_sectors_each_zone", len(self.num_sectors_each_zone) == 4
-             and min(self.num_sectors_each_zone) >= 1, "needs 4 values >= 1"),
         ]
         for name, ok, reason in checks:
             if not ok:
@@ -108,16 +112,17 @@ class GroundSplitConfig:
 
 
 def _parameters(config: GroundSplitConfig, sensor_height_m: float) -> pypatchworkpp.Parameters:
+    preset = config.preset
     params = pypatchworkpp.Parameters()
     params.sensor_height = float(sensor_height_m)
     params.min_range = float(config.min_range_m)
-    params.max_range = float(config.max_range_m)
-    params.num_min_pts = int(config.num_min_pts)
-    params.th_dist = float(config.th_dist_m)
-    params.th_seeds = float(config.th_seeds_m)
-    params.uprightness_thr = float(config.uprightness_thr)
-    params.num_rings_each_zone = [int(v) for v in config.num_rings_each_zone]
-    params.num_sectors_each_zone = [int(v) for v in config.num_sectors_each_zone]
+    params.max_range = float(preset.max_range_m)
+    params.num_min_pts = int(preset.num_min_pts)
+    params.th_dist = float(preset.th_dist_m)
+    params.th_seeds = float(preset.th_seeds_m)
+    params.uprightness_thr = float(preset.uprightness_thr)
+    params.num_rings_each_zone = [int(v) for v in preset.num_rings_each_zone]
+    params.num_sectors_each_zone = [int(v) for v in preset.num_sectors_each_zone]
     params.enable_RVPF = bool(config.vertical_plane_fitting)
     params.enable_RNR = False  # xyz-only input: reflected-noise removal needs raw intensities
     params.intensity_thr = 0.2  # unused without RNR, but the binding leaves it uninitialised
@@ -217,7 +222,7 @@ class GroundSplitter:
         return labels
 
     def _keep_flat(self, labels: np.ndarray, z: np.ndarray, label: int) -> None:
-        band = self.config.flat_band_m
+        band = self.config.flat_band_m if self.config.indoor else 0.0  # a flat floor is an indoor fact
         if band <= 0.0:
             return
         members = np.flatnonzero(labels == label)

@@ -14,6 +14,7 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import PointField
 
+from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import u8_array
@@ -22,50 +23,22 @@ from salt_ground.cloud_fields import UINT8_DATATYPE, with_uint8_field
 from salt_ground.ground_split import GroundSplitConfig, GroundSplitter
 from salt_msgs.msg import Scan
 
-PARAMS = [
+# The stage's parameters come from GroundSplitConfig's knobs; these few are the node's own.
+NODE_PARAMS = [
     ParamSpec("input_topic", "/salt/scan", "salt_msgs/Scan input"),
     ParamSpec("output_topic", "/salt/scan_split", "salt_msgs/Scan output, with the uint8 field 'ground'"),
-    ParamSpec("beams", 64, "vertical channels of the (primary) LiDAR; picks Patchwork++ presets "
-              "(<= 16: fewer, larger patches)", min_value=1, max_value=512),
-    ParamSpec("sensor_height_m", 0.0, "height of the base frame origin above the ground, m (0: base frame "
-              "on the ground, as in the simulator; 1.73 for KITTI's Velodyne frame)",
-              min_value=-10.0, max_value=10.0),
-    ParamSpec("min_range_m", 0.5, "points nearer than this (xy, m) are never ground",
-              min_value=0.0, max_value=100.0),
-    ParamSpec("max_range_m", 0.0, "points farther than this (xy, m) are never ground; 0 = preset "
-              "(80 m for 64 beams, 50 m for 16)", min_value=0.0, max_value=1000.0),
-    ParamSpec("indoor", False, "also split off the ceiling (ground = 2)"),
-    ParamSpec("ceiling_height_m", 2.8, "height of the ceiling above the base frame origin, m (indoor)",
-              min_value=0.1, max_value=20.0),
-    ParamSpec("flat_band_m", 0.1, "indoor only: floor and ceiling points farther than this from their "
-              "median height go back to objects (furniture, wall feet); 0 = off", min_value=0.0, max_value=5.0),
-    ParamSpec("local_band_m", 0.5, "ground points more than this above the lowest ground point of their "
-              "4 m square go back to objects (car roofs, wall tops in far patches); 0 = off",
-              min_value=0.0, max_value=10.0),
-    ParamSpec("adaptive", False, "keep one Patchwork++ estimator for the stream (its adapted thresholds "
-              "carry over); false: every scan starts from the configured thresholds"),
     ParamSpec("forward_raw_clouds", False, "also forward the Scan's raw_clouds (the stages after this one read "
               "only the merged cloud; the writer takes the raw clouds from /salt/scan): false saves a copy of "
               "every cloud per frame and subscriber"),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
 ]
+PARAMS = param_specs(GroundSplitConfig) + NODE_PARAMS
 
 
-def config_from_params(values: dict[str, Any]) -> GroundSplitConfig:
+def stage_config(values: dict[str, Any]) -> GroundSplitConfig:
     """Ground split config from validated parameter values; ValueError names a bad one."""
-    overrides: dict[str, Any] = {
-        "sensor_height_m": float(values["sensor_height_m"]),
-        "min_range_m": float(values["min_range_m"]),
-        "indoor": bool(values["indoor"]),
-        "ceiling_height_m": float(values["ceiling_height_m"]),
-        "flat_band_m": float(values["flat_band_m"]) if values["indoor"] else 0.0,
-        "local_band_m": float(values["local_band_m"]),
-        "adaptive": bool(values["adaptive"]),
-    }
-    if values["max_range_m"] > 0.0:
-        overrides["max_range_m"] = float(values["max_range_m"])
-    config = GroundSplitConfig.for_beams(int(values["beams"]), **overrides)
+    config = config_from_params(GroundSplitConfig, values)
     try:
         config.validate()
     except ValueError as error:
@@ -77,7 +50,7 @@ class GroundSplitNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("ground_split", **node_kwargs)
         self.params = declare_parameters(self, PARAMS)
-        self.splitter = GroundSplitter(config_from_params(self.params))
+        self.splitter = GroundSplitter(stage_config(self.params))
         self.input_topic = self.params["input_topic"]
         self.output_topic = self.params["output_topic"]
         self.published = 0

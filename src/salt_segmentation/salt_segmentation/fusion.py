@@ -39,6 +39,7 @@ import numpy as np
 from numba import njit
 from scipy.spatial import cKDTree
 
+from salt_common.config import check_knobs, knob
 from salt_common.wire import NO_VOXEL
 from salt_segmentation.segmenters import mask_pixels
 from salt_segmentation.voxel_graph import (
@@ -53,49 +54,41 @@ from salt_segmentation.voxel_graph import (
 @dataclass
 class FusionConfig:
     # Algorithm 2
-    # region growth: same-id voxels within this many voxel steps (per axis) are connected; 2 bridges the
-    # one-voxel gaps left where a voxel owns no pixel (occluded or smaller than a pixel in every view)
-    connectivity_voxels: int = 2
-    min_cluster_voxels: int = 1  # smaller same-id clusters are dropped (their voxels become unlabelled)
-    use_3d_nms: bool = True
-    nms_iou: float = 0.5
-    nms_containment: float = 0.9  # intersection / smaller box volume >= this: contained, counts as overlap
-    growth_radius_m: float = 0.5  # label growth: labelled neighbours within this radius vote
-    growth_neighbours: int = 8
-    growth_iterations: int = 4  # label growth reaches up to iterations x radius into hidden voxels
+    connectivity_voxels: int = knob(2, "region growth: same-id voxels within this many voxel steps (per axis) are "
+                                    "connected; 2 bridges the one-voxel gaps where a voxel owns no pixel",
+                                    min_value=1, max_value=5)
+    min_cluster_voxels: int = knob(1, "smaller same-id clusters are dropped (their voxels become unlabelled)",
+                                   min_value=1)
+    use_3d_nms: bool = knob(True, "3D NMS on boxes (Algorithm 2)")
+    nms_iou: float = knob(0.5, "3D NMS IoU threshold", min_value=0.0, max_value=1.0)
+    nms_containment: float = knob(0.9, "3D NMS: intersection / smaller box volume >= this (in (0, 1]) counts as "
+                                  "overlap (contained)", min_value=0.0, max_value=1.0)
+    growth_radius_m: float = knob(0.5, "label growth: labelled neighbours within this radius vote, m", min_value=0.0)
+    growth_neighbours: int = knob(8, "label growth: labelled neighbours that vote", min_value=1)
+    growth_iterations: int = knob(4, "label growth reaches up to iterations x radius into hidden voxels",
+                                  min_value=0)
     # Eq. ter and smoothing
-    use_4d_nms: bool = True
-    psi_threshold: float = 0.7
-    min_common_frames: int = 1  # 4D NMS needs at least this many frames of common lifespan
-    use_smoothing: bool = True
-    smoothing_distance_m: float = 2.0
-    smoothing_size_ratio: float = 0.8
-    # extension of the smoothing (not in the paper): a segment whose id is new in frame t also inherits the
-    # id of the previous frame's segment covering more than this fraction of its voxels (odometry-frame
-    # voxel overlap, one-to-one); it keeps ids through keyframe changes where partial views change the box
-    # size, and gives fresh-id leftover clusters a stable id. 0 disables it; off with use_smoothing.
-    overlap_fraction: float = 0.7
-    window_frames: int = 10  # latency: frame t is final when frame t + window has arrived
+    use_4d_nms: bool = knob(True, "4D NMS (Eq. ter)")
+    psi_threshold: float = knob(0.7, "4D NMS temporal equivalence ratio threshold", min_value=0.0, max_value=1.0)
+    min_common_frames: int = knob(1, "4D NMS needs at least this many frames of common lifespan", min_value=1)
+    use_smoothing: bool = knob(True, "inter-frame smoothing")
+    smoothing_distance_m: float = knob(2.0, "smoothing: largest box-centre distance, m", min_value=0.0,
+                                       max_value=100.0)
+    smoothing_size_ratio: float = knob(0.8, "smoothing: smallest per-axis box size ratio", min_value=0.0,
+                                       max_value=1.0)
+    # not in the paper: keeps ids through keyframe changes where partial views change the box size, and gives
+    # fresh-id leftover clusters a stable id
+    overlap_fraction: float = knob(0.7, "smoothing extension: a segment whose id is new in frame t also inherits "
+                                   "the id of the previous frame's segment covering more than this fraction of "
+                                   "its voxels (odometry frame, one-to-one); 0 disables it; off with "
+                                   "use_smoothing", min_value=0.0, max_value=1.0)
+    window_frames: int = knob(10, "frames after which a frame's labels are final (latency; state older than this "
+                              "is dropped)", min_value=1, max_value=1000)
 
     def validate(self) -> None:
-        checks = [
-            ("connectivity_voxels", 1 <= self.connectivity_voxels <= 5, "must be in [1, 5]"),
-            ("min_cluster_voxels", self.min_cluster_voxels >= 1, "must be >= 1"),
-            ("nms_iou", 0.0 <= self.nms_iou <= 1.0, "must be in [0, 1]"),
-            ("nms_containment", 0.0 < self.nms_containment <= 1.0, "must be in (0, 1]"),
-            ("growth_radius_m", self.growth_radius_m >= 0.0, "must be >= 0"),
-            ("growth_neighbours", self.growth_neighbours >= 1, "must be >= 1"),
-            ("growth_iterations", self.growth_iterations >= 0, "must be >= 0"),
-            ("psi_threshold", 0.0 <= self.psi_threshold <= 1.0, "must be in [0, 1]"),
-            ("min_common_frames", self.min_common_frames >= 1, "must be >= 1"),
-            ("smoothing_distance_m", self.smoothing_distance_m >= 0.0, "must be >= 0"),
-            ("smoothing_size_ratio", 0.0 <= self.smoothing_size_ratio <= 1.0, "must be in [0, 1]"),
-            ("overlap_fraction", 0.0 <= self.overlap_fraction <= 1.0, "must be in [0, 1]"),
-            ("window_frames", self.window_frames >= 0, "must be >= 0"),
-        ]
-        for name, ok, reason in checks:
-            if not ok:
-                raise ValueError(f"{name}={getattr(self, name)!r}: {reason}")
+        check_knobs(self)
+        if self.nms_containment <= 0.0:
+            raise ValueError(f"nms_containment={self.nms_containment!r}: must be in (0, 1]")
 
 
 ABLATIONS: dict[str, dict[str, bool]] = {

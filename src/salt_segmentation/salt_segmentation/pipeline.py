@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from salt_common.config import check_knobs, knob
 from salt_common.thread_map import ThreadMap
 from salt_segmentation.fusion import (
     FinalFrame,
@@ -44,6 +45,7 @@ from salt_segmentation.prompts import (
     prompts_in_frame,
 )
 from salt_segmentation.segmenters import (
+    Sam2Config,
     SegmenterConfig,
     SegmenterFrame,
     SegmenterPool,
@@ -78,19 +80,36 @@ class SuperframeInput:
 
 @dataclass
 class PipelineConfig:
+    """The segmentation stage's parameters (ROS: ``segmentation.<name>``, groups dotted: ``prompts.fine_eps_m``)."""
+
     prompts: PromptConfig = field(default_factory=PromptConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
-    segmenter: SegmenterConfig = field(default_factory=WatershedConfig)
-    # voxels no mask reached become clusters with fresh ids (fusion.label_leftover_clusters) instead of
-    # staying unlabelled (not in the paper; off reproduces Algorithm 2 alone)
-    leftover_clusters: bool = True
-    leftover_min_voxels: int = 5
-    # cameras segmented in parallel worker processes (SegmenterPool; worth it for SAM2 on several GPUs)
-    workers: int = 1
-    devices: tuple[str, ...] = ()
-    # cameras segmented on threads of this process when the backend's work releases the GIL (the
-    # watershed: OpenCV and numba nogil kernels); the same masks, sooner when a core is free
-    threads: int = 1
+    backend: str = knob("watershed", "promptable segmenter: 'watershed' (weights-free, the watershed group) or "
+                        "'sam2' (the sam2 group; give sam2.checkpoint)", choices=("watershed", "sam2"))
+    watershed: WatershedConfig = field(default_factory=WatershedConfig)
+    sam2: Sam2Config = field(default_factory=Sam2Config)
+    leftover_clusters: bool = knob(True, "voxels no mask reached become clusters with fresh ids (not in the paper; "
+                                   "false reproduces Algorithm 2 alone)")
+    leftover_min_voxels: int = knob(5, "leftover clusters smaller than this (voxels) stay unlabelled", min_value=0)
+    workers: int = knob(1, "segmenter worker processes (cameras in parallel; worth it for SAM2 on several GPUs)",
+                        min_value=1, max_value=64)
+    threads: int = knob(1, "watershed: threads segmenting the cameras' images in parallel in this process (OpenCV "
+                        "and the compiled kernels release the GIL; same masks): for a machine with cores to spare",
+                        min_value=1, max_value=64)
+
+    @property
+    def segmenter(self) -> SegmenterConfig:
+        """The config of the chosen backend."""
+        return self.sam2 if self.backend == "sam2" else self.watershed
+
+    def validate(self) -> None:
+        """ValueError naming the first bad knob, dotted (``sam2.image_size_px=100: ...``)."""
+        check_knobs(self)
+        for name in ("prompts", "fusion", "watershed", "sam2"):
+            try:
+                getattr(self, name).validate()  # the groups' checks beyond bounds
+            except ValueError as error:
+                raise ValueError(f"{name}.{error}") from None
 
 
 @dataclass
@@ -105,11 +124,11 @@ class ZeroShotSegmentation:
     def __init__(self, config: PipelineConfig | None = None, allocator: IdAllocator | None = None,
                  segmenter: Any | None = None):
         self.config = config or PipelineConfig()
-        self.config.prompts.validate()
+        self.config.validate()
         self.allocator = allocator or LabelSpace().allocator()
         self.pool: SegmenterPool | None = None
         if segmenter is None and self.config.workers > 1:
-            self.pool = SegmenterPool(self.config.segmenter, self.config.workers, self.config.devices)
+            self.pool = SegmenterPool(self.config.segmenter, self.config.workers, self.config.sam2.device_list)
             self.per_frame = isinstance(self.config.segmenter, WatershedConfig)
             self.segmenter = None
         else:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from salt_common.config import check_knobs, knob
 from salt_segmentation import grid_dbscan
 from salt_segmentation.label_space import IdAllocator
 from salt_segmentation.voxel_graph import group_extents
@@ -34,52 +35,35 @@ NOISE = -1
 
 @dataclass
 class PromptConfig:
-    fine_eps_m: float = 0.6
-    fine_min_samples: int = 30
-    coarse_eps_m: float = 1.2
-    coarse_min_samples: int = 50
-    # DBSCAN on voxels counts voxels; with this on (and counts given), each voxel weighs its point count,
-    # so min_samples counts points as in DBSCAN on the raw superframe
-    weight_by_point_count: bool = True
-    min_object_voxels: int = 1  # fine clusters smaller than this give no prompt
-    # fallback positives: the member voxels nearest the centres of the cluster box's 6 faces, tried in turn
-    # (nearest the centroid first) when the positive is hidden in a view -- the voxel nearest the centroid
-    # of a hollow shell (a car seen from all sides) often lies on its bottom or far side
-    face_fallbacks: bool = True
-    max_negatives: int = 3  # negatives per positive (from distinct neighbouring coarse clusters)
-    negative_radius_m: float = 3.0  # a coarse cluster is a neighbour when its nearest voxel is this close
-    depth_tolerance_m: float = 0.5  # visibility: |projected depth - rendered depth| <= abs + rel * depth
-    depth_tolerance_rel: float = 0.02
-    search_radius_px: int = 1  # visibility is also accepted at a pixel this close (thin objects)
-    near_m: float = 0.05
+    fine_eps_m: float = knob(0.6, "fine DBSCAN eps, m", min_value=0.05, max_value=10.0)
+    fine_min_samples: int = knob(30, "fine DBSCAN min_samples (points)", min_value=1, max_value=100000)
+    coarse_eps_m: float = knob(1.2, "coarse DBSCAN eps, m", min_value=0.05, max_value=20.0)
+    coarse_min_samples: int = knob(50, "coarse DBSCAN min_samples (points)", min_value=1, max_value=100000)
+    weight_by_point_count: bool = knob(True, "DBSCAN weighs each voxel by its point count (given counts), so "
+                                       "min_samples counts points as on the raw superframe; false: voxels")
+    min_object_voxels: int = knob(1, "fine clusters smaller than this (voxels) give no prompt", min_value=1)
+    face_fallbacks: bool = knob(True, "fallback positives: the member voxels nearest the centres of the cluster "
+                                "box's 6 faces, tried in turn when the positive is hidden in a view (the voxel "
+                                "nearest the centroid of a hollow shell often lies on its far side)")
+    max_negatives: int = knob(3, "negatives per positive (from distinct neighbouring coarse clusters)", min_value=0)
+    negative_radius_m: float = knob(3.0, "a coarse cluster is a neighbour when its nearest voxel is this close, m",
+                                    min_value=0.0)
+    depth_tolerance_m: float = knob(0.5, "visibility: |projected - rendered depth| <= this + rel * depth, m",
+                                    min_value=0.0)
+    depth_tolerance_rel: float = knob(0.02, "visibility: depth tolerance per metre of depth", min_value=0.0)
+    search_radius_px: int = knob(1, "visibility is also accepted at a pixel this close (thin objects)",
+                                 min_value=0, max_value=10)
+    near_m: float = knob(0.05, "prompts nearer the camera than this are not projected, m", min_value=0.0)
     dbscan_n_jobs: int | None = None  # scikit-learn backend only
-    # "grid": salt_segmentation.grid_dbscan (numba; exactly scikit-learn's core points and noise, ~5x faster);
-    # "sklearn": sklearn.cluster.DBSCAN
-    dbscan_backend: str = "grid"
-    # > 0: DBSCAN runs on cells of this size (voxels merged at their centroid, weights summed) and every
-    # voxel takes its cell's labels: ~6x faster at 0.4 m on 0.2 m superframes (adjusted Rand index 0.98 to
-    # DBSCAN on the voxels on the synthetic street; urban64 sim, 40 frames: PQ 52.8 / LSTQ 54.4 against
-    # 52.1 / 56.9 exact); used only when smaller than fine_eps_m; 0 = DBSCAN on the voxels (default)
-    dbscan_cell_m: float = 0.0
+    dbscan_backend: str = knob("grid", "prompt clustering: 'grid' (numba, ~5x faster) or 'sklearn'; the same core "
+                               "points, noise and numbering", choices=("grid", "sklearn"))
+    # urban64 sim, 40 frames at 0.4 m: PQ 52.8 / LSTQ 54.4 against 52.1 / 56.9 exact
+    dbscan_cell_m: float = knob(0.0, "> 0: DBSCAN on cells of this size (voxels merged, weights summed; ~6x faster "
+                                "at 0.4 m on 0.2 m voxels), used only when smaller than fine_eps_m; 0 = on the "
+                                "voxels", min_value=0.0)
 
     def validate(self) -> None:
-        checks = [
-            ("fine_eps_m", self.fine_eps_m > 0.0, "must be > 0"),
-            ("coarse_eps_m", self.coarse_eps_m > 0.0, "must be > 0"),
-            ("fine_min_samples", self.fine_min_samples >= 1, "must be >= 1"),
-            ("coarse_min_samples", self.coarse_min_samples >= 1, "must be >= 1"),
-            ("min_object_voxels", self.min_object_voxels >= 1, "must be >= 1"),
-            ("max_negatives", self.max_negatives >= 0, "must be >= 0"),
-            ("negative_radius_m", self.negative_radius_m >= 0.0, "must be >= 0"),
-            ("depth_tolerance_m", self.depth_tolerance_m >= 0.0, "must be >= 0"),
-            ("depth_tolerance_rel", self.depth_tolerance_rel >= 0.0, "must be >= 0"),
-            ("search_radius_px", 0 <= self.search_radius_px <= 10, "must be in [0, 10]"),
-            ("dbscan_cell_m", self.dbscan_cell_m >= 0.0, "must be >= 0"),
-            ("dbscan_backend", self.dbscan_backend in ("grid", "sklearn"), "must be 'grid' or 'sklearn'"),
-        ]
-        for name, ok, reason in checks:
-            if not ok:
-                raise ValueError(f"{name}={getattr(self, name)!r}: {reason}")
+        check_knobs(self)
 
 
 @dataclass

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from rclpy.node import Node
 
+from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import as_u32, pose_msg_to_matrix, u32_array
@@ -27,65 +28,34 @@ from salt_common.ros_stage import (
 )
 from salt_common.wire import NO_VOXEL
 from salt_msgs.msg import PointLabels, PseudoImage, Superframe
-from salt_segmentation.fusion import FusionConfig
 from salt_segmentation.label_space import fill_frame_voxels, frame_point_labels
 from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
-from salt_segmentation.prompts import PromptConfig
-from salt_segmentation.segmenters import Sam2Config, WatershedConfig
 
-# Sam2Config fields -> the node's parameters (for the messages of Sam2Config.validate)
-SAM2_PARAMS = {"image_size": "sam2_image_size_px", "chunk_frames": "sam2_chunk_frames"}
-
-PARAMS = [
+# the node's own parameters; the stage's come from PipelineConfig's knobs (param_specs)
+NODE_PARAMS = [
     ParamSpec("superframe_topic", "/salt/superframe", "superframes (voxels + point -> voxel map)"),
     ParamSpec("image_topic", "/salt/pseudo_image", "pseudo-images of the superframes"),
     ParamSpec("ground_topic", "/salt/ground_labels", "ground cluster ids per merged-cloud point"),
     ParamSpec("output_topic", "/salt/labels", "segment ids aligned with the merged /salt/scan cloud"),
-    ParamSpec("backend", "watershed", "promptable segmenter: 'watershed' (weights-free) or 'sam2'",
-              choices=("watershed", "sam2")),
-    ParamSpec("sam2_checkpoint", "", "SAM2 checkpoint (.pt) for backend 'sam2'"),
-    ParamSpec("sam2_model_config", "configs/sam2.1/sam2.1_hiera_t.yaml", "SAM2 model config"),
-    ParamSpec("sam2_device", "cuda", "torch device for SAM2: cuda, cuda:N or cpu"),
-    ParamSpec("sam2_devices", "", "SAM2 workers' devices, comma-separated and taken round-robin (e.g. "
-              "'cuda:0,cuda:1' with workers 4); empty = sam2_device for every worker"),
-    ParamSpec("sam2_bf16", True, "SAM2: bfloat16 autocast where the device supports it"),
-    ParamSpec("sam2_chunk_frames", 0, "SAM2: frames per video state (0 = all frames of a batch at once); bounds "
-              "memory on long batches", min_value=0, max_value=100000),
-    ParamSpec("sam2_offload_video_to_cpu", False, "SAM2: keep the video frames in host memory (long videos)"),
-    ParamSpec("sam2_offload_state_to_cpu", False, "SAM2: keep the inference state in host memory (long videos)"),
-    ParamSpec("sam2_reverse", False, "SAM2: also propagate backwards from each prompt"),
-    ParamSpec("sam2_image_size_px", 0, "SAM2 model input size (multiple of 16; 0 = the model's, 1024)",
-              min_value=0, max_value=4096),
-    ParamSpec("sam2_mask_threshold", 0.0, "SAM2: mask logits above this are the mask", min_value=-1e12,
-              max_value=1e12),
-    ParamSpec("sam2_random_weights", False, "SAM2 without a checkpoint, randomly initialised: plumbing tests "
-              "only, the masks mean nothing"),
-    ParamSpec("workers", 1, "segmenter worker processes (cameras in parallel)", min_value=1, max_value=64),
-    ParamSpec("segmenter_threads", 1, "watershed: threads segmenting the cameras' images in parallel in this "
-              "process (OpenCV and the compiled kernels release the GIL; same masks): for a machine with cores to "
-              "spare", min_value=1, max_value=64),
-    ParamSpec("fine_eps_m", 0.6, "fine DBSCAN eps, m", min_value=0.05, max_value=10.0),
-    ParamSpec("fine_min_samples", 30, "fine DBSCAN min_samples (points)", min_value=1, max_value=100000),
-    ParamSpec("coarse_eps_m", 1.2, "coarse DBSCAN eps, m", min_value=0.05, max_value=20.0),
-    ParamSpec("coarse_min_samples", 50, "coarse DBSCAN min_samples (points)", min_value=1, max_value=100000),
-    ParamSpec("use_3d_nms", True, "3D NMS on boxes (Algorithm 2)"),
-    ParamSpec("nms_iou", 0.5, "3D NMS IoU threshold", min_value=0.0, max_value=1.0),
-    ParamSpec("use_4d_nms", True, "4D NMS (Eq. ter)"),
-    ParamSpec("psi_threshold", 0.7, "4D NMS temporal equivalence ratio threshold", min_value=0.0, max_value=1.0),
-    ParamSpec("use_smoothing", True, "inter-frame smoothing"),
-    ParamSpec("smoothing_distance_m", 2.0, "smoothing: largest box-centre distance, m", min_value=0.0,
-              max_value=100.0),
-    ParamSpec("smoothing_size_ratio", 0.8, "smoothing: smallest per-axis box size ratio", min_value=0.0,
-              max_value=1.0),
-    ParamSpec("dbscan_backend", "grid", "prompt clustering: 'grid' (numba, ~5x faster) or 'sklearn'; the same "
-              "core points, noise and numbering", choices=("grid", "sklearn")),
     ParamSpec("fill_unlabelled_voxels", True, "a frame's voxels no segment reached take the id of the nearest "
               "labelled voxel of the frame (false: they keep the one 'unsegmented object' id)"),
-    ParamSpec("window_frames", 10, "frames after which a frame's labels are final (latency; state older "
-              "than this is dropped)", min_value=1, max_value=1000),
     ParamSpec("end_timeout_s", 120.0, "after the end of stream, how long to wait for inputs in flight, s",
               min_value=0.0, max_value=86400.0),
 ]
+PARAMS = NODE_PARAMS + param_specs(PipelineConfig)
+
+
+def pipeline_config(params: dict[str, Any], node_name: str = "segmentation") -> PipelineConfig:
+    """The stage's config from the declared parameters; a bad value is refused naming its ROS parameter."""
+    config: PipelineConfig = config_from_params(PipelineConfig, params)
+    if config.backend == "sam2" and not config.sam2.checkpoint and not config.sam2.allow_random_weights:
+        raise ValueError(f"parameter '{node_name}.sam2.checkpoint' is empty: backend 'sam2' needs a checkpoint (no "
+                         "weights ship or download here); use backend 'watershed' without one")
+    try:
+        config.validate()  # the config's own checks, reported with the ROS parameter's (dotted) name
+    except ValueError as error:
+        raise ValueError(f"parameter '{node_name}.{str(error).split('=', 1)[0]}': {error}") from None
+    return config
 
 
 @dataclass
@@ -103,32 +73,7 @@ class SegmentationNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("segmentation", **node_kwargs)
         p = self.params = declare_parameters(self, PARAMS)
-        if p["backend"] == "sam2" and not p["sam2_checkpoint"] and not p["sam2_random_weights"]:
-            raise ValueError("parameter 'segmentation.sam2_checkpoint' is empty: backend 'sam2' needs a "
-                             "checkpoint (no weights ship or download here); use backend 'watershed' without one")
-        segmenter = (Sam2Config(
-            checkpoint=p["sam2_checkpoint"] or None, model_config=p["sam2_model_config"], device=p["sam2_device"],
-            bf16=p["sam2_bf16"], chunk_frames=p["sam2_chunk_frames"],
-            offload_video_to_cpu=p["sam2_offload_video_to_cpu"], offload_state_to_cpu=p["sam2_offload_state_to_cpu"],
-            reverse=p["sam2_reverse"], image_size=p["sam2_image_size_px"] or None,
-            mask_threshold=p["sam2_mask_threshold"], allow_random_weights=p["sam2_random_weights"])
-            if p["backend"] == "sam2" else WatershedConfig())
-        if isinstance(segmenter, Sam2Config):
-            try:
-                segmenter.validate()  # the config's own checks, reported with the ROS parameter's name
-            except ValueError as error:
-                name = SAM2_PARAMS.get(str(error).split("=", 1)[0], "sam2_*")
-                raise ValueError(f"parameter 'segmentation.{name}': {error}") from None
-        self.pipeline = ZeroShotSegmentation(PipelineConfig(
-            prompts=PromptConfig(fine_eps_m=p["fine_eps_m"], fine_min_samples=p["fine_min_samples"],
-                                 coarse_eps_m=p["coarse_eps_m"], coarse_min_samples=p["coarse_min_samples"],
-                                 dbscan_backend=p["dbscan_backend"]),
-            fusion=FusionConfig(use_3d_nms=p["use_3d_nms"], nms_iou=p["nms_iou"], use_4d_nms=p["use_4d_nms"],
-                                psi_threshold=p["psi_threshold"], use_smoothing=p["use_smoothing"],
-                                smoothing_distance_m=p["smoothing_distance_m"],
-                                smoothing_size_ratio=p["smoothing_size_ratio"], window_frames=p["window_frames"]),
-            segmenter=segmenter, workers=p["workers"], threads=p["segmenter_threads"],
-            devices=tuple(d.strip() for d in p["sam2_devices"].split(",") if d.strip())))
+        self.pipeline = ZeroShotSegmentation(pipeline_config(p, self.get_name()))
         self.superframes: dict[int, Superframe] = {}
         self.views: dict[int, dict[int, PseudoImage]] = {}
         self.ground: dict[int, PointLabels] = {}

@@ -34,6 +34,7 @@ from typing import Any, Protocol
 import cv2
 import numpy as np
 
+from salt_common.config import check_knobs, knob
 from salt_common.wire import NO_VOXEL
 from salt_segmentation.prompts import FramePrompt
 from salt_segmentation.watershed_kernels import draw_markers, prepare_watershed, seed_mask_pixels
@@ -135,27 +136,22 @@ def masks_to_id_image(masks: Masks, shape: tuple[int, int]) -> np.ndarray:
 
 @dataclass
 class WatershedConfig:
-    close_px: int = 5  # closing kernel over the valid mask: LiDAR gaps narrower than this are filled
-    median_px: int = 5  # median blur of the gap-filled colour image (odd; 0/1 = off)
-    depth_edge_abs_m: float = 0.5  # neighbours differ by > abs + rel * depth: a depth discontinuity
-    depth_edge_rel: float = 0.05
-    seed_radius_px: int = 2  # prompts become discs of this radius in the marker image
-    cut_at_depth_edges: bool = True  # keep only the depth-connected region of a mask's seeds
-    min_mask_px: int = 1  # smaller masks are dropped
+    close_px: int = knob(5, "closing kernel over the valid mask: LiDAR gaps narrower than this (px) are filled",
+                         min_value=0, max_value=101)
+    median_px: int = knob(5, "median blur of the gap-filled colour image (0 or 1 = off, else odd in [3, 31])",
+                          min_value=0, max_value=31)
+    depth_edge_abs_m: float = knob(0.5, "neighbours whose depths differ by > abs + rel * depth are a depth "
+                                   "discontinuity: abs, m", min_value=0.0)
+    depth_edge_rel: float = knob(0.05, "depth discontinuity: rel (per metre of depth)", min_value=0.0)
+    seed_radius_px: int = knob(2, "prompts become discs of this radius in the marker image", min_value=0,
+                               max_value=50)
+    cut_at_depth_edges: bool = knob(True, "keep only the depth-connected region of a mask's seeds")
+    min_mask_px: int = knob(1, "smaller masks are dropped", min_value=1)
 
     def validate(self) -> None:
-        checks = [
-            ("close_px", 0 <= self.close_px <= 101, "must be in [0, 101]"),
-            ("median_px", self.median_px in (0, 1) or (self.median_px % 2 == 1 and 3 <= self.median_px <= 31),
-             "must be 0, 1 or odd in [3, 31]"),
-            ("depth_edge_abs_m", self.depth_edge_abs_m >= 0.0, "must be >= 0"),
-            ("depth_edge_rel", self.depth_edge_rel >= 0.0, "must be >= 0"),
-            ("seed_radius_px", 0 <= self.seed_radius_px <= 50, "must be in [0, 50]"),
-            ("min_mask_px", self.min_mask_px >= 1, "must be >= 1"),
-        ]
-        for name, ok, reason in checks:
-            if not ok:
-                raise ValueError(f"{name}={getattr(self, name)!r}: {reason}")
+        check_knobs(self)
+        if self.median_px not in (0, 1) and (self.median_px % 2 == 0 or self.median_px < 3):
+            raise ValueError(f"median_px={self.median_px!r}: must be 0, 1 or odd in [3, 31]")
 
 
 def fill_gaps(rgb: np.ndarray, depth: np.ndarray, valid: np.ndarray, close_px: int
@@ -340,29 +336,38 @@ class Sam2CheckpointError(RuntimeError):
 
 @dataclass
 class Sam2Config:
-    checkpoint: str | None = None  # path to a SAM2 / SAM2.1 .pt (required unless allow_random_weights)
-    model_config: str = "configs/sam2.1/sam2.1_hiera_t.yaml"  # name inside the sam2 package, or a .yaml path
-    device: str = "cuda"  # "cuda", "cuda:1", "cpu"
-    bf16: bool = True  # bfloat16 autocast where the device supports it (needed on CPU for reverse tracking)
-    chunk_frames: int = 0  # frames per init_state (0 = the whole video); bounds memory on long videos
-    offload_video_to_cpu: bool = False
-    offload_state_to_cpu: bool = False
-    async_loading_frames: bool = False
-    reverse: bool = False  # also propagate backwards (masks: max of both directions' logits)
-    image_size: int | None = None  # override the model input size (e.g. 512 on CPU)
+    checkpoint: str = knob("", "SAM2 / SAM2.1 checkpoint (.pt) for backend 'sam2' (required unless "
+                           "allow_random_weights)")
+    model_config: str = knob("configs/sam2.1/sam2.1_hiera_t.yaml", "SAM2 model config: name inside the sam2 "
+                             "package, or a .yaml path")
+    device: str = knob("cuda", "torch device for SAM2: cuda, cuda:N or cpu")
+    devices: str = knob("", "SAM2 workers' devices, comma-separated and taken round-robin (e.g. 'cuda:0,cuda:1' "
+                        "with workers 4); empty = device for every worker")
+    bf16: bool = knob(True, "bfloat16 autocast where the device supports it (needed on CPU for reverse tracking)")
+    chunk_frames: int = knob(0, "frames per video state (0 = all frames of a batch at once); bounds memory on long "
+                             "batches", min_value=0, max_value=100000)
+    offload_video_to_cpu: bool = knob(False, "keep the video frames in host memory (long videos)")
+    offload_state_to_cpu: bool = knob(False, "keep the inference state in host memory (long videos)")
+    async_loading_frames: bool = knob(False, "load the video frames in the background")
+    reverse: bool = knob(False, "also propagate backwards from each prompt (masks: max of both directions' logits)")
+    image_size_px: int = knob(0, "model input size (a multiple of 16, >= 64; 0 = the model's, 1024)", min_value=0,
+                              max_value=4096)
     fill_hole_area: int | None = None  # None: keep the model's; 0 avoids the missing-_C-extension path
-    mask_threshold: float = 0.0  # logits > threshold -> mask
-    jpeg_quality: int = 95
-    allow_random_weights: bool = False  # tests only: no checkpoint, randomly initialised model
+    mask_threshold: float = knob(0.0, "mask logits above this are the mask", min_value=-1e12, max_value=1e12)
+    jpeg_quality: int = knob(95, "JPEG quality of the frames handed to SAM2", min_value=1, max_value=100)
+    allow_random_weights: bool = knob(False, "SAM2 without a checkpoint, randomly initialised: plumbing tests only, "
+                                      "the masks mean nothing")
     hydra_overrides: list[str] = field(default_factory=list)
 
+    @property
+    def device_list(self) -> tuple[str, ...]:
+        """``devices`` split at the commas."""
+        return tuple(d.strip() for d in self.devices.split(",") if d.strip())
+
     def validate(self) -> None:
-        if self.chunk_frames < 0:
-            raise ValueError(f"chunk_frames={self.chunk_frames!r}: must be >= 0")
-        if not 1 <= self.jpeg_quality <= 100:
-            raise ValueError(f"jpeg_quality={self.jpeg_quality!r}: must be in [1, 100]")
-        if self.image_size is not None and (self.image_size < 64 or self.image_size % 16):
-            raise ValueError(f"image_size={self.image_size!r}: must be a multiple of 16, >= 64")
+        check_knobs(self)
+        if self.image_size_px and (self.image_size_px < 64 or self.image_size_px % 16):
+            raise ValueError(f"image_size_px={self.image_size_px!r}: must be 0 or a multiple of 16, >= 64")
 
 
 def check_checkpoint(path: str | None, allow_random_weights: bool = False) -> Path | None:
@@ -397,8 +402,8 @@ def build_sam2_predictor(config: Sam2Config) -> Any:
         raise RuntimeError(f"SAM2 backend needs torch and the sam2 package: {error}") from error
     state = _read_checkpoint(checkpoint) if checkpoint is not None else None
     overrides = list(config.hydra_overrides)
-    if config.image_size is not None:
-        overrides.append(f"++model.image_size={int(config.image_size)}")
+    if config.image_size_px:
+        overrides.append(f"++model.image_size={int(config.image_size_px)}")
     name = config.model_config
     try:
         if Path(name).suffix in (".yaml", ".yml") and Path(name).is_file() and not name.startswith("configs/"):

@@ -29,63 +29,33 @@ odometry:
     end_timeout_s: 60.0
 ground_split:
   ros__parameters:
-    beams: 64
-    sensor_height_m: 0.0
-    indoor: false
+    # defaults, descriptions and bounds: salt_ground.ground_split.GroundSplitConfig (beams picks the
+    # Patchwork++ presets; `salt label` sets beams and sensor_height_m from the bag); set here what differs
     end_timeout_s: 60.0
 ground_cluster:
   ros__parameters:
-    # regions: graph segmentation that stops at class borders (per-beam intensity, roughness, kerbs;
-    # real scans: points to fix 23 -> 12 % KITTI, 29 -> 8 % RELLIS, BENCHMARKS.md); cmeans: the paper's
-    # fuzzy c-means on 5x5 intensity histograms (clusters, window_cells, bins)
-    method: regions
-    regions:
-      min_region_points: 200
-      small_region_max_weight: 0.5
-      region_merge_threshold: 0.15
-      step_scale_m: 0.1
-    cell_size_m: 0.2
-    clusters: 20
-    window_cells: 5
-    bins: 10
+    # method: regions (the default): graph segmentation that stops at class borders (per-beam intensity,
+    # roughness, kerbs; real scans: points to fix 23 -> 12 % KITTI, 29 -> 8 % RELLIS, BENCHMARKS.md),
+    # regions.* from salt_ground.ground_regions.GroundRegionConfig; cmeans: the paper's fuzzy c-means on
+    # 5x5 intensity histograms (clusters, window_cells, bins: salt_ground.ground_cluster.GroundClusterConfig)
     end_timeout_s: 60.0
 superframe:
   ros__parameters:
-    window_frames: 7          # sn
-    voxel_size_m: 0.2
-    keyframe_translation_m: 10.0
-    keyframe_rotation_deg: 45.0
+    # defaults, descriptions and bounds: salt_aggregation.superframe.SuperframeConfig (window_frames = sn 7,
+    # voxel_size_m, keyframe_translation_m, keyframe_rotation_deg)
     end_timeout_s: 60.0
 pseudo_camera:
   ros__parameters:
-    view: pseudo              # pseudo | bev | origin (ablations)
-    optimise: true
-    t_m: 6.0
-    alpha_deg: 20.0
-    ground_height_m: 0.0
-    # pseudo-image size (the focal length scales with it: same field of view). 480 x 360 gives the
-    # watershed backend the quality of 640 x 480 at ~0.6x the pixels (BENCHMARKS.md); SAM2 resizes to
-    # its own input (1024): give it 640 x 480 or more
-    image_width_px: 480
-    image_height_px: 360
-    image_cameras: [0]
-    threads: 1                # cameras rendered on N threads: for a machine with cores to spare (on 2 busy
-                              # cores 2 threads cost ~10 % more CPU here and gain nothing, BENCHMARKS.md)
+    # defaults, descriptions and bounds: salt_alignment.pseudo_camera.PseudoCameraConfig (view: pseudo |
+    # bev | origin; pseudo-images 480 x 360: SAM2 wants image_width_px: 640, image_height_px: 480 or more;
+    # threads: N for a machine with cores to spare); set here only what differs
     end_timeout_s: 120.0
 segmentation:
   ros__parameters:
-    backend: watershed        # watershed (weights-free) | sam2 (give sam2_checkpoint)
-    segmenter_threads: 1      # watershed images of the cameras on N threads (same masks): 2 on a machine
-                              # with cores to spare (the node's own wall time 141 -> 128 ms/frame here)
-    fine_eps_m: 0.6
-    fine_min_samples: 30
-    coarse_eps_m: 1.2
-    coarse_min_samples: 50
-    use_3d_nms: true
-    use_4d_nms: true
-    psi_threshold: 0.7
-    use_smoothing: true
-    window_frames: 10
+    # defaults, descriptions and bounds: salt_segmentation.pipeline.PipelineConfig (nested groups prompts,
+    # fusion, watershed, sam2, written as maps: fusion: {use_4d_nms: false}); set here only what differs.
+    # backend: sam2 needs sam2: {checkpoint: X.pt}; threads: 2 on a machine with cores to spare (the
+    # watershed images of the cameras on 2 threads, same masks: node wall time 141 -> 128 ms/frame here)
     end_timeout_s: 300.0
 writer:
   ros__parameters:
