@@ -12,7 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Scan.msg"
   "msg/Superframe.msg"
   "msg/PseudoImage.msg"
-  "msg/SegmentMasks.msg"
+  "msg/SkippedFrame.msg"
   "msg/PointLabels.msg"
   "msg/StreamEnd.msg"
   "msg/FrameAck.msg"

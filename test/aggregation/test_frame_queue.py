@@ -6,8 +6,6 @@ from salt_aggregation.frame_queue import (
     DroppedFrame,
     FrameQueue,
     InFlightWindow,
-    is_skip_notice,
-    parse_skip_notice,
 )
 from salt_aggregation.sync import PendingFrame
 
@@ -45,15 +43,10 @@ def test_bad_policy_or_limit_is_refused():
         FrameQueue("drop_oldest", 0)
 
 
-def test_skip_notice_round_trips_and_other_warnings_are_not_notices():
+def test_the_log_line_of_a_dropped_frame_names_its_stamp_topics_and_reason():
     notice = DroppedFrame(1_700_000_000_123_456_789, TOPICS, "overload_policy drop_oldest: 9 frames waiting").notice()
-    assert is_skip_notice(notice)
-    assert "1700000000123456789" in notice and "'/lidar/front/points'" in notice
-    assert parse_skip_notice(notice) == {"stamp_ns": 1_700_000_000_123_456_789, "topics": list(TOPICS),
-                                         "stage": "odometry", "reason": "overload_policy drop_oldest: 9 frames waiting"}
-    assert parse_skip_notice(DroppedFrame(5, (), "x").notice())["topics"] == []
-    warning = "frame 3: topic '/lidar/front/points', field 'x': missing"
-    assert not is_skip_notice(warning) and parse_skip_notice(warning) is None
+    assert notice.startswith("skipped frame stamped 1700000000123456789 ns") and "'/lidar/front/points'" in notice
+    assert notice.endswith("by odometry: overload_policy drop_oldest: 9 frames waiting")
 
 
 def test_in_flight_window_holds_until_acknowledged():

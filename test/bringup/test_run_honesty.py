@@ -13,7 +13,6 @@ def test_clouds_lost_between_player_and_odometry_are_counted_and_the_run_is_not_
     import rclpy
     from std_msgs.msg import Header
 
-    from salt_aggregation.frame_queue import DROPPED_FRAMES_KEY, LOST_CLOUDS_PREFIX
     from salt_aggregation.merge import MERGED_DTYPE
     from salt_bringup.domain import DomainLease
     from salt_bringup.writer_node import WriterNode
@@ -42,8 +41,8 @@ def test_clouds_lost_between_player_and_odometry_are_counted_and_the_run_is_not_
             writer.on_scan(scan(index))
             writer.on_labels(PointLabels(frame_index=index, encoding="segment_id",
                                          labels=u32_array(np.full(n, 1001, np.uint32))))
-        writer.on_scan_end(StreamEnd(sender="odometry", frames_sent=2, topics=["/salt/scan", DROPPED_FRAMES_KEY,
-                                     LOST_CLOUDS_PREFIX + topic], counts=[2, 0, 69]))
+        writer.on_scan_end(StreamEnd(sender="odometry", frames_sent=2, topics=["/salt/scan", StreamEnd.DROPPED_FRAMES,
+                                     StreamEnd.LOST_PREFIX + topic], counts=[2, 0, 69]))
         writer.finish(2)
         writer.destroy_node()
     finally:

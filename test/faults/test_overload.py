@@ -85,21 +85,21 @@ def test_lockstep_blocks_and_drops_nothing(tmp_path):
 
 
 def test_writer_lists_drops_and_frames_that_never_arrived(tmp_path):
-    """The writer in-process, fed by hand: frame 1 never arrives (a gap), frame 2 carries the notice of
-    one frame the odometry dropped, and the odometry's end says it dropped two (one notice lost)."""
+    """The writer in-process, fed by hand: frame 1 never arrives (a gap), frame 2 carries (as a
+    salt_msgs/SkippedFrame) one frame the odometry dropped, and the odometry's end says it dropped two
+    (one notice lost)."""
     import numpy as np
     import rclpy
     from std_msgs.msg import Header
 
-    from salt_aggregation.frame_queue import DROPPED_FRAMES_KEY, DroppedFrame
     from salt_aggregation.merge import MERGED_DTYPE
     from salt_bringup.domain import DomainLease
     from salt_bringup.writer_node import WriterNode
     from salt_common.pointcloud import structured
     from salt_common.ros_msgs import ns_to_time, to_ros_pointcloud2, u32_array
-    from salt_msgs.msg import PointLabels, Scan, StreamEnd
+    from salt_msgs.msg import PointLabels, Scan, SkippedFrame, StreamEnd
 
-    def scan(index: int, warnings: list[str]) -> Scan:
+    def scan(index: int, warnings: list[str], skipped: list[SkippedFrame]) -> Scan:
         stamp = 1_000_000_000 * (index + 1)
         header = Header(frame_id="base_link", stamp=ns_to_time(stamp))
         points = np.zeros(50, MERGED_DTYPE)
@@ -109,7 +109,8 @@ def test_writer_lists_drops_and_frames_that_never_arrived(tmp_path):
         raw = to_ros_pointcloud2(raw_points, Header(frame_id="hdl64", stamp=header.stamp))
         return Scan(header=header, frame_index=index, cloud=to_ros_pointcloud2(points, header),
                     source_topics=[PRIMARY], source_stamps=[header.stamp], source_point_counts=[50],
-                    raw_clouds=[raw], odom_frame_id="odom", pose_valid=True, warnings=warnings)
+                    raw_clouds=[raw], odom_frame_id="odom", pose_valid=True, warnings=warnings,
+                    skipped_before=skipped)
 
     def labels(index: int) -> PointLabels:
         return PointLabels(frame_index=index, encoding="segment_id", labels=u32_array(np.ones(50, np.uint32)))
@@ -120,11 +121,12 @@ def test_writer_lists_drops_and_frames_that_never_arrived(tmp_path):
                domain_id=lease.domain_id)
     try:
         writer = WriterNode()
-        notice = DroppedFrame(1_500_000_000, (PRIMARY,), "overload_policy drop_oldest: test").notice()
-        for index, warnings in ((0, []), (2, [notice, "frame 2: a real problem"])):
-            writer.on_scan(scan(index, warnings))
+        dropped = SkippedFrame(stamp_ns=1_500_000_000, topics=[PRIMARY], stage="odometry",
+                               reason="overload_policy drop_oldest: test")
+        for index, warnings, skipped in ((0, [], []), (2, ["frame 2: a real problem"], [dropped])):
+            writer.on_scan(scan(index, warnings, skipped))
             writer.on_labels(labels(index))
-        writer.on_scan_end(StreamEnd(frames_sent=3, topics=["/salt/scan", DROPPED_FRAMES_KEY], counts=[3, 2]))
+        writer.on_scan_end(StreamEnd(frames_sent=3, topics=["/salt/scan", StreamEnd.DROPPED_FRAMES], counts=[3, 2]))
         writer.on_labels_end(StreamEnd(frames_sent=2))
         writer.check_end()
         assert writer.finished and not writer.ok  # a frame lost inside the graph is an error (exit 1)

@@ -69,7 +69,7 @@ def frame_messages(index: int):
 def test_a_failing_frame_gets_fallback_labels_once(ros, monkeypatch):
     from rclpy.parameter import Parameter
 
-    from salt_common.ros_stage import FAILED_FRAMES_KEY
+    from salt_msgs.msg import StreamEnd
     from salt_segmentation.segmentation_node import SegmentationNode
 
     node = SegmentationNode(context=ros, parameter_overrides=[Parameter("fusion.window_frames", value=1)])
@@ -94,7 +94,7 @@ def test_a_failing_frame_gets_fallback_labels_once(ros, monkeypatch):
     fallback = dict(sent)[2]
     assert len(fallback) == N_POINTS
     assert (fallback[N_POINTS // 2:] == 3).all() and (fallback[: N_POINTS // 2] == 0).all()  # ground kept
-    assert report.extra_counts == {FAILED_FRAMES_KEY: 1} and "FAILED on 1 frames" in report.summary
+    assert report.extra_counts == {StreamEnd.FAILED_FRAMES: 1} and "FAILED on 1 frames" in report.summary
     node.destroy_node()
 
 

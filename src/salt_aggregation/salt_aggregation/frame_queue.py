@@ -12,14 +12,13 @@ Two overload policies:
   while the queue is full, and the overflow is DDS's KEEP_LAST history (lost there, uncounted).
 
 The odometry node numbers only the frames it publishes (frame indices stay contiguous, so the
-SemanticKITTI files and poses.txt have no holes); a dropped frame is named by its stamp and topics
-in a notice attached to the next published Scan's warnings, which the writer turns back into a
-``skipped_frames`` entry of run.json (``parse_skip_notice``).
+SemanticKITTI files and poses.txt have no holes); a dropped frame rides to the writer as a
+``salt_msgs/SkippedFrame`` (stamp, topics, stage, reason) in the next published Scan's
+``skipped_before``, and becomes a ``skipped_frames`` entry of run.json.
 """
 
 from __future__ import annotations
 
-import re
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -27,15 +26,7 @@ from dataclasses import dataclass, field
 from salt_aggregation.sync import PendingFrame
 
 OVERLOAD_POLICIES = ("drop_oldest", "block")
-# Key of the odometry's StreamEnd counts that says how many frames it dropped (the stages read
-# only their input topic's count, so the extra key is ignored by them).
-DROPPED_FRAMES_KEY = "dropped_frames"
-# Prefix of the odometry's StreamEnd counts of clouds its sender announced and it never received
-# ("lost:/lidar/top/points": n): lost between the processes (a replay without lockstep outran it).
-LOST_CLOUDS_PREFIX = "lost:"
 _NOTICE_PREFIX = "skipped frame stamped "
-_NOTICE = re.compile(r"^skipped frame stamped (?P<stamp>-?\d+) ns \(topics (?P<topics>[^)]*)\) by (?P<stage>\w+): "
-                     r"(?P<reason>.*)$")
 
 
 @dataclass(frozen=True)
@@ -45,22 +36,10 @@ class DroppedFrame:
     reason: str
 
     def notice(self, stage: str = "odometry") -> str:
-        """One line naming the frame's stamp, its topics, the stage and the reason."""
+        """The log line naming the frame's stamp, its topics, the stage and the reason (the writer gets
+        the frame as a salt_msgs/SkippedFrame with the next Scan)."""
         topics = ", ".join(f"'{t}'" for t in self.topics) or "none"
         return f"{_NOTICE_PREFIX}{self.stamp_ns} ns (topics {topics}) by {stage}: {self.reason}"
-
-
-def is_skip_notice(text: str) -> bool:
-    return text.startswith(_NOTICE_PREFIX)
-
-
-def parse_skip_notice(text: str) -> dict | None:
-    """The run.json entry of a notice made by ``DroppedFrame.notice``; None for any other warning."""
-    match = _NOTICE.match(text)
-    if match is None:
-        return None
-    topics = [t.strip().strip("'") for t in match["topics"].split(",")] if match["topics"] != "none" else []
-    return {"stamp_ns": int(match["stamp"]), "topics": topics, "stage": match["stage"], "reason": match["reason"]}
 
 
 @dataclass

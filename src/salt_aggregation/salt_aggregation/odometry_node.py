@@ -15,13 +15,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, PointCloud2
 
-from salt_aggregation.frame_queue import (
-    DROPPED_FRAMES_KEY,
-    LOST_CLOUDS_PREFIX,
-    OVERLOAD_POLICIES,
-    FrameQueue,
-    InFlightWindow,
-)
+from salt_aggregation.frame_queue import OVERLOAD_POLICIES, FrameQueue, InFlightWindow
 from salt_aggregation.imu_prior import GyroIntegrator
 from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_clouds
 from salt_aggregation.odometry import Odometry, OdometryConfig
@@ -43,7 +37,7 @@ from salt_common.ros_stage import (
 from salt_common.stream import EndOfStream
 from salt_common.tf_tree import StaticTfTree, normalise_frame
 from salt_common.transforms import xyzquat_to_matrix
-from salt_msgs.msg import FrameAck, Scan, StreamEnd
+from salt_msgs.msg import FrameAck, Scan, SkippedFrame, StreamEnd
 
 PARAMS = [
     ParamSpec("lidar_topics", ["/lidar/points"], "PointCloud2 topics to merge; the first is the primary "
@@ -180,7 +174,7 @@ class OdometryNode(Node):
         self.create_timer(0.2, self.check_end)
         self.create_timer(0.1, self.poll_sync)
         self.ready_frames = FrameQueue(self.params["overload_policy"], self.params["max_queued_frames"])
-        self.skip_notices: list[str] = []  # dropped frames, told to the writer with the next Scan
+        self.skipped: list[SkippedFrame] = []  # dropped frames, told to the writer with the next Scan
         drop_oldest = self.params["overload_policy"] == "drop_oldest"
         self.window = InFlightWindow(self.params["in_flight_frames"] if drop_oldest else 0,
                                      self.params["in_flight_timeout_s"])
@@ -228,9 +222,9 @@ class OdometryNode(Node):
 
     def _queue(self, frames: list[PendingFrame]) -> None:
         for dropped in self.ready_frames.push(frames):
-            notice = dropped.notice()
-            self.get_logger().warning(notice)
-            self.skip_notices.append(notice)
+            self.get_logger().warning(dropped.notice())
+            self.skipped.append(SkippedFrame(stamp_ns=dropped.stamp_ns, topics=list(dropped.topics),
+                                             stage="odometry", reason=dropped.reason))
         # block: process here, before this callback returns, so the executor takes no more clouds
         # than the node processes and the overflow stays in DDS's bounded queue.
         while self.ready_frames.over_limit and not self._held(self.ready_frames.head):
@@ -362,9 +356,9 @@ class OdometryNode(Node):
                 self.publish_frame(frame)
             self._report_unmatched()
             dropped = self.ready_frames.dropped
-            self.end_pub.publish(make_stream_end(self, {"/salt/scan": self.frame_index, DROPPED_FRAMES_KEY: dropped,
-                                                        **{LOST_CLOUDS_PREFIX + t: n for t, n in lost.items()}},
-                                                 self.frame_index, "end_of_stream", self.stage_ms))
+            counts = {"/salt/scan": self.frame_index, StreamEnd.DROPPED_FRAMES: dropped,
+                      **{StreamEnd.LOST_PREFIX + t: n for t, n in lost.items()}}
+            self.end_pub.publish(make_stream_end(self, counts, self.frame_index, "end_of_stream", self.stage_ms))
             median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
             self.get_logger().info(f"end of stream after {self.frame_index} frames; median {median:.1f} ms/frame")
             if dropped:
@@ -436,8 +430,8 @@ class OdometryNode(Node):
         for warning in warnings:
             self.get_logger().warning(warning)
         # Frames dropped before this one ride along (already logged) so the writer can list them.
-        scan.warnings = warnings + self.skip_notices
-        self.skip_notices = []
+        scan.warnings = warnings
+        scan.skipped_before, self.skipped = self.skipped, []
         self.scan_pub.publish(scan)
         self.window.sent()
         self._publish_odometry(scan)

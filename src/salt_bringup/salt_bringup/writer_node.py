@@ -13,14 +13,12 @@ from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import PointCloud2
 
-from salt_aggregation.frame_queue import DROPPED_FRAMES_KEY, LOST_CLOUDS_PREFIX, is_skip_notice, parse_skip_notice
 from salt_bringup.writer_core import SemanticKittiWriter, split_labels, write_run_summary
 from salt_common.bag import BagWriter
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, structured
 from salt_common.ros_msgs import as_u32, stamp_to_ns, to_ros_pointcloud2, u32_array
 from salt_common.ros_stage import (
-    FAILED_FRAMES_KEY,
     control_qos,
     data_qos,
     end_topic,
@@ -130,10 +128,10 @@ class WriterNode(Node):
     # --- inputs -------------------------------------------------------------------------
     def on_scan(self, scan: Scan) -> None:
         self.end.count("/salt/scan")
-        for warning in scan.warnings:
-            if is_skip_notice(warning):
-                entry = parse_skip_notice(warning) or {"stage": "odometry", "reason": warning}
-                self.skipped_frames.append({"frame": None, **entry, "before_frame": int(scan.frame_index)})
+        for skipped in scan.skipped_before:
+            self.skipped_frames.append({"frame": None, "stamp_ns": int(skipped.stamp_ns),
+                                        "topics": list(skipped.topics), "stage": skipped.stage,
+                                        "reason": skipped.reason, "before_frame": int(scan.frame_index)})
         self.scans[scan.frame_index] = scan
         self._try_write(scan.frame_index)
 
@@ -145,9 +143,9 @@ class WriterNode(Node):
     def on_scan_end(self, msg: StreamEnd) -> None:
         self.end.announce({"/salt/scan": int(msg.frames_sent)})
         counts = stream_end_counts(msg)
-        self.frames_dropped_upstream = counts.get(DROPPED_FRAMES_KEY, 0)
-        self.clouds_lost = {topic[len(LOST_CLOUDS_PREFIX):]: n for topic, n in counts.items()
-                            if topic.startswith(LOST_CLOUDS_PREFIX) and n > 0}
+        self.frames_dropped_upstream = counts.get(StreamEnd.DROPPED_FRAMES, 0)
+        self.clouds_lost = {topic[len(StreamEnd.LOST_PREFIX):]: n for topic, n in counts.items()
+                            if topic.startswith(StreamEnd.LOST_PREFIX) and n > 0}
         for topic, n in self.clouds_lost.items():
             self.problems.append(f"{n} clouds of '{topic}' that the player sent never reached the odometry (lost "
                                  "between the processes: without lockstep the replay outran the graph; replay "
@@ -155,7 +153,7 @@ class WriterNode(Node):
 
     def on_labels_end(self, msg: StreamEnd) -> None:
         self.end.announce({self.labels_topic: int(msg.frames_sent)})
-        failed = stream_end_counts(msg).get(FAILED_FRAMES_KEY, 0)
+        failed = stream_end_counts(msg).get(StreamEnd.FAILED_FRAMES, 0)
         if failed:
             self.problems.append(f"node '{msg.sender}': processing failed on {failed} frames; their labels are "
                                  f"fallbacks (ground clusters, objects 0); see logs/{msg.sender}.log")
@@ -259,7 +257,7 @@ class WriterNode(Node):
 
     def _write_frame(self, scan: Scan, labels_msg: PointLabels) -> None:
         index = scan.frame_index
-        problems = [w for w in scan.warnings if not is_skip_notice(w)]  # skip notices are about other frames
+        problems = list(scan.warnings)
         try:
             points = pointcloud2_to_array(scan.cloud, "/salt/scan")
         except PointCloudError as error:

@@ -89,7 +89,7 @@ class StageReport:
     summary: str  # the info line logged
     stage_ms: list[float]  # per-frame processing times; the StreamEnd carries their median
     frames: int | None = None  # frames sent, where a frame is not one output message
-    extra_counts: dict[str, int] | None = None  # more named counts for the StreamEnd (e.g. FAILED_FRAMES_KEY)
+    extra_counts: dict[str, int] | None = None  # more named counts for the StreamEnd (e.g. StreamEnd.FAILED_FRAMES)
 
 
 class StageEnd:
@@ -141,8 +141,6 @@ class StageEnd:
         return True
 
 
-# StreamEnd count: frames a stage could not process and sent fallback output for (the writer reports them)
-FAILED_FRAMES_KEY = "failed_frames"
 
 READY_TOPIC = "/salt/ready"
 

@@ -18,7 +18,7 @@ from rosbags.typesys import get_typestore as _rosbags_typestore
 from salt_common.pointcloud import pointcloud2_layout
 
 SALT_MSG_NAMES = (
-    "Scan", "Superframe", "PseudoImage", "SegmentMasks", "PointLabels", "StreamEnd", "FrameAck",
+    "Scan", "Superframe", "PseudoImage", "SkippedFrame", "PointLabels", "StreamEnd", "FrameAck",
 )
 
 

@@ -26,3 +26,4 @@ geometry_msgs/Pose pose                # pose of the base frame in the odometry 
 string odom_frame_id                   # name of the odometry (world) frame, e.g. odom
 bool pose_valid                        # false when odometry could not estimate a pose for this frame
 string[] warnings                      # problems found in this frame's input (topic, field, reason), empty when clean
+SkippedFrame[] skipped_before         # frames dropped since the previous Scan (e.g. by the overload policy)

@@ -18,7 +18,6 @@ from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import as_u32, pose_msg_to_matrix, u32_array
 from salt_common.ros_stage import (
-    FAILED_FRAMES_KEY,
     StageEnd,
     StageReport,
     burst_qos,
@@ -27,7 +26,7 @@ from salt_common.ros_stage import (
     run_node,
 )
 from salt_common.wire import NO_VOXEL
-from salt_msgs.msg import PointLabels, PseudoImage, Superframe
+from salt_msgs.msg import PointLabels, PseudoImage, StreamEnd, Superframe
 from salt_segmentation.label_space import fill_frame_voxels, frame_point_labels
 from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
 
@@ -236,7 +235,7 @@ class SegmentationNode(Node):
         return StageReport(self.frames_out, f"end of stream after {self.frames_out} frames{failed}; median "
                            f"{median_ms(self.stage_ms):.1f} ms/frame (pipeline: {self.pipeline.stats}; mean ms/frame "
                            f"per step: {steps})", self.stage_ms,
-                           extra_counts={FAILED_FRAMES_KEY: len(self.failed_frames)})
+                           extra_counts={StreamEnd.FAILED_FRAMES: len(self.failed_frames)})
 
 
 def main(argv: list[str] | None = None) -> int:
