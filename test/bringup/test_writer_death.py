@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from salt_bringup.runner import EXIT_FORK_SERVER_DIED, EXIT_WRITER_DIED
+from salt_bringup.exit_status import ExitStatus
 
 BAG = Path(__file__).resolve().parents[2] / "bags" / "urban64.mcap"  # 20 frames
 
@@ -55,7 +55,7 @@ def test_killed_writer_or_fork_server_leaves_an_openable_run(tmp_path: Path, vic
     finally:
         if salt.poll() is None:
             salt.kill()
-    expected = EXIT_WRITER_DIED if victim == "writer" else EXIT_FORK_SERVER_DIED
+    expected = ExitStatus.WRITER_DIED if victim == "writer" else ExitStatus.FORK_SERVER_DIED
     assert salt.returncode == expected, stderr
     assert ("fork server" if victim == "fork_server" else "node 'writer'") in stderr
     assert "killed by signal SIGKILL" in stderr

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import json
 import os
 import signal
 import sys
 from pathlib import Path
+
+from salt_bringup.exit_status import ExitStatus
 
 SUBCOMMANDS = {
     "sim": ("salt_sim.cli", "make a simulated bag with ground truth"),
@@ -81,33 +82,21 @@ def main(argv: list[str] | None = None) -> int:
         return int(module.main(argv[1:]) or 0)
     args = build_parser().parse_args(argv)
     from salt_bringup.label import run_label, run_live
+    from salt_bringup.options import RunOptions
 
     # SIGTERM / SIGHUP (a CI timeout, a closed terminal) stop the graph like Ctrl-C does.
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _interrupt)
     try:
-        return run_label(args) if args.command == "label" else run_live(args)
+        options = RunOptions.from_args(args)
+        return run_label(options) if args.command == "label" else run_live(options)
     except (OSError, ValueError, RuntimeError) as error:  # a bad argument or input: one line, no traceback
         print(f"salt {args.command}: error: {error}", file=sys.stderr)
-        return 2
+        return ExitStatus.BAD_INPUT
 
 
 def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
-
-
-def print_summary(run_dir: Path) -> None:
-    summary_path = run_dir / "run.json"
-    if not summary_path.exists():
-        return
-    summary = json.loads(summary_path.read_text())
-    names = [s["sequence"] for s in summary.get("semantic_kitti_sequences") or []] or ["00"]  # > 1: > 65,535 ids
-    sequences = names[0] if len(names) == 1 else f"{names[0]}..{names[-1]}, {len(names)} LABELER sequences"
-    print(f"frames in {summary['frames_in']}, labels out {summary['frames_out']}; outputs in {run_dir}"
-          f" (labels.mcap, semantic_kitti/sequences/{sequences}, run.json)", file=sys.stderr)
-    if summary["problems"]:
-        print(f"{len(summary['problems'])} problems reported in run.json, first: {summary['problems'][0]}",
-              file=sys.stderr)
 
 
 if __name__ == "__main__":

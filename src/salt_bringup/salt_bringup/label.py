@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import argparse
-import fcntl
 import os
-import shutil
 import sys
 import time
 from collections.abc import Callable
@@ -14,9 +11,12 @@ from typing import TYPE_CHECKING
 
 from salt_bringup.bag_index import CLOUD_TYPE, BagSummary, summarise_bag
 from salt_bringup.domain import DomainLease, live_domain_id, ros_environment
+from salt_bringup.exit_status import ExitStatus
 from salt_bringup.graph import GRAPHS, PLAYER, GraphSpec
+from salt_bringup.options import RunOptions
 from salt_bringup.params_file import dump_params, live_parameter_notes, load_params, resolve_label_params
 from salt_bringup.progress import ProgressBar
+from salt_bringup.run_folder import claim_out, out_dir, settle_replaced
 from salt_bringup.runner import ProcessGraph, describe_exit, nodes_to_start, process_groups, record_death
 
 if TYPE_CHECKING:  # monitor imports rclpy: only runs that start the graph pay for it
@@ -24,134 +24,10 @@ if TYPE_CHECKING:  # monitor imports rclpy: only runs that start the graph pay f
 
     WatchFactory = Callable[[Callable[[str], list[str]]], TopicWatch]
 
-# What a run writes into --out (the writer's outputs, the pseudo-camera's pictures, `salt eval`'s and
-# `salt report`'s files with their temporaries): --force removes these and nothing else.
-RUN_OUTPUTS = ("labels.mcap", "labels.mcap.partial", "semantic_kitti", "run.json", "params.yaml", "logs",
-               "pictures", "report.html", ".report.html.tmp", "eval.json", ".eval.json.tmp", "logs.failed",
-               ".salt-replaced")
-LOCK_NAME = ".salt.lock"
-REPLACED = ".salt-replaced"  # --force: the earlier run waits here until the new one has labelled a frame
-FAILED_LOGS = "logs.failed"  # the logs of a --force run that labelled nothing (the earlier run is put back)
-
-
 def _graph(name: str) -> GraphSpec:
     if name not in GRAPHS:
         raise ValueError(f"unknown graph '{name}'; known: {sorted(GRAPHS)}")
     return GRAPHS[name]
-
-
-class RunLock:
-    """An flock on RUN/.salt.lock holding the run's pid: one run at a time writes into a folder.
-    The OS drops it when the run ends, however it ends."""
-
-    def __init__(self, out: Path) -> None:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-            self._handle = open(out / LOCK_NAME, "a+")  # noqa: SIM115 - held for the run; "a+": keep the holder's pid
-        except OSError as error:
-            raise ValueError(f"--out {out}: cannot write there ({error.strerror or error})") from error
-        try:
-            fcntl.flock(self._handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            self._handle.seek(0)
-            holder = self._handle.read().strip() or "?"
-            self._handle.close()
-            raise RuntimeError(f"--out {out} is in use by another salt run (pid {holder}); wait for it to "
-                               "end or choose another --out") from None
-        self._handle.seek(0)
-        self._handle.truncate()
-        self._handle.write(f"{os.getpid()}\n")
-        self._handle.flush()
-
-    def release(self) -> None:
-        self._handle.close()
-
-
-def _remove(path: Path) -> None:
-    shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
-
-
-def _claim_out(out: Path, force: bool) -> tuple[RunLock, list[str]]:
-    """Lock ``out``, then refuse an earlier run in it, or with ``force`` move that run's outputs (only
-    those: a user's own files in the folder stay) aside into RUN/.salt-replaced; returns the lock and
-    the names moved, for ``_settle_replaced``."""
-    lock = RunLock(out)
-    try:
-        existing = [name for name in RUN_OUTPUTS if (out / name).exists() or (out / name).is_symlink()]
-        if existing and not force:
-            edits = (" (labels saved from `salt ui` are in semantic_kitti/ and would be lost)"
-                     if "semantic_kitti" in existing else "")
-            raise RuntimeError(f"{out} already holds a run ({', '.join(existing)}){edits}; "
-                               "pass --force to replace it or choose another --out")
-        if REPLACED in existing:  # left by a --force run that was killed: what it replaced goes now
-            _remove(out / REPLACED)
-            existing.remove(REPLACED)
-        if existing:
-            (out / REPLACED).mkdir()
-            for name in existing:
-                os.rename(out / name, out / REPLACED / name)
-    except OSError as error:
-        lock.release()
-        raise ValueError(f"--out {out}: cannot replace the earlier run ({error})") from error
-    except BaseException:
-        lock.release()
-        raise
-    return lock, existing
-
-
-def _settle_replaced(out: Path, moved: list[str], command: str) -> None:
-    """After a --force run: the earlier run goes once the new one has labelled a frame; a run that
-    labelled nothing (a parameter a node refused, Ctrl-C at start-up, no cloud) puts it back, and
-    keeps its own logs in RUN/logs.failed."""
-    if not moved:
-        return
-    try:
-        _put_back_or_drop(out, moved, command)
-    except OSError as error:  # never a traceback over the run's own messages; nothing is deleted blindly
-        print(f"{command}: could not settle the earlier run ({error}); what is left of it is in {out / REPLACED}",
-              file=sys.stderr)
-
-
-def _put_back_or_drop(out: Path, moved: list[str], command: str) -> None:
-    import json
-
-    aside = out / REPLACED
-    try:
-        run = json.loads((out / "run.json").read_text())
-        labelled = int(run.get("frames_out") or 0) > 0
-    except (OSError, ValueError):
-        labelled = False
-    if labelled:
-        _remove(aside)
-        return
-    if (out / "logs").exists():
-        if "logs.failed" in moved:
-            _remove(aside / FAILED_LOGS)
-            moved.remove(FAILED_LOGS)
-        if (out / FAILED_LOGS).exists():
-            _remove(out / FAILED_LOGS)
-        os.rename(out / "logs", out / FAILED_LOGS)
-    for name in RUN_OUTPUTS:
-        if name not in (FAILED_LOGS, REPLACED) and ((out / name).exists() or (out / name).is_symlink()):
-            _remove(out / name)
-    for name in moved:
-        os.rename(aside / name, out / name)
-    aside.rmdir()
-    print(f"{command}: this run labelled nothing: the earlier run in {out} is kept (this run's logs: "
-          f"{out / FAILED_LOGS})", file=sys.stderr)
-
-
-def _out_dir(out: Path) -> Path:
-    """The absolute --out, refused at once if no file can ever be created under it."""
-    out = out.expanduser().absolute()
-    for part in out.parts:  # checked first: stat() of such a path fails too
-        if len(os.fsencode(part)) > 255:
-            raise ValueError(f"--out {out}: a folder name is longer than 255 bytes")
-    if len(os.fsencode(out)) > 3800:  # PATH_MAX 4096, less room for the run's own files
-        raise ValueError(f"--out {out}: the path is too long")
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out}: is a file, not a folder")
-    return out.resolve()
 
 
 def _load_user_params(path: Path | None) -> dict:
@@ -183,13 +59,13 @@ def _check_lidar_topics(bag: Path, summary: BagSummary, topics: list[str]) -> No
             raise ValueError(f"topic '{topic}' of bag {bag} is a {summary.topics[topic]}, not a PointCloud2")
 
 
-def _check_graph_options(graph: GraphSpec, args: argparse.Namespace, with_player: bool) -> None:
+def _check_graph_options(graph: GraphSpec, args: RunOptions, with_player: bool) -> None:
     """--remote and --group are checked before the output is touched (they are used only later)."""
     specs = nodes_to_start(graph, with_player, tuple(args.remote or ()))
-    process_groups(graph, specs, getattr(args, "group", None))
+    process_groups(graph, specs, args.group)
 
 
-def run_label(args: argparse.Namespace) -> int:
+def run_label(args: RunOptions) -> int:
     graph = _graph(args.graph)
     bag = args.bag.resolve()
     summary = summarise_bag(bag)
@@ -199,7 +75,7 @@ def run_label(args: argparse.Namespace) -> int:
     if not summary.lidar_topics and not args.lidar_topics:
         raise ValueError(f"bag {bag} has no PointCloud2 (LiDAR) topic; topics: {sorted(summary.topics)}")
     _check_lidar_topics(bag, summary, args.lidar_topics or [])
-    out = _out_dir(args.out)
+    out = out_dir(args.out)
     user = _load_user_params(args.params)
     for node in ("player", "odometry", "writer"):
         given = user.get(node, {}).get("lidar_topics") or []
@@ -220,7 +96,7 @@ def run_label(args: argparse.Namespace) -> int:
         print(f"note: {note}", file=sys.stderr)
     lease = DomainLease(args.domain_id)  # a replay keeps a free domain of its own
     try:
-        lock, moved = _claim_out(out, args.force)  # every argument checked: only now is the old run replaced
+        lock, moved = claim_out(out, args.force)  # every argument checked: only now is the old run replaced
     except BaseException:
         lease.release()
         raise
@@ -233,7 +109,7 @@ def run_label(args: argparse.Namespace) -> int:
         status = _check_something_labelled(out, status, "salt label")
     finally:
         lease.release()
-        _settle_replaced(out, moved, "salt label")
+        settle_replaced(out, moved, "salt label")
         lock.release()
     return status
 
@@ -259,9 +135,9 @@ def _record_bag_problems(out: Path, summary) -> None:
             print(f"salt label: {problem}", file=sys.stderr)
 
 
-def run_live(args: argparse.Namespace) -> int:
+def run_live(args: RunOptions) -> int:
     graph = _graph(args.graph)
-    out = _out_dir(args.out)
+    out = out_dir(args.out)
     user = _load_user_params(args.params)
     params = resolve_label_params(graph, user, None, None, out, None)
     if not params.get("odometry", {}).get("lidar_topics"):
@@ -272,7 +148,7 @@ def run_live(args: argparse.Namespace) -> int:
         print(f"salt live: {note}", file=sys.stderr)
     lease = DomainLease(live_domain_id(args.domain_id))  # the robot's domain when one is exported
     try:
-        lock, moved = _claim_out(out, args.force)
+        lock, moved = claim_out(out, args.force)
     except BaseException:
         lease.release()
         raise
@@ -282,7 +158,7 @@ def run_live(args: argparse.Namespace) -> int:
         return _check_something_labelled(out, status, "salt live")
     finally:
         lease.release()
-        _settle_replaced(out, moved, "salt live")
+        settle_replaced(out, moved, "salt live")
         lock.release()
 
 
@@ -296,7 +172,7 @@ def _check_something_labelled(out: Path, status: int, command: str) -> int:
 
     run_json = out / "run.json"
     run = json.loads(run_json.read_text()) if run_json.exists() else None
-    if status not in (0, 130):
+    if status not in (ExitStatus.OK, ExitStatus.INTERRUPTED):
         return status  # a failed run has said why already
     frames = (run or {}).get("frames") or []
     if run is not None and run.get("frames_out", 0) > 0:
@@ -313,10 +189,10 @@ def _check_something_labelled(out: Path, status: int, command: str) -> int:
         run["problems"] = [*run.get("problems", []), why]
         atomic_write_text(run_json, json.dumps(run, indent=2, sort_keys=True) + "\n")
     print(f"{command}: error: {why}", file=sys.stderr)
-    return 5 if status == 0 else status
+    return ExitStatus.NOTHING_LABELLED if status == ExitStatus.OK else status
 
 
-def _run(graph: GraphSpec, params: dict, out: Path, args: argparse.Namespace, total: int, lease: DomainLease,
+def _run(graph: GraphSpec, params: dict, out: Path, args: RunOptions, total: int, lease: DomainLease,
          with_player: bool, detect_qos: bool = False) -> int:
     env = ros_environment(lease.domain_id, args.static_peers, live=not with_player)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID", "ROS_STATIC_PEERS",
@@ -331,7 +207,7 @@ def _run(graph: GraphSpec, params: dict, out: Path, args: argparse.Namespace, to
                 odometry["sensor_reliability"] = _detect_sensor_qos(sensors, lease.domain_id)
         except KeyboardInterrupt:
             print("\nsalt live: interrupted before the graph started", file=sys.stderr)
-            return 130
+            return ExitStatus.INTERRUPTED
     dump_params(params, params_file)
     if args.remote:
         modules = {node.name: node.module for node in graph.nodes}
@@ -380,18 +256,18 @@ def _detect_sensor_qos(topics: list[str], domain_id: int, wait_s: float = 10.0) 
     return choice
 
 
-def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argparse.Namespace, total: int,
+def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: RunOptions, total: int,
                    with_player: bool, env: dict[str, str], watch: WatchFactory | None = None) -> int:
     from salt_bringup.monitor import Monitor
 
-    processes = ProcessGraph(params_file, env, out / "logs", fork=not getattr(args, "no_fork", False))
+    processes = ProcessGraph(params_file, env, out / "logs", fork=not args.no_fork)
     monitor = Monitor()
     topic_watch = watch(monitor.node.publisher_reliabilities) if watch else None
     progress = ProgressBar(total)
     status, death = 1, None
     try:
         specs = nodes_to_start(graph, with_player, tuple(args.remote or ()))
-        groups = process_groups(graph, specs, getattr(args, "group", None))
+        groups = process_groups(graph, specs, args.group)
         print("salt: processes: " + " | ".join("+".join(spec.name for spec in g) for g in groups), file=sys.stderr)
         for group in groups:
             processes.start_group(group)
@@ -413,7 +289,7 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
             _warn(topic_watch)
             if time.monotonic() > flush_deadline:
                 print(f"\nsalt live: the graph did not flush within {args.stall_timeout} s", file=sys.stderr)
-                status = 4
+                status = ExitStatus.STALLED
                 break
             death = processes.death()  # fork server, killed writer, stage node: named, with its own exit code
             if death is not None:
@@ -422,14 +298,15 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
                 break
             dead = {p.spec.name: p for p in processes.exited()}
             if "writer" in dead:
-                status = dead["writer"].process.returncode or (3 if player_failed else 0)
+                fallback = ExitStatus.STAGE_DIED if player_failed else ExitStatus.OK
+                status = dead["writer"].process.returncode or fallback
                 if status != 0:
                     print(f"\nsalt: {describe_exit(dead['writer'])}\n{dead['writer'].tail()}", file=sys.stderr)
                 break
             player = dead.get(PLAYER.name)
             if player is not None and player.process.returncode not in (0, 1):
                 print(f"\nsalt: {describe_exit(player)}\n{player.tail()}", file=sys.stderr)
-                status = 2
+                status = ExitStatus.BAD_INPUT
                 break
             if player is not None and player.process.returncode == 1 and not player_failed:
                 # The player has already sent the end of stream for what it read: the graph
@@ -440,23 +317,23 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: argpars
             if failed:
                 for node in failed:
                     print(f"\nsalt: {describe_exit(node)}\n{node.tail()}", file=sys.stderr)
-                status = 3
+                status = ExitStatus.STAGE_DIED
                 break
             if with_player and time.monotonic() - last_progress > args.stall_timeout:
                 print(f"\nsalt: no frame finished for {args.stall_timeout} s; giving up", file=sys.stderr)
-                status = 4
+                status = ExitStatus.STALLED
                 break
         progress.update(monitor.frames_done, force=True)
     except KeyboardInterrupt:
         print("\nsalt: interrupted; stopping every node", file=sys.stderr)
-        status = 130
+        status = ExitStatus.INTERRUPTED
     finally:
         progress.close()
         processes.stop_all()
         monitor.close()
     if death is not None:
         record_death(out, death)  # run.json says what died; the run folder opens up to its last frame
-    from salt_bringup.cli import print_summary
+    from salt_bringup.options import print_summary
 
     print_summary(out)
     return status
@@ -471,7 +348,7 @@ def _warn(watch: TopicWatch | None) -> None:
             print(f"\nsalt live: warning: {warning}", file=sys.stderr)
 
 
-def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: argparse.Namespace, total: int,
+def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: RunOptions, total: int,
                         with_player: bool, watch: WatchFactory | None = None) -> int:
     import rclpy
     from rclpy.executors import MultiThreadedExecutor
@@ -482,7 +359,7 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
     executor = MultiThreadedExecutor(num_threads=max(4, len(graph.nodes) + 2))
     nodes = {}
     progress = ProgressBar(total)
-    status = 1
+    status = ExitStatus.INCOMPLETE
     try:
         from salt_bringup.monitor import MonitorNode
 
@@ -512,7 +389,7 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
                 continue
             if time.monotonic() > flush_deadline:
                 print(f"\nsalt live: the graph did not flush within {args.stall_timeout} s", file=sys.stderr)
-                status = 4
+                status = ExitStatus.STALLED
                 break
             if monitor.frames_done != last_done:
                 last_done, last_progress = monitor.frames_done, time.monotonic()
@@ -520,17 +397,17 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
             _warn(topic_watch)
             if player is not None and player.failed:
                 print(f"\nsalt: player failed: {player.failed}", file=sys.stderr)
-                status = 3
+                status = ExitStatus.STAGE_DIED
                 break
             if with_player and time.monotonic() - last_progress > args.stall_timeout:
                 print(f"\nsalt: no frame finished for {args.stall_timeout} s; giving up", file=sys.stderr)
-                status = 4
+                status = ExitStatus.STALLED
                 break
         else:
-            status = 0 if writer.ok else 1
+            status = ExitStatus.OK if writer.ok else ExitStatus.INCOMPLETE
         progress.update(monitor.frames_done, force=True)
     except KeyboardInterrupt:
-        status = 130
+        status = ExitStatus.INTERRUPTED
     finally:
         progress.close()
         for node in nodes.values():
@@ -538,7 +415,7 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: ar
         executor.shutdown(timeout_sec=2.0)
         if rclpy.ok():
             rclpy.shutdown()
-    from salt_bringup.cli import print_summary
+    from salt_bringup.options import print_summary
 
     print_summary(out)
     return status

@@ -20,12 +20,9 @@ from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from salt_bringup.exit_status import ExitStatus
 from salt_bringup.fork_server import ForkedProcess, ForkServer, ForkServerError, die_with_parent
 from salt_bringup.graph import PLAYER, GraphSpec, NodeSpec
-
-EXIT_NODE_DIED = 3
-EXIT_WRITER_DIED = 6
-EXIT_FORK_SERVER_DIED = 7
 
 
 @dataclass
@@ -121,14 +118,14 @@ class ProcessGraph:
         server = self._server
         if server is not None and server.process.poll() is not None:
             return Death("fork_server", "salt_bringup.fork_server", server.process.returncode,
-                         self.log_dir / "fork_server.log", EXIT_FORK_SERVER_DIED,
+                         self.log_dir / "fork_server.log", ExitStatus.FORK_SERVER_DIED,
                          [p.process.pid for p in self.processes.values() if isinstance(p.process, ForkedProcess)])
         for node in self.exited():
             code = node.process.returncode
             if node.spec.name == "writer" and code < 0:
-                return Death("writer", node.spec.module, code, node.log_path, EXIT_WRITER_DIED)
+                return Death("writer", node.spec.module, code, node.log_path, ExitStatus.WRITER_DIED)
             if node.spec.name not in ("writer", PLAYER.name):
-                return Death(node.spec.name, node.spec.module, code, node.log_path, EXIT_NODE_DIED,
+                return Death(node.spec.name, node.spec.module, code, node.log_path, ExitStatus.STAGE_DIED,
                              text=describe_exit(node))
         return None
 
