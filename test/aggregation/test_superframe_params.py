@@ -3,27 +3,19 @@ size): the node declares every knob with the dataclass default, and salt.yaml se
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
 import pytest
 import yaml
+from param_checks import SALT_YAML, check_knobs_declared, check_no_default_restated
+from param_checks import ros as ros  # the fixture
 
 from salt_aggregation import superframe_node
 from salt_aggregation.keyframes import KeyframeConfig, KeyframeSelector
 from salt_aggregation.superframe import SuperframeConfig
 from salt_common.config import knob_names, param_specs
 
-SALT_YAML = Path(__file__).resolve().parents[2] / "src/salt_bringup/salt_bringup/config/salt.yaml"
-
 
 def test_every_knob_is_a_node_parameter_with_the_dataclass_default() -> None:
-    declared = {spec.name: spec for spec in superframe_node.PARAMS}
-    assert len(declared) == len(superframe_node.PARAMS)  # nothing declared twice
-    config = SuperframeConfig()
-    for spec in param_specs(SuperframeConfig):
-        assert declared[spec.name] == spec
-        assert getattr(config, spec.name) == spec.default and spec.description
+    check_knobs_declared(superframe_node.PARAMS, SuperframeConfig)
     # the keyframe rule's knobs are the superframe's, under the names users' files have always used
     assert set(knob_names(SuperframeConfig)) == {"window_frames", "voxel_size_m", "keyframe_translation_m",
                                                  "keyframe_rotation_deg"} == set(knob_names(KeyframeConfig)) | {
@@ -31,10 +23,8 @@ def test_every_knob_is_a_node_parameter_with_the_dataclass_default() -> None:
 
 
 def test_salt_yaml_restates_no_default() -> None:
-    section = yaml.safe_load(SALT_YAML.read_text())["superframe"]["ros__parameters"] or {}
-    defaults = {spec.name: spec.default for spec in superframe_node.PARAMS}
-    assert set(section) <= set(defaults)
-    assert not {name for name, value in section.items() if value == defaults[name]}
+    check_no_default_restated(yaml.safe_load(SALT_YAML.read_text())["superframe"]["ros__parameters"] or {},
+                              superframe_node.PARAMS)
 
 
 def test_one_set_of_bounds_for_python_and_ros() -> None:
@@ -42,22 +32,6 @@ def test_one_set_of_bounds_for_python_and_ros() -> None:
         KeyframeSelector(SuperframeConfig(keyframe_rotation_deg=270.0))
     with pytest.raises(ValueError, match=r"superframe parameters: window_frames=0"):
         superframe_node.stage_config({"window_frames": 0})
-
-
-@pytest.fixture
-def ros():
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    import rclpy
-    from rclpy.context import Context
-
-    from salt_bringup.domain import DomainLease
-
-    lease = DomainLease()
-    context = Context()
-    rclpy.init(context=context, domain_id=lease.domain_id)
-    yield context
-    rclpy.shutdown(context=context)
-    lease.release()
 
 
 def test_the_node_declares_the_knobs_and_builds_its_config(ros) -> None:

@@ -14,7 +14,7 @@ from salt_alignment.metric_net import (  # noqa: E402
     spectrum_input,
     train_metric,
 )
-from salt_alignment.optimise import pink_noise_images  # noqa: E402
+from salt_alignment.texture_distance import pink_noise_images  # noqa: E402
 
 TINY = MetricConfig(size=32, widths=(4, 8, 16, 32), embedding=16, clusters=4, epochs_stage1=3,
                     epochs_stage2=3, batch_size=32)

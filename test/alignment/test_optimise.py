@@ -4,18 +4,20 @@ import numpy as np
 
 from salt_alignment.optimise import (
     BatchEvaluator,
-    FrequencyStatisticsDistance,
     Keyframe,
     OptimisationResult,
     OptimiserConfig,
     StreamingCameraEstimator,
-    frequency_features,
-    histogram_feature,
     optimise_batch,
-    pink_noise_images,
 )
 from salt_alignment.rig import PseudoCameraRig, ground_frame, pitch_range
 from salt_alignment.synthetic import make_street_scene
+from salt_alignment.texture_distance import (
+    FrequencyStatisticsDistance,
+    frequency_features,
+    histogram_feature,
+    pink_noise_images,
+)
 
 CONFIG = OptimiserConfig(render_scale=0.25, t_candidates=7, alpha_candidates=5, max_iterations=3)
 

@@ -4,12 +4,10 @@ GroundSplitConfig's knobs, ground_cluster GroundClusterConfig's (flat) and Groun
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
-from typing import Any
-
 import pytest
 import yaml
+from param_checks import SALT_YAML, check_knobs_declared, check_no_default_restated
+from param_checks import ros as ros  # the fixture
 
 from salt_common.config import param_specs
 from salt_ground import ground_cluster_node, ground_split_node
@@ -17,7 +15,6 @@ from salt_ground.ground_cluster import GroundClusterConfig
 from salt_ground.ground_regions import GroundRegionConfig
 from salt_ground.ground_split import GroundSplitConfig
 
-SALT_YAML = Path(__file__).resolve().parents[2] / "src/salt_bringup/salt_bringup/config/salt.yaml"
 # node -> (its module, [(config type, parameter prefix)])
 STAGES = {
     "ground_split": (ground_split_node, [(GroundSplitConfig, "")]),
@@ -25,35 +22,18 @@ STAGES = {
 }
 
 
-def flat(section: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """A ros__parameters map with nested groups as dotted names."""
-    out: dict[str, Any] = {}
-    for key, value in section.items():
-        out.update(flat(value, f"{prefix}{key}.") if isinstance(value, dict) else {prefix + key: value})
-    return out
-
-
 @pytest.mark.parametrize("node", sorted(STAGES))
 def test_every_knob_is_a_node_parameter_with_the_dataclass_default(node: str) -> None:
     module, configs = STAGES[node]
-    declared = {spec.name: spec for spec in module.PARAMS}
-    assert len(declared) == len(module.PARAMS)  # nothing declared twice
     for config_type, prefix in configs:
-        config = config_type()
-        for spec in param_specs(config_type):
-            assert declared[prefix + spec.name].default == spec.default == getattr(config, spec.name)
-            assert declared[prefix + spec.name].description == spec.description and spec.description
-            assert (declared[prefix + spec.name].min_value, declared[prefix + spec.name].max_value) == \
-                (spec.min_value, spec.max_value)
+        declared = check_knobs_declared(module.PARAMS, config_type, prefix)
     assert "regions.cell_size_m" not in declared  # one cell size, the shared one
 
 
 @pytest.mark.parametrize("node", sorted(STAGES))
 def test_salt_yaml_restates_no_default(node: str) -> None:
-    section = flat(yaml.safe_load(SALT_YAML.read_text())[node]["ros__parameters"] or {})
-    defaults = {spec.name: spec.default for spec in STAGES[node][0].PARAMS}
-    assert set(section) <= set(defaults)
-    assert not {name for name, value in section.items() if value == defaults[name]}
+    check_no_default_restated(yaml.safe_load(SALT_YAML.read_text())[node]["ros__parameters"] or {},
+                              STAGES[node][0].PARAMS)
 
 
 def test_reconciled_defaults_are_the_graphs() -> None:
@@ -61,22 +41,6 @@ def test_reconciled_defaults_are_the_graphs() -> None:
     split = GroundSplitConfig()
     assert (split.sensor_height_m, split.ceiling_height_m, split.flat_band_m, split.max_range_m) == (0.0, 2.8, 0.1, 0.0)
     assert split.preset.max_range_m == 80.0  # max_range_m 0 = the beams' preset
-
-
-@pytest.fixture
-def ros():
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    import rclpy
-    from rclpy.context import Context
-
-    from salt_bringup.domain import DomainLease
-
-    lease = DomainLease()
-    context = Context()
-    rclpy.init(context=context, domain_id=lease.domain_id)
-    yield context
-    rclpy.shutdown(context=context)
-    lease.release()
 
 
 def test_the_nodes_declare_the_knobs_and_build_their_configs(ros) -> None:

@@ -19,7 +19,6 @@ for _pkg in ("salt_alignment", "salt_segmentation"):
 from salt_alignment.render import render_voxels  # noqa: E402
 from salt_alignment.rig import PseudoCameraRig, RigGeometry, ground_frame  # noqa: E402
 from salt_alignment.synthetic import make_street_scene  # noqa: E402
-from salt_segmentation.fusion import FusionConfig, TemporalFusion, segment_superframe  # noqa: E402
 from salt_segmentation.label_space import IdAllocator  # noqa: E402
 from salt_segmentation.prompts import (  # noqa: E402
     CameraView,
@@ -28,7 +27,10 @@ from salt_segmentation.prompts import (  # noqa: E402
     project_prompts,
     prompts_in_frame,
 )
-from salt_segmentation.segmenters import SegmenterFrame, WatershedSegmenter  # noqa: E402
+from salt_segmentation.segmenter_base import SegmenterFrame  # noqa: E402
+from salt_segmentation.superframe_fusion import FusionConfig, segment_superframe  # noqa: E402
+from salt_segmentation.temporal_fusion import TemporalFusion  # noqa: E402
+from salt_segmentation.watershed import WatershedSegmenter  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -17,7 +17,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "src" / "salt_segmentation"))
 
 from salt_segmentation.prompts import FramePrompt
-from salt_segmentation.segmenters import Sam2Config, Sam2Segmenter, SegmenterFrame
+from salt_segmentation.sam2_backend import Sam2Config, Sam2Segmenter
+from salt_segmentation.segmenter_base import SegmenterFrame
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,9 +21,9 @@ for _pkg in sorted((_ROOT / "src").iterdir()):
 from salt_eval.metrics import evaluate_sequence  # noqa: E402
 from salt_ground.ground_split import GroundSplitConfig  # noqa: E402
 from salt_segmentation.baseline import BaselineConfig, label_scan  # noqa: E402
-from salt_segmentation.fusion import ablation_config  # noqa: E402
 from salt_segmentation.offline import OfflineConfig, label_frames  # noqa: E402
 from salt_segmentation.pipeline import PipelineConfig  # noqa: E402
+from salt_segmentation.superframe_fusion import ablation_config  # noqa: E402
 from salt_sim.bag_output import merged_scan  # noqa: E402
 from salt_sim.simulate import simulate  # noqa: E402
 

@@ -5,25 +5,22 @@ import numpy as np
 import pytest
 from seg_scenes import VOXEL, box_voxels
 
-from salt_segmentation.fusion import (
+from salt_segmentation.superframe_fusion import (
     Boxes,
     FrameSegmentation,
     FusionConfig,
-    TemporalFusion,
-    UnionFind,
     ablation_config,
     box_overlaps,
     grow_labels,
     label_boxes,
-    matched_by_smoothing,
     nms_3d,
-    psi,
     reduce_bleeding,
     same_label_components,
     segment_superframe,
     unproject_masks,
-    voxel_keys,
 )
+from salt_segmentation.temporal_fusion import TemporalFusion, UnionFind, matched_by_smoothing, psi
+from salt_segmentation.voxel_graph import voxel_keys
 
 
 def boxes(*items: tuple[int, tuple, tuple]) -> Boxes:
@@ -282,8 +279,8 @@ def test_streaming_latency_and_bounded_state():
 
 
 def test_leftover_clusters_join_the_segment_they_belong_to_or_get_fresh_ids():
-    from salt_segmentation.fusion import label_leftover_clusters
     from salt_segmentation.label_space import IdAllocator
+    from salt_segmentation.superframe_fusion import label_leftover_clusters
 
     seen = box_voxels((0, 0, 0), (2, 1, 1), solid=True)
     hidden = box_voxels((2.2, 0, 0), (2.6, 1, 1), solid=True)  # touches `seen`, smaller: its hidden rest
@@ -299,7 +296,7 @@ def test_leftover_clusters_join_the_segment_they_belong_to_or_get_fresh_ids():
 
 
 def test_overlap_smoothing_matches_new_ids_to_the_previous_segment_they_cover():
-    from salt_segmentation.fusion import matched_by_overlap
+    from salt_segmentation.temporal_fusion import matched_by_overlap
 
     prev_ids = np.array([1, 1, 1, 1, 2, 2], np.uint32)
     prev_keys = np.array([10, 11, 12, 13, 20, 21], np.int64)

@@ -5,8 +5,8 @@ equidistant neighbours."""
 import numpy as np
 import pytest
 
-from salt_segmentation.fusion import grow_labels, voxel_keys
-from salt_segmentation.voxel_graph import ball_offsets, grow_lattice_labels
+from salt_segmentation.superframe_fusion import grow_labels
+from salt_segmentation.voxel_graph import ball_offsets, grow_lattice_labels, voxel_keys
 
 VOXEL = 0.2
 

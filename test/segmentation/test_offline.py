@@ -2,10 +2,10 @@
 
 import numpy as np
 
-from salt_segmentation.fusion import FusionConfig
 from salt_segmentation.label_space import LabelSpace
 from salt_segmentation.offline import OfflineConfig, label_frames
 from salt_segmentation.pipeline import PipelineConfig
+from salt_segmentation.superframe_fusion import FusionConfig
 from salt_sim.bag_output import merged_scan
 from salt_sim.simulate import simulate
 

@@ -7,9 +7,9 @@ from seg_scenes import VOXEL, box_voxels, pose, to_base
 from salt_alignment.render import render_voxels
 from salt_alignment.rig import PseudoCameraRig, RigGeometry, ground_frame
 from salt_common.wire import NO_VOXEL
-from salt_segmentation.fusion import FusionConfig
 from salt_segmentation.label_space import frame_point_labels
 from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
+from salt_segmentation.superframe_fusion import FusionConfig
 
 
 def street() -> tuple[np.ndarray, np.ndarray, np.ndarray]:

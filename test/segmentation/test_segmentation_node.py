@@ -1,29 +1,12 @@
 """Segmentation node in one process (messages handed to its callbacks, no DDS traffic): a frame whose
 segmentation raises still gets labels, once, and the failure is counted for the writer's report."""
 
-import os
-
 import numpy as np
 import pytest
+from param_checks import ros as ros  # the fixture: an rclpy context on a domain of its own
 
 N_POINTS = 40
 SIZE = 8  # pixels per side of the one pseudo-camera
-
-
-@pytest.fixture
-def ros():
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    import rclpy
-    from rclpy.context import Context
-
-    from salt_bringup.domain import DomainLease
-
-    lease = DomainLease()
-    context = Context()
-    rclpy.init(context=context, domain_id=lease.domain_id)
-    yield context
-    rclpy.shutdown(context=context)
-    lease.release()
 
 
 def frame_messages(index: int):

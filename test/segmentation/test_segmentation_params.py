@@ -3,50 +3,23 @@ with the dataclass default and bounds, and the graph's salt.yaml restates none o
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Any
-
 import pytest
+from param_checks import SALT_YAML, check_knobs_declared, check_no_default_restated
 
 from salt_bringup.params_file import load_params
-from salt_common.config import knob_names, param_specs
+from salt_common.config import knob_names
 from salt_segmentation.pipeline import PipelineConfig
 from salt_segmentation.segmentation_node import NODE_PARAMS, PARAMS, pipeline_config
 
-SALT_YAML = Path(__file__).parents[2] / "src/salt_bringup/salt_bringup/config/salt.yaml"
-
-
-def flatten(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested YAML groups as the dotted ROS names rcl gives them."""
-    out: dict[str, Any] = {}
-    for key, value in values.items():
-        if isinstance(value, dict):
-            out.update(flatten(value, f"{prefix}{key}."))
-        else:
-            out[prefix + key] = value
-    return out
-
 
 def test_the_node_declares_every_knob_with_the_dataclass_default_once():
-    declared = {spec.name: spec for spec in PARAMS}
-    assert len(declared) == len(PARAMS)  # no name twice
-    config = PipelineConfig()
-    for spec in param_specs(PipelineConfig):
-        assert declared[spec.name] == spec
-        value: Any = config
-        for part in spec.name.split("."):
-            value = getattr(value, part)
-        assert value == spec.default, spec.name
+    declared = check_knobs_declared(PARAMS, PipelineConfig)
     assert set(declared) == set(knob_names(PipelineConfig)) | {spec.name for spec in NODE_PARAMS}
     assert not {spec.name for spec in NODE_PARAMS} & set(knob_names(PipelineConfig))
 
 
 def test_salt_yaml_sets_no_segmentation_value_equal_to_its_default():
-    given = flatten(load_params(SALT_YAML)["segmentation"])
-    defaults = {spec.name: spec.default for spec in PARAMS}
-    assert set(given) <= set(defaults), f"not parameters of the node: {sorted(set(given) - set(defaults))}"
-    restated = sorted(name for name, value in given.items() if value == defaults[name])
-    assert not restated, f"salt.yaml restates the defaults of {restated}"
+    check_no_default_restated(load_params(SALT_YAML)["segmentation"], PARAMS)
 
 
 def test_the_declared_defaults_build_the_default_config_and_bad_values_name_the_parameter():

@@ -6,17 +6,10 @@ import numpy as np
 import pytest
 
 from salt_segmentation.prompts import FramePrompt
-from salt_segmentation.segmenters import (
-    Sam2CheckpointError,
-    Sam2Config,
-    Sam2Segmenter,
-    SegmenterFrame,
-    WatershedConfig,
-    WatershedSegmenter,
-    make_segmenter,
-    masks_to_id_image,
-    segment_parallel,
-)
+from salt_segmentation.sam2_backend import Sam2CheckpointError, Sam2Config, Sam2Segmenter
+from salt_segmentation.segmenter_base import SegmenterFrame
+from salt_segmentation.segmenter_pool import make_segmenter, segment_parallel
+from salt_segmentation.watershed import WatershedConfig, WatershedSegmenter
 
 H, W = 240, 320
 
@@ -101,14 +94,6 @@ def test_watershed_frames_without_prompts_or_pixels_give_no_masks():
         WatershedSegmenter().segment([frame], [])
 
 
-def test_masks_to_id_image_prefers_the_smaller_mask():
-    big = np.ones((4, 4), bool)
-    small = np.zeros((4, 4), bool)
-    small[1, 1] = True
-    ids = masks_to_id_image({5: big, 7: small}, (4, 4))
-    assert ids[1, 1] == 7 and ids[0, 0] == 5
-
-
 def test_segment_parallel_matches_serial():
     frames = [synthetic_frame(seed)[0] for seed in range(2)]
     jobs = [([f], [[prompt(1000, 90, 120)]]) for f in frames]
@@ -185,8 +170,8 @@ def test_sam2_tiny_random_model_runs_the_video_path_on_cpu(tmp_path):
 
 
 def test_watershed_masks_carry_their_pixels_and_unproject_like_dense_masks():
-    from salt_segmentation.fusion import unproject_masks
-    from salt_segmentation.segmenters import PixelMask, mask_pixels
+    from salt_segmentation.segmenter_base import PixelMask, mask_pixels
+    from salt_segmentation.superframe_fusion import unproject_masks
 
     frame, _, _ = synthetic_frame(seed=3)
     masks = WatershedSegmenter().segment([frame], [[prompt(1000, 90, 120), prompt(2000, 91, 120),

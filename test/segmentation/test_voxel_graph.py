@@ -7,8 +7,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from salt_segmentation.fusion import _half_offsets
-from salt_segmentation.voxel_graph import label_components, pack_keys
+from salt_segmentation.voxel_graph import half_offsets, label_components, pack_keys
 
 
 def _reference(keys: np.ndarray, labels: np.ndarray, radius: int) -> np.ndarray:
@@ -27,7 +26,7 @@ def test_matches_scipy_components_exactly(seed, radius):
     keys = np.unique(rng.integers(-25, 25, size=(6000, 3)), axis=0)
     rng.shuffle(keys)
     labels = rng.integers(1, 4, size=len(keys))
-    ours = label_components(keys, labels, _half_offsets(radius))
+    ours = label_components(keys, labels, half_offsets(radius))
     np.testing.assert_array_equal(ours, _reference(keys, labels, radius))
 
 
@@ -36,8 +35,8 @@ def test_negative_and_far_keys_pack_linearly():
     packed = pack_keys(keys)
     offset = pack_keys(np.array([[0, 1, -1]])) - pack_keys(np.zeros((1, 3), np.int64))
     assert packed[1] - packed[0] == offset[0]
-    np.testing.assert_array_equal(label_components(keys, np.ones(3), _half_offsets(1)), [0, 0, 1])
-    assert label_components(np.zeros((0, 3), np.int64), np.zeros(0), _half_offsets(1)).shape == (0,)
+    np.testing.assert_array_equal(label_components(keys, np.ones(3), half_offsets(1)), [0, 0, 1])
+    assert label_components(np.zeros((0, 3), np.int64), np.zeros(0), half_offsets(1)).shape == (0,)
 
 
 def test_vote_labels_mode_with_ties_to_the_smaller_id():

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from salt_segmentation.segmenters import WatershedConfig, _sorted_unique, prepare_frame
+from salt_segmentation.watershed import WatershedConfig, _sorted_unique, prepare_frame
 
 
 def lidar_like_frame(seed: int, height: int = 120, width: int = 160) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -60,7 +60,7 @@ def reference_masks(frame, prompts, config: WatershedConfig) -> dict[int, np.nda
     ``draw_markers`` / ``seed_mask_pixels`` (session 3's code): the reference the kernels must match."""
     import cv2
 
-    from salt_segmentation.segmenters import BACKGROUND, _disc_offsets
+    from salt_segmentation.watershed import BACKGROUND, _disc_offsets
 
     rgb, depth = np.asarray(frame.rgb), np.asarray(frame.depth, np.float32)
     valid = frame.valid & (depth > 0)
@@ -124,7 +124,8 @@ def test_compiled_markers_and_masks_are_the_numpy_loops(seed: int) -> None:
     """Prompts off the image, on empty pixels, duplicates clicking the same surface, seeds on depth
     edges, several positives and negatives: the same masks as the numpy loops, pixel for pixel."""
     from salt_segmentation.prompts import FramePrompt
-    from salt_segmentation.segmenters import SegmenterFrame, WatershedSegmenter
+    from salt_segmentation.segmenter_base import SegmenterFrame
+    from salt_segmentation.watershed import WatershedSegmenter
 
     rgb, depth, _ = lidar_like_frame(seed)
     height, width = depth.shape

@@ -21,6 +21,7 @@ from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_cloud
 from salt_aggregation.odometry import Odometry, OdometryConfig
 from salt_aggregation.stamps import StampCheck
 from salt_aggregation.sync import FrameSynchroniser, PendingFrame
+from salt_common import topics as graph_topics
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array
 from salt_common.ros_msgs import matrix_to_pose, ns_to_time, stamp_to_ns, to_ros_pointcloud2
@@ -28,7 +29,6 @@ from salt_common.ros_stage import (
     DATA_DEPTH,
     control_qos,
     data_qos,
-    end_topic,
     make_stream_end,
     run_node,
     sensor_qos,
@@ -98,7 +98,7 @@ PARAMS = [
     ParamSpec("in_flight_timeout_s", 30.0, "drop_oldest: with in_flight_frames reached and no acknowledgement "
               "for this long, one frame goes out anyway (acknowledgements may be lost before DDS matched), s",
               min_value=0.1, max_value=3600.0),
-    ParamSpec("input_end_topic", "/salt/player/end", "StreamEnd topic of the input"),
+    ParamSpec("input_end_topic", graph_topics.end_of(graph_topics.PLAYER), "StreamEnd topic of the input"),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for clouds still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
 ]
@@ -150,10 +150,10 @@ class OdometryNode(Node):
                                      sensor_qos(self.params["sensor_reliability"], burst=True))
         self.end = EndOfStream()
         self.stage_ms: list[float] = []
-        self.scan_pub = self.create_publisher(Scan, "/salt/scan", data_qos())
-        self.end_pub = self.create_publisher(StreamEnd, end_topic("/salt/scan"), control_qos())
-        self.odom_pub = self.create_publisher(OdometryMsg, "/salt/odometry", data_qos())
-        self.path_pub = self.create_publisher(Path, "/salt/path", data_qos(4))
+        self.scan_pub = self.create_publisher(Scan, graph_topics.SCAN, data_qos())
+        self.end_pub = self.create_publisher(StreamEnd, graph_topics.end_of(graph_topics.SCAN), control_qos())
+        self.odom_pub = self.create_publisher(OdometryMsg, graph_topics.ODOMETRY, data_qos())
+        self.path_pub = self.create_publisher(Path, graph_topics.PATH, data_qos(4))
         # the recent track (RViz needs no more); turned into a Path message only while someone listens
         self.track: deque[PoseStamped] = deque(maxlen=2000)
         for topic in topics:
@@ -180,7 +180,7 @@ class OdometryNode(Node):
                                      self.params["in_flight_timeout_s"])
         self.ack_sub = None
         if self.window.max_frames:
-            self.ack_sub = self.create_subscription(FrameAck, "/salt/ack", self.on_ack, data_qos())
+            self.ack_sub = self.create_subscription(FrameAck, graph_topics.ACK, self.on_ack, data_qos())
         # Runs only while frames wait (cancelled when the queue is empty): an idle 2 ms timer alone
         # costs a third of a core in rclpy's executor.
         self.process_timer = self.create_timer(0.002, self.process_next)
@@ -356,7 +356,7 @@ class OdometryNode(Node):
                 self.publish_frame(frame)
             self._report_unmatched()
             dropped = self.ready_frames.dropped
-            counts = {"/salt/scan": self.frame_index, StreamEnd.DROPPED_FRAMES: dropped,
+            counts = {graph_topics.SCAN: self.frame_index, StreamEnd.DROPPED_FRAMES: dropped,
                       **{StreamEnd.LOST_PREFIX + t: n for t, n in lost.items()}}
             self.end_pub.publish(make_stream_end(self, counts, self.frame_index, "end_of_stream", self.stage_ms))
             median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0

@@ -14,6 +14,7 @@ import numpy as np
 from rclpy.node import Node
 
 from salt_aggregation.superframe import Superframe, SuperframeBuilder, SuperframeConfig
+from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import (
@@ -33,8 +34,8 @@ OBJECT = 0  # value of the Scan's 'ground' field on object points
 
 # The stage's parameters come from SuperframeConfig's knobs; these few are the node's own.
 NODE_PARAMS = [
-    ParamSpec("input_topic", "/salt/scan_split", "salt_msgs/Scan with the uint8 field 'ground'"),
-    ParamSpec("output_topic", "/salt/superframe", "salt_msgs/Superframe output"),
+    ParamSpec("input_topic", graph_topics.SCAN_SPLIT, "salt_msgs/Scan with the uint8 field 'ground'"),
+    ParamSpec("output_topic", graph_topics.SUPERFRAME, "salt_msgs/Superframe output"),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for scans still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
 ]
@@ -114,9 +115,6 @@ class SuperframeNode(Node):
         self._publish(self.builder.flush())  # the tail, with shorter windows
         return StageReport(self.published, f"end of stream after {self.published} superframes "
                            f"({self.keyframes} keyframes)", self.stage_ms)
-
-
-NODE_CLASS = SuperframeNode
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -26,7 +26,7 @@ from scipy.optimize import linear_sum_assignment
 from torch import nn
 from torch.nn import functional as fn
 
-from .optimise import histogram_feature, to_gray
+from .texture_distance import histogram_feature, to_gray
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from salt_alignment.pseudo_camera import PseudoCameraConfig, PseudoCameraStage
+from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
@@ -21,8 +22,8 @@ from salt_msgs.msg import PseudoImage, Superframe
 
 # The stage's parameters come from PseudoCameraConfig's knobs; these few are the node's own.
 NODE_PARAMS = [
-    ParamSpec("input_topic", "/salt/superframe", "superframes to render"),
-    ParamSpec("output_topic", "/salt/pseudo_image", "one salt_msgs/PseudoImage per camera and superframe"),
+    ParamSpec("input_topic", graph_topics.SUPERFRAME, "superframes to render"),
+    ParamSpec("output_topic", graph_topics.PSEUDO_IMAGE, "one salt_msgs/PseudoImage per camera and superframe"),
     ParamSpec("pictures_dir", "", "folder for PNG pictures of the first keyframes' pseudo-images (the "
               "report shows them); empty = none"),
     ParamSpec("pictures_keyframes", 3, "keyframes saved as pictures", min_value=0, max_value=1000),

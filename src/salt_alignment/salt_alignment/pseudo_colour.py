@@ -166,11 +166,5 @@ def pseudo_colour(render: RenderResult, voxel_intensity: np.ndarray, stats: Colo
     return rgb
 
 
-def voxel_hue(voxel_intensity: np.ndarray, stats: ColourStatistics,
-              config: PseudoColourConfig = PseudoColourConfig()) -> np.ndarray:
-    """Hue (degrees) of each voxel under the batch statistics (the colour a material gets)."""
-    return stats.intensity(voxel_intensity) * config.hue_span_deg
-
-
 __all__ = ["ColourStatistics", "EqualisationCurve", "PseudoColourConfig", "depth_edges",
-           "hsi_to_rgb", "pseudo_colour", "voxel_hue"]
+           "hsi_to_rgb", "pseudo_colour"]

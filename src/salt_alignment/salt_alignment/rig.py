@@ -143,10 +143,6 @@ def pitch_range(t: float, max_ground_range: float = 60.0, max_pitch: float = np.
     return min(lower, float(max_pitch)), float(max_pitch)
 
 
-def vertical_fov(height: int = 480, fy: float = DEFAULT_FOCAL) -> float:
-    return float(2.0 * np.arctan2(height / 2.0, fy))
-
-
 def bev_rig(ground: np.ndarray, height_m: float = 40.0, width: int = 640, image_height: int = 480,
             fx: float = DEFAULT_FOCAL, fy: float = DEFAULT_FOCAL) -> PinholeCamera:
     """Ablation: one bird's-eye camera ``height_m`` above the platform, looking straight down, image

@@ -6,6 +6,8 @@ import importlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from salt_common import topics as graph_topics
+
 CONFIG_DIR = Path(__file__).resolve().parent / "config"
 
 
@@ -42,30 +44,36 @@ class GraphSpec:
         return [n.end_topic for n in self.nodes if n.end_topic]
 
 
+def _streams(*streams: str) -> tuple[str, ...]:
+    """Each input stream's topic and its end-of-stream topic."""
+    return tuple(name for stream in streams for name in (stream, graph_topics.end_of(stream)))
+
+
+END_OF = graph_topics.end_of
+T = graph_topics  # the topic names (salt_common.topics)
 PLAYER = NodeSpec("player", "salt_bringup.player_node", "PlayerNode")
 ODOMETRY = NodeSpec("odometry", "salt_aggregation.odometry_node", "OdometryNode",
-                    inputs=("/salt/player/end",), end_topic="/salt/scan/end")
+                    inputs=(END_OF(T.PLAYER),), end_topic=END_OF(T.SCAN))
 BASELINE = NodeSpec("baseline_labeler", "salt_segmentation.baseline_node", "BaselineLabelerNode",
-                    inputs=("/salt/scan", "/salt/scan/end"), end_topic="/salt/labels/end")
+                    inputs=_streams(T.SCAN), end_topic=END_OF(T.LABELS))
 WRITER = NodeSpec("writer", "salt_bringup.writer_node", "WriterNode",
-                  inputs=("/salt/scan", "/salt/labels", "/salt/scan/end", "/salt/labels/end", "/salt/player/end"))
+                  inputs=(T.SCAN, T.LABELS, END_OF(T.SCAN), END_OF(T.LABELS),
+                          END_OF(T.PLAYER)))
 
 GROUND_SPLIT = NodeSpec("ground_split", "salt_ground.ground_split_node", "GroundSplitNode",
-                        inputs=("/salt/scan", "/salt/scan/end"), end_topic="/salt/scan_split/end")
+                        inputs=_streams(T.SCAN), end_topic=END_OF(T.SCAN_SPLIT))
 GROUND_CLUSTER = NodeSpec("ground_cluster", "salt_ground.ground_cluster_node", "GroundClusterNode",
-                          inputs=("/salt/scan_split", "/salt/scan_split/end"), end_topic="/salt/ground_labels/end")
+                          inputs=_streams(T.SCAN_SPLIT), end_topic=END_OF(T.GROUND_LABELS))
 BASELINE_ON_GROUND = NodeSpec("baseline_labeler", "salt_segmentation.baseline_node", "BaselineLabelerNode",
-                              inputs=("/salt/scan_split", "/salt/scan_split/end", "/salt/ground_labels",
-                                      "/salt/ground_labels/end"), end_topic="/salt/labels/end")
+                              inputs=_streams(T.SCAN_SPLIT, T.GROUND_LABELS), end_topic=END_OF(T.LABELS))
 
 SUPERFRAME = NodeSpec("superframe", "salt_aggregation.superframe_node", "SuperframeNode",
-                      inputs=("/salt/scan_split", "/salt/scan_split/end"), end_topic="/salt/superframe/end")
+                      inputs=_streams(T.SCAN_SPLIT), end_topic=END_OF(T.SUPERFRAME))
 PSEUDO_CAMERA = NodeSpec("pseudo_camera", "salt_alignment.pseudo_camera_node", "PseudoCameraNode",
-                         inputs=("/salt/superframe", "/salt/superframe/end"), end_topic="/salt/pseudo_image/end")
+                         inputs=_streams(T.SUPERFRAME), end_topic=END_OF(T.PSEUDO_IMAGE))
 SEGMENTATION = NodeSpec("segmentation", "salt_segmentation.segmentation_node", "SegmentationNode",
-                        inputs=("/salt/superframe", "/salt/superframe/end", "/salt/pseudo_image",
-                                "/salt/pseudo_image/end", "/salt/ground_labels", "/salt/ground_labels/end"),
-                        end_topic="/salt/labels/end")
+                        inputs=_streams(T.SUPERFRAME, T.PSEUDO_IMAGE, T.GROUND_LABELS),
+                        end_topic=END_OF(T.LABELS))
 
 GRAPHS = {
     # Issue-2 baseline: per scan Patchwork++ ground (one segment) + voxel clusters.

@@ -13,6 +13,7 @@ from rclpy.node import Node
 from rclpy.qos import ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from salt_common import topics as graph_topics
 from salt_common.ros_stage import control_qos, data_qos, make_stream_end
 from salt_msgs.msg import FrameAck, StreamEnd
 
@@ -21,8 +22,8 @@ class MonitorNode(Node):
     def __init__(self, context: rclpy.Context | None = None) -> None:
         super().__init__("salt_monitor", context=context)
         self.frames_done = 0
-        self.create_subscription(FrameAck, "/salt/ack", self.on_ack, data_qos())
-        self.end_pub = self.create_publisher(StreamEnd, "/salt/player/end", control_qos())
+        self.create_subscription(FrameAck, graph_topics.ACK, self.on_ack, data_qos())
+        self.end_pub = self.create_publisher(StreamEnd, graph_topics.end_of(graph_topics.PLAYER), control_qos())
 
     def on_ack(self, msg: FrameAck) -> None:
         self.frames_done = max(self.frames_done, int(msg.frames_done))

@@ -154,7 +154,7 @@ def check_frame_windows(params: dict, live: bool) -> None:
 
         held = params["superframe"].get("window_frames", SuperframeConfig.window_frames) // 2
     if "segmentation" in params:
-        from salt_segmentation.fusion import FusionConfig  # the window's one default
+        from salt_segmentation.superframe_fusion import FusionConfig  # the window's one default
 
         held += (params["segmentation"].get("fusion") or {}).get("window_frames", FusionConfig.window_frames)
     names = {"superframe": "superframe.window_frames // 2", "segmentation": "segmentation.fusion.window_frames"}

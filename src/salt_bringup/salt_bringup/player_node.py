@@ -12,9 +12,10 @@ from rclpy.node import Node
 from std_msgs.msg import String
 
 from salt_bringup.bag_index import REPLAYED_TYPES, summarise_bag
+from salt_common import topics as graph_topics
 from salt_common.bag import BagDamage, read_messages
 from salt_common.params import ParamSpec, declare_parameters
-from salt_common.ros_stage import READY_TOPIC, burst_qos, control_qos, data_qos, make_stream_end, run_node
+from salt_common.ros_stage import burst_qos, control_qos, data_qos, make_stream_end, run_node
 from salt_msgs.msg import FrameAck, StreamEnd
 
 PARAMS = [
@@ -36,8 +37,6 @@ PARAMS = [
               min_value=1.0, max_value=86400.0),
     ParamSpec("start_delay_s", 0.5, "settling time after the graph is up, s", min_value=0.0, max_value=60.0),
 ]
-ACK_TOPIC = "/salt/ack"
-END_TOPIC = "/salt/player/end"
 
 
 def message_class(msgtype: str) -> type:
@@ -69,12 +68,12 @@ class PlayerNode(Node):
             imu = self.summary.topics[topic] == "sensor_msgs/msg/Imu"
             self.publishers_by_topic[topic] = self.create_publisher(
                 message_class(self.summary.topics[topic]), topic, burst_qos() if imu else data_qos())
-        self.end_pub = self.create_publisher(StreamEnd, END_TOPIC, control_qos())
+        self.end_pub = self.create_publisher(StreamEnd, graph_topics.end_of(graph_topics.PLAYER), control_qos())
         self.frames_done = 0
         self.ack_event = threading.Condition()
-        self.ack_sub = self.create_subscription(FrameAck, ACK_TOPIC, self.on_ack, data_qos())
+        self.ack_sub = self.create_subscription(FrameAck, graph_topics.ACK, self.on_ack, data_qos())
         self.ready_nodes: set[str] = set()
-        self.create_subscription(String, READY_TOPIC, self.on_ready, control_qos())
+        self.create_subscription(String, graph_topics.READY, self.on_ready, control_qos())
         self.sent: dict[str, int] = {t: 0 for t in self.publishers_by_topic}
         self.finished = threading.Event()
         self.failed: str | None = None
@@ -103,7 +102,7 @@ class PlayerNode(Node):
             needed = [*self.lidar_topics, *(t for t in self.params["matched_topics"] if t in self.publishers_by_topic)]
             unmatched = [t for t in needed if self.publishers_by_topic[t].get_subscription_count() < 1]
             if self.params["lockstep"] and self.ack_sub.get_publisher_count() < 1:
-                unmatched.append(ACK_TOPIC)
+                unmatched.append(graph_topics.ACK)
             if not missing and not unmatched:
                 break
             if time.monotonic() > deadline:
@@ -169,7 +168,7 @@ class PlayerNode(Node):
                 if self.frames_done != last_done:
                     last_progress, last_done = time.monotonic(), self.frames_done
                 elif time.monotonic() - last_progress > timeout:
-                    raise TimeoutError(f"no acknowledgement on {ACK_TOPIC} for {timeout} s "
+                    raise TimeoutError(f"no acknowledgement on {graph_topics.ACK} for {timeout} s "
                                        f"(frames done {self.frames_done}, waiting for {frames_needed})")
 
 

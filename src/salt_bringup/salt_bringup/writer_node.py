@@ -14,6 +14,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import PointCloud2
 
 from salt_bringup.writer_core import SemanticKittiWriter, split_labels, write_run_summary
+from salt_common import topics as graph_topics
 from salt_common.bag import BagWriter
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, structured
@@ -34,7 +35,7 @@ from salt_msgs.msg import FrameAck, PointLabels, Scan, StreamEnd
 PARAMS = [
     ParamSpec("out_dir", "", "run folder to write into"),
     ParamSpec("source_bag", "", "the replayed bag (recorded in run.json; empty for live runs)"),
-    ParamSpec("labels_topic", "/salt/labels", "segment ids aligned with the merged /salt/scan cloud"),
+    ParamSpec("labels_topic", graph_topics.LABELS, "segment ids aligned with the merged /salt/scan cloud"),
     ParamSpec("write_mcap", True, "write RUN/labels.mcap"),
     ParamSpec("mcap_compression", "none", "RUN/labels.mcap chunk compression: 'none' (fastest) or 'zstd' (about "
               "half the size on the demo bag; a 1,000-frame full-resolution run writes ~4.7 GB uncompressed)",
@@ -49,7 +50,6 @@ PARAMS = [
     ParamSpec("odometry_node", "odometry", "node whose lidar_topics / lidar_extrinsics (the transforms it merged "
               "with) give labels.mcap's /tf_static, base frame -> each LiDAR's frame; empty: no /tf_static"),
 ]
-PLAYER_END = "/salt/player/end"
 
 
 IDENTITY = np.eye(4)
@@ -100,21 +100,21 @@ class WriterNode(Node):
         self.stage_times: dict[str, float] = {}
         self.player_counts: dict[str, int] = {}
         self.clouds_lost: dict[str, int] = {}  # per LiDAR topic: sent by the player, never received upstream
-        self.end = EndOfStream(required=("/salt/scan", self.labels_topic))
+        self.end = EndOfStream(required=(graph_topics.SCAN, self.labels_topic))
         self.finished = False  # finish() has begun (it runs once)
         self.summary_written = False  # ... and run.json is on disk: what a launcher in this process waits for
         self.started = time.monotonic()
         self.label_pubs: dict[str, object] = {}
         for topic in [t for t in self.params["lidar_topics"] if t]:
-            self._label_publisher(f"/salt/labels/{lidar_name(topic)}")
-        self.ack_pub = self.create_publisher(FrameAck, "/salt/ack", data_qos())
-        self.cloud_pub = self.create_publisher(PointCloud2, "/salt/labeled_cloud", data_qos(8))
-        self.end_pub = self.create_publisher(StreamEnd, "/salt/writer/end", control_qos())
-        self.create_subscription(Scan, "/salt/scan", self.on_scan, data_qos())
+            self._label_publisher(f"{graph_topics.LIDAR_LABELS_PREFIX}{lidar_name(topic)}")
+        self.ack_pub = self.create_publisher(FrameAck, graph_topics.ACK, data_qos())
+        self.cloud_pub = self.create_publisher(PointCloud2, graph_topics.LABELED_CLOUD, data_qos(8))
+        self.end_pub = self.create_publisher(StreamEnd, graph_topics.end_of(graph_topics.WRITER), control_qos())
+        self.create_subscription(Scan, graph_topics.SCAN, self.on_scan, data_qos())
         self.create_subscription(PointLabels, self.labels_topic, self.on_labels, data_qos())
-        self.create_subscription(StreamEnd, end_topic("/salt/scan"), self.on_scan_end, control_qos())
+        self.create_subscription(StreamEnd, graph_topics.end_of(graph_topics.SCAN), self.on_scan_end, control_qos())
         self.create_subscription(StreamEnd, end_topic(self.labels_topic), self.on_labels_end, control_qos())
-        self.create_subscription(StreamEnd, PLAYER_END, self.on_player_end, control_qos())
+        self.create_subscription(StreamEnd, graph_topics.end_of(graph_topics.PLAYER), self.on_player_end, control_qos())
         for topic in [t for t in self.params["stage_end_topics"] if t]:
             self.create_subscription(StreamEnd, topic, self.on_stage_end, control_qos())
         self.create_timer(0.2, self.check_end)
@@ -127,7 +127,7 @@ class WriterNode(Node):
 
     # --- inputs -------------------------------------------------------------------------
     def on_scan(self, scan: Scan) -> None:
-        self.end.count("/salt/scan")
+        self.end.count(graph_topics.SCAN)
         for skipped in scan.skipped_before:
             self.skipped_frames.append({"frame": None, "stamp_ns": int(skipped.stamp_ns),
                                         "topics": list(skipped.topics), "stage": skipped.stage,
@@ -141,7 +141,7 @@ class WriterNode(Node):
         self._try_write(labels.frame_index)
 
     def on_scan_end(self, msg: StreamEnd) -> None:
-        self.end.announce({"/salt/scan": int(msg.frames_sent)})
+        self.end.announce({graph_topics.SCAN: int(msg.frames_sent)})
         counts = stream_end_counts(msg)
         self.frames_dropped_upstream = counts.get(StreamEnd.DROPPED_FRAMES, 0)
         self.clouds_lost = {topic[len(StreamEnd.LOST_PREFIX):]: n for topic, n in counts.items()
@@ -259,7 +259,7 @@ class WriterNode(Node):
         index = scan.frame_index
         problems = list(scan.warnings)
         try:
-            points = pointcloud2_to_array(scan.cloud, "/salt/scan")
+            points = pointcloud2_to_array(scan.cloud, graph_topics.SCAN)
         except PointCloudError as error:
             problems.append(f"frame {index}: {error}")
             points = np.zeros(0, dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("intensity", "f4"),
@@ -283,7 +283,7 @@ class WriterNode(Node):
             out.source_stamp = stamp
             out.encoding = "segment_id"
             out.labels = u32_array(cloud_labels)
-            label_topic = f"/salt/labels/{lidar_name(topic)}"
+            label_topic = f"{graph_topics.LIDAR_LABELS_PREFIX}{lidar_name(topic)}"
             publisher = self._label_publisher(label_topic)
             serialized_labels = serialize_message(out)
             if publisher.get_subscription_count():
@@ -300,7 +300,7 @@ class WriterNode(Node):
             self.cloud_pub.publish(cloud)
         pose = pose_msg_to_matrix(scan.pose)
         if self._bag():
-            self.bag.write_raw("/salt/labeled_cloud", "sensor_msgs/msg/PointCloud2", stamp_ns, cloud)
+            self.bag.write_raw(graph_topics.LABELED_CLOUD, "sensor_msgs/msg/PointCloud2", stamp_ns, cloud)
             self._write_tf(scan, pose, stamp_ns)
         if self.kitti:
             xyzi = np.stack([points["x"], points["y"], points["z"], points["intensity"]], axis=1)
@@ -324,7 +324,7 @@ class WriterNode(Node):
     def check_end(self) -> None:
         if self.finished or not self.end.ready(self.params["end_timeout_s"]):
             return
-        expected = self.end.expected["/salt/scan"] if self.end.expected else 0
+        expected = self.end.expected[graph_topics.SCAN] if self.end.expected else 0
         missing_frames = sorted(set(self.scans) | set(self.labels))
         for index in missing_frames:
             what = "labels" if index in self.scans else "scan"
@@ -400,12 +400,12 @@ class WriterNode(Node):
         every label already on disk stays valid, the MCAP is readable and run.json says so."""
         if not self.finished:
             self.problems.append(f"run stopped before the end of stream after {self.frames_done} frames")
-            self.finish((self.end.expected or {}).get("/salt/scan", self.frames_done), interrupted=True)
+            self.finish((self.end.expected or {}).get(graph_topics.SCAN, self.frames_done), interrupted=True)
         super().destroy_node()
 
     @property
     def ok(self) -> bool:
-        return self.finished and self.frames_done == (self.end.expected or {}).get("/salt/scan", -1)
+        return self.finished and self.frames_done == (self.end.expected or {}).get(graph_topics.SCAN, -1)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,6 +9,7 @@ from typing import Any
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from salt_common import topics as graph_topics
 from salt_common.params import refuse_unknown_parameters
 from salt_common.stream import EndOfStream
 from salt_msgs.msg import StreamEnd
@@ -53,7 +54,7 @@ def control_qos() -> QoSProfile:
 
 
 def end_topic(topic: str) -> str:
-    return topic.rstrip("/") + "/end"
+    return graph_topics.end_of(topic)
 
 
 def make_stream_end(node: Any, counts: dict[str, int], frames_sent: int, reason: str,
@@ -142,7 +143,6 @@ class StageEnd:
 
 
 
-READY_TOPIC = "/salt/ready"
 
 
 class ReadinessReporter:
@@ -179,7 +179,7 @@ class ReadinessReporter:
         self.warn_after_s = warn_after_s
         self._clock = time.monotonic
         self._msg = String(data=node.get_name())
-        self.pub = node.create_publisher(String, READY_TOPIC, control_qos())
+        self.pub = node.create_publisher(String, graph_topics.READY, control_qos())
         self.timer = node.create_timer(0.05, self.check)
 
     def shortfall(self) -> dict[str, tuple[int, int]]:

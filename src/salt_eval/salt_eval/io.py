@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from salt_common import semantic_kitti
+from salt_common import topics as graph_topics
 from salt_common.bag import list_topics, read_messages
 from salt_common.pointcloud import pointcloud2_to_array, xyz_of
 from salt_common.transforms import pose_msg_to_matrix, pose_to_matrix, transform_points
@@ -224,7 +225,7 @@ def load_bags(run_dir: str | Path, gt_bag: str | Path, with_points: bool = False
     if not pred_bag.exists():
         raise EvalInputError(f"{pred_bag}: no labels.mcap in the run folder")
     gt_bag = Path(gt_bag)
-    preds = _read_point_labels(pred_bag, "/salt/labels/")
+    preds = _read_point_labels(pred_bag, graph_topics.LIDAR_LABELS_PREFIX)
     gts = _read_point_labels(gt_bag, "/gt/", "/labels")
     if not preds:
         raise EvalInputError(f"{pred_bag}: no /salt/labels/* PointLabels messages")

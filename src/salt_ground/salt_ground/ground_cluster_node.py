@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from rclpy.node import Node
 
+from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import (
@@ -36,8 +37,8 @@ from salt_msgs.msg import PointLabels, Scan
 # The stage's parameters come from the cores' knobs: GroundClusterConfig's flat (cmeans, and the shared
 # cell_size_m), GroundRegionConfig's as regions.*; these few are the node's own.
 NODE_PARAMS = [
-    ParamSpec("input_topic", "/salt/scan_split", "salt_msgs/Scan with the uint8 field 'ground'"),
-    ParamSpec("output_topic", "/salt/ground_labels", "salt_msgs/PointLabels (segment_id) per Scan"),
+    ParamSpec("input_topic", graph_topics.SCAN_SPLIT, "salt_msgs/Scan with the uint8 field 'ground'"),
+    ParamSpec("output_topic", graph_topics.GROUND_LABELS, "salt_msgs/PointLabels (segment_id) per Scan"),
     ParamSpec("method", "regions", "regions: graph segmentation that stops at class borders (intensity per "
               "beam, roughness, kerbs); cmeans: the paper's fuzzy c-means on intensity histograms",
               choices=("regions", "cmeans")),
@@ -146,9 +147,6 @@ class GroundClusterNode(Node):
                            f"{self.clusterer.n_cells} ground cells"
                            + (f", {self.clusterer.regions} regions ({self.clusterer.ids_reused} ids given again)"
                               if isinstance(self.clusterer, GroundRegions) else ""), self.stage_ms)
-
-
-NODE_CLASS = GroundClusterNode
 
 
 def main(argv: list[str] | None = None) -> int:

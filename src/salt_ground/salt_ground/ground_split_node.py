@@ -14,6 +14,7 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import PointField
 
+from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, xyz_of
@@ -25,8 +26,8 @@ from salt_msgs.msg import Scan
 
 # The stage's parameters come from GroundSplitConfig's knobs; these few are the node's own.
 NODE_PARAMS = [
-    ParamSpec("input_topic", "/salt/scan", "salt_msgs/Scan input"),
-    ParamSpec("output_topic", "/salt/scan_split", "salt_msgs/Scan output, with the uint8 field 'ground'"),
+    ParamSpec("input_topic", graph_topics.SCAN, "salt_msgs/Scan input"),
+    ParamSpec("output_topic", graph_topics.SCAN_SPLIT, "salt_msgs/Scan output, with the uint8 field 'ground'"),
     ParamSpec("forward_raw_clouds", False, "also forward the Scan's raw_clouds (the stages after this one read "
               "only the merged cloud; the writer takes the raw clouds from /salt/scan): false saves a copy of "
               "every cloud per frame and subscriber"),
@@ -94,9 +95,6 @@ class GroundSplitNode(Node):
 
     def finish(self) -> StageReport:
         return StageReport(self.published, f"end of stream after {self.published} scans", self.stage_ms)
-
-
-NODE_CLASS = GroundSplitNode
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -8,6 +8,7 @@ import time
 import numpy as np
 from rclpy.node import Node
 
+from salt_common import topics as graph_topics
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import as_u32, u32_array
@@ -25,12 +26,12 @@ PARAMS = [
     ParamSpec("auto_sensor_height", True, "estimate sensor_height_m from the first scan (KITTI's Velodyne "
               "frame ~1.73 m, a base frame on the ground ~0 m) and keep it"),
     ParamSpec("max_range_m", 80.0, "Patchwork++ maximum range, m", min_value=1.0, max_value=1000.0),
-    ParamSpec("input_topic", "/salt/scan", "merged scans to label"),
+    ParamSpec("input_topic", graph_topics.SCAN, "merged scans to label"),
     ParamSpec("ground_source", "patchwork", "'patchwork': split the ground here, ground = one segment; "
               "'ground_stages': take the 'ground' field of the input scan (ground_split node) and the ground "
               "cluster ids of ground_labels_topic (ground_cluster node)", choices=("patchwork", "ground_stages")),
-    ParamSpec("ground_labels_topic", "/salt/ground_labels", "ground cluster ids (ground_source 'ground_stages')"),
-    ParamSpec("output_topic", "/salt/labels", "segment ids aligned with the merged cloud"),
+    ParamSpec("ground_labels_topic", graph_topics.GROUND_LABELS, "ground cluster ids (ground_source 'ground_stages')"),
+    ParamSpec("output_topic", graph_topics.LABELS, "segment ids aligned with the merged cloud"),
     ParamSpec("end_timeout_s", 60.0, "after the end of stream, how long to wait for scans in flight",
               min_value=0.0, max_value=3600.0),
 ]

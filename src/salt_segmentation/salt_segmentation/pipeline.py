@@ -5,10 +5,11 @@ with bounded latency. Per keyframe neighbourhood:
 
 1. at the keyframe: bi-level DBSCAN prompts, one sequence-wide id each (``prompts``);
 2. for each superframe of the neighbourhood and each camera: the prompts moved with the poses and kept
-   where visible; each camera's frames are segmented as one video (``segmenters``; a per-frame backend
+   where visible; each camera's frames are segmented as one video (``segmenter_pool``; a per-frame backend
    such as the watershed runs as soon as a frame arrives, a video backend such as SAM2 once the
    neighbourhood is complete, i.e. when the next keyframe arrives);
-3. Algorithm 2 per superframe, then 4D NMS and smoothing over time (``fusion.TemporalFusion``).
+3. Algorithm 2 per superframe (``superframe_fusion``), then 4D NMS and smoothing over time
+   (``temporal_fusion.TemporalFusion``).
 
 A node converts messages to ``SuperframeInput`` and back; ``label_space.frame_point_labels`` turns a
 ``FinalFrame`` into the per-point labels of the centre frame.
@@ -26,14 +27,6 @@ import numpy as np
 
 from salt_common.config import check_knobs, knob
 from salt_common.thread_map import ThreadMap
-from salt_segmentation.fusion import (
-    FinalFrame,
-    FrameSegmentation,
-    FusionConfig,
-    TemporalFusion,
-    label_leftover_clusters,
-    segment_superframe,
-)
 from salt_segmentation.label_space import IdAllocator, LabelSpace
 from salt_segmentation.prompts import (
     CameraView,
@@ -44,15 +37,17 @@ from salt_segmentation.prompts import (
     project_prompts,
     prompts_in_frame,
 )
-from salt_segmentation.segmenters import (
-    Sam2Config,
-    SegmenterConfig,
-    SegmenterFrame,
-    SegmenterPool,
-    WatershedConfig,
-    WatershedSegmenter,
-    make_segmenter,
+from salt_segmentation.sam2_backend import Sam2Config
+from salt_segmentation.segmenter_base import SegmenterFrame
+from salt_segmentation.segmenter_pool import SegmenterConfig, SegmenterPool, make_segmenter
+from salt_segmentation.superframe_fusion import (
+    FrameSegmentation,
+    FusionConfig,
+    label_leftover_clusters,
+    segment_superframe,
 )
+from salt_segmentation.temporal_fusion import FinalFrame, TemporalFusion
+from salt_segmentation.watershed import WatershedConfig, WatershedSegmenter
 
 
 @dataclass

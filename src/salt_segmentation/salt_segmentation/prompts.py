@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 from salt_common.config import check_knobs, knob
 from salt_segmentation import grid_dbscan
 from salt_segmentation.label_space import IdAllocator
-from salt_segmentation.voxel_graph import group_extents
+from salt_segmentation.voxel_graph import first_per_group, group_extents
 
 NOISE = -1
 
@@ -143,14 +143,6 @@ def bilevel_dbscan(centres: np.ndarray, config: PromptConfig, counts: np.ndarray
     return fine, coarse
 
 
-def _first_per_group(group: np.ndarray, key: np.ndarray) -> np.ndarray:
-    """Index of the element with the smallest ``key`` in each group 0..G-1 (all groups non-empty)."""
-    order = np.lexsort((key, group))
-    first = np.ones(order.size, dtype=bool)
-    first[1:] = group[order[1:]] != group[order[:-1]]
-    return order[first]
-
-
 def make_keyframe_prompts(keyframe_index: int, centres: np.ndarray, allocator: IdAllocator,
                           config: PromptConfig | None = None, counts: np.ndarray | None = None) -> KeyframePrompts:
     """Bi-level DBSCAN prompts of one keyframe (voxel ``centres`` (V, 3) in its base frame)."""
@@ -178,7 +170,7 @@ def make_keyframe_prompts(keyframe_index: int, centres: np.ndarray, allocator: I
     size = np.bincount(group, minlength=n_obj).astype(np.float64)
     centroid = np.stack([np.bincount(group, pts[:, a], minlength=n_obj) for a in range(3)], axis=1) / size[:, None]
     dist = np.linalg.norm(pts - centroid[group], axis=1)
-    positive_voxels = members[_first_per_group(group, dist)]
+    positive_voxels = members[first_per_group(group, dist)]
     positives = centres[positive_voxels]
 
     # Match each fine cluster to the coarse cluster holding most of its voxels (NOISE if none).
@@ -187,7 +179,7 @@ def make_keyframe_prompts(keyframe_index: int, centres: np.ndarray, allocator: I
     if in_coarse.any():
         pair, pair_count = np.unique(np.stack([group[in_coarse], coarse[members][in_coarse]]), axis=1,
                                      return_counts=True)
-        best = _first_per_group(pair[0], -pair_count)
+        best = first_per_group(pair[0], -pair_count)
         matched[pair[0, best]] = pair[1, best]
 
     negatives = np.zeros((n_obj, m, 3))
@@ -203,7 +195,7 @@ def make_keyframe_prompts(keyframe_index: int, centres: np.ndarray, allocator: I
             for bound in (lo, hi):
                 target = centroid.copy()
                 target[:, axis] = bound[:, axis]
-                faces.append(pts[_first_per_group(group, np.linalg.norm(pts - target[group], axis=1))])
+                faces.append(pts[first_per_group(group, np.linalg.norm(pts - target[group], axis=1))])
         faces_arr = np.stack(faces, axis=1)  # (P, 6, 3)
         # try the faces nearest the centroid first
         order = np.argsort(np.linalg.norm(faces_arr - centroid[:, None], axis=2), axis=1, kind="stable")
@@ -334,15 +326,6 @@ def project_prompts(prompts: KeyframePrompts, keyframe_pose: np.ndarray, frame_p
     out = []
     for i in np.flatnonzero(pos_vis):
         out.append(FramePrompt(int(prompts.object_ids[i]), pos_px[i:i + 1].copy(), neg_px[i][neg_vis[i]].copy()))
-    return out
-
-
-def project_all(keyframes: Sequence[tuple[KeyframePrompts, np.ndarray]], frame_pose: np.ndarray,
-                camera: CameraView, config: PromptConfig | None = None) -> list[FramePrompt]:
-    """Prompts of several keyframes ((prompts, keyframe pose) pairs) whose neighbourhoods hold this frame."""
-    out: list[FramePrompt] = []
-    for prompts, pose in keyframes:
-        out.extend(project_prompts(prompts, pose, frame_pose, camera, config))
     return out
 
 

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 from rclpy.node import Node
 
+from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
@@ -32,10 +33,10 @@ from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeI
 
 # the node's own parameters; the stage's come from PipelineConfig's knobs (param_specs)
 NODE_PARAMS = [
-    ParamSpec("superframe_topic", "/salt/superframe", "superframes (voxels + point -> voxel map)"),
-    ParamSpec("image_topic", "/salt/pseudo_image", "pseudo-images of the superframes"),
-    ParamSpec("ground_topic", "/salt/ground_labels", "ground cluster ids per merged-cloud point"),
-    ParamSpec("output_topic", "/salt/labels", "segment ids aligned with the merged /salt/scan cloud"),
+    ParamSpec("superframe_topic", graph_topics.SUPERFRAME, "superframes (voxels + point -> voxel map)"),
+    ParamSpec("image_topic", graph_topics.PSEUDO_IMAGE, "pseudo-images of the superframes"),
+    ParamSpec("ground_topic", graph_topics.GROUND_LABELS, "ground cluster ids per merged-cloud point"),
+    ParamSpec("output_topic", graph_topics.LABELS, "segment ids aligned with the merged /salt/scan cloud"),
     ParamSpec("fill_unlabelled_voxels", True, "a frame's voxels no segment reached take the id of the nearest "
               "labelled voxel of the frame (false: they keep the one 'unsegmented object' id)"),
     ParamSpec("end_timeout_s", 120.0, "after the end of stream, how long to wait for inputs in flight, s",
@@ -216,7 +217,7 @@ class SegmentationNode(Node):
         out = PointLabels()
         out.header = header
         out.frame_index = int(index)
-        out.source_topic = "/salt/scan"
+        out.source_topic = graph_topics.SCAN
         out.source_stamp = out.header.stamp
         out.encoding = "segment_id"
         out.labels = u32_array(labels)

@@ -4,18 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from salt_segmentation.voxel_graph import label_components
+from salt_segmentation.voxel_graph import half_offsets, label_components, voxel_keys
 
 # 13 of the 26 neighbour offsets: each undirected edge is found once.
-_HALF_NEIGHBOURHOOD = np.array(
-    [(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
-     if (dx, dy, dz) > (0, 0, 0)], dtype=np.int64)
+_HALF_NEIGHBOURHOOD = half_offsets(1)
 
 
-def voxel_keys(xyz: np.ndarray, voxel_size_m: float) -> tuple[np.ndarray, np.ndarray]:
+def occupied_voxels(xyz: np.ndarray, voxel_size_m: float) -> tuple[np.ndarray, np.ndarray]:
     """(unique integer voxel coordinates (V, 3), voxel index of each point (N,))."""
-    coords = np.floor(np.asarray(xyz, dtype=np.float64) / voxel_size_m).astype(np.int64)
-    unique, inverse = np.unique(coords, axis=0, return_inverse=True)
+    unique, inverse = np.unique(voxel_keys(xyz, voxel_size_m), axis=0, return_inverse=True)
     return unique, inverse.reshape(-1)
 
 
@@ -28,7 +25,7 @@ def cluster_points(xyz: np.ndarray, voxel_size_m: float, min_points: int) -> np.
     """Cluster id per point (1..K, by decreasing size); 0 for clusters under ``min_points``."""
     if len(xyz) == 0:
         return np.zeros(0, dtype=np.uint32)
-    voxels, point_voxel = voxel_keys(xyz, voxel_size_m)
+    voxels, point_voxel = occupied_voxels(xyz, voxel_size_m)
     component = connected_voxel_components(voxels)[point_voxel]
     sizes = np.bincount(component)
     # Deterministic ids: larger clusters first, ties broken by component label.

@@ -1,5 +1,6 @@
-"""Voxel-grid kernels of Algorithm 2, compiled with numba (pure core): connected components of
-same-label voxels, the per-voxel vote, label growth on the grid and per-group min / max.
+"""Voxel-grid operations of Algorithm 2, most compiled with numba (pure core): voxel keys and neighbour
+offsets, connected components of same-label voxels, the per-voxel vote, label growth on the grid and
+per-group min / max / first.
 
 Voxel coordinates are packed into one int64 per voxel, linearly: the key of the neighbour at offset
 (dx, dy, dz) is the voxel's key plus a constant. So for one offset, the neighbour keys of the
@@ -27,6 +28,27 @@ def pack_keys(keys: np.ndarray) -> np.ndarray:
 
 def pack_offset(offset: np.ndarray) -> int:
     return int((int(offset[0]) << (2 * _BITS)) + (int(offset[1]) << _BITS) + int(offset[2]))
+
+
+def voxel_keys(centres: np.ndarray, voxel_size: float) -> np.ndarray:
+    """Integer voxel coordinates (V, 3) of points or voxel centres (centre = (key + 0.5) * size)."""
+    return np.floor(np.asarray(centres, dtype=np.float64) / voxel_size).astype(np.int64)
+
+
+def half_offsets(radius: int) -> np.ndarray:
+    """Half of the cube neighbourhood of ``radius`` voxel steps per axis (the offsets > (0, 0, 0) in
+    lexicographic order): each undirected neighbour pair is found once, from one side."""
+    r = range(-radius, radius + 1)
+    return np.array([(x, y, z) for x in r for y in r for z in r if (x, y, z) > (0, 0, 0)], dtype=np.int64)
+
+
+def first_per_group(group: np.ndarray, key: np.ndarray) -> np.ndarray:
+    """Index of the element with the smallest ``key`` for each distinct ``group`` value (sorted by group;
+    ties: the lower index)."""
+    order = np.lexsort((key, group))
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = group[order[1:]] != group[order[:-1]]
+    return order[first]
 
 
 @njit(cache=True, nogil=True)

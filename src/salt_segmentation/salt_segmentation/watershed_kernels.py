@@ -1,6 +1,6 @@
 """The watershed segmenter's per-pixel preparation in one compiled pass (numba).
 
-``segmenters.fill_gaps`` + ``segmenters.depth_edges`` + the barrier and marker images made ~15 full-image
+``watershed.fill_gaps`` + ``watershed.depth_edges`` + the barrier and marker images made ~15 full-image
 numpy passes (masked copies, a fancy-indexed gather, two shifted comparisons per axis) and cost ~6 ms of
 the ~20 ms a 640x480 frame takes; 8 frames per superframe. The nearest valid pixel still comes from
 OpenCV's labelled distance transform (same labels), and the arithmetic is numpy's (float32 depth
