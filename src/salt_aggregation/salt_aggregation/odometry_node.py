@@ -140,39 +140,53 @@ class OdometryNode(Node):
         self.imu_wait_started: float | None = None
         self.imu_stalled = False
         if self.params["imu_topic"]:
-            quaternion = list(self.params["imu_orientation_in_base"])
-            if len(quaternion) != 4:
-                raise ValueError("parameter 'odometry.imu_orientation_in_base': expected 4 numbers "
-                                 f"[qx, qy, qz, qw], got {len(quaternion)}")
-            self.gyro = GyroIntegrator(self.params["imu_max_gap_s"],
-                                       imu_to_base=xyzquat_to_matrix([0.0, 0.0, 0.0, *quaternion])[:3, :3])
-            self.create_subscription(Imu, self.params["imu_topic"], self.on_imu,
-                                     sensor_qos(self.params["sensor_reliability"], burst=True))
+            self._subscribe_imu()
         self.end = EndOfStream()
         self.stage_ms: list[float] = []
+        # the recent track (RViz needs no more); turned into a Path message only while someone listens
+        self.track: deque[PoseStamped] = deque(maxlen=2000)
+        self._connect()
+        self._set_up_overload_policy()
+        self.get_logger().info(f"merging {topics} into /salt/scan ({self.params['odometry_backend']})")
+        self._log_policy()
+
+    def _connect(self) -> None:
+        """Publishers, the clouds' and the end of stream's subscriptions, live /tf_static, timers."""
         self.scan_pub = self.create_publisher(Scan, graph_topics.SCAN, data_qos())
         self.end_pub = self.create_publisher(StreamEnd, graph_topics.end_of(graph_topics.SCAN), control_qos())
         self.odom_pub = self.create_publisher(OdometryMsg, graph_topics.ODOMETRY, data_qos())
         self.path_pub = self.create_publisher(Path, graph_topics.PATH, data_qos(4))
-        # the recent track (RViz needs no more); turned into a Path message only while someone listens
-        self.track: deque[PoseStamped] = deque(maxlen=2000)
-        for topic in topics:
+        for topic in self.topics:
             self.create_subscription(PointCloud2, topic, lambda msg, t=topic: self.on_cloud(t, msg),
                                      sensor_qos(self.params["sensor_reliability"]))
         self.create_subscription(StreamEnd, self.params["input_end_topic"], self.on_end, control_qos())
         if self.tf_live:
-            try:  # built by scripts/setup.sh (the ROS wheels lack it)
-                from tf2_msgs.msg import TFMessage
-            except ImportError:
-                self.tf_live = False
-                self.get_logger().warning(f"tf2_msgs is not installed (scripts/setup.sh builds it): "
-                                          f"{self.params['tf_static_topic']} is not read; give "
-                                          "odometry.lidar_extrinsics")
-            else:
-                self.create_subscription(TFMessage, self.params["tf_static_topic"], self.on_tf_static,
-                                         tf_static_qos())
+            self._subscribe_tf_static()
         self.create_timer(0.2, self.check_end)
         self.create_timer(0.1, self.poll_sync)
+
+    def _subscribe_imu(self) -> None:
+        quaternion = list(self.params["imu_orientation_in_base"])
+        if len(quaternion) != 4:
+            raise ValueError("parameter 'odometry.imu_orientation_in_base': expected 4 numbers "
+                             f"[qx, qy, qz, qw], got {len(quaternion)}")
+        self.gyro = GyroIntegrator(self.params["imu_max_gap_s"],
+                                   imu_to_base=xyzquat_to_matrix([0.0, 0.0, 0.0, *quaternion])[:3, :3])
+        self.create_subscription(Imu, self.params["imu_topic"], self.on_imu,
+                                 sensor_qos(self.params["sensor_reliability"], burst=True))
+
+    def _subscribe_tf_static(self) -> None:
+        try:  # built by scripts/setup.sh (the ROS wheels lack it)
+            from tf2_msgs.msg import TFMessage
+        except ImportError:
+            self.tf_live = False
+            self.get_logger().warning(f"tf2_msgs is not installed (scripts/setup.sh builds it): "
+                                      f"{self.params['tf_static_topic']} is not read; give "
+                                      "odometry.lidar_extrinsics")
+            return
+        self.create_subscription(TFMessage, self.params["tf_static_topic"], self.on_tf_static, tf_static_qos())
+
+    def _set_up_overload_policy(self) -> None:
         self.ready_frames = FrameQueue(self.params["overload_policy"], self.params["max_queued_frames"])
         self.skipped: list[SkippedFrame] = []  # dropped frames, told to the writer with the next Scan
         drop_oldest = self.params["overload_policy"] == "drop_oldest"
@@ -185,8 +199,6 @@ class OdometryNode(Node):
         # costs a third of a core in rclpy's executor.
         self.process_timer = self.create_timer(0.002, self.process_next)
         self.process_timer.cancel()
-        self.get_logger().info(f"merging {topics} into /salt/scan ({self.params['odometry_backend']})")
-        self._log_policy()
 
     def _log_policy(self) -> None:
         limit = self.params["max_queued_frames"]
@@ -384,36 +396,16 @@ class OdometryNode(Node):
         started = time.perf_counter()
         index = self.frame_index
         self.frame_index += 1
-        sources, warnings = [], []
+        warnings: list[str] = []
         stamp_problem = self.stamp_check.check(index, frame.stamp_ns, self._stamp_topic(frame))
         if stamp_problem:
             warnings.append(stamp_problem)
         scan = Scan()
-        for topic in self.topics:
-            if topic not in frame.clouds:
-                warnings.append(f"frame {index}: topic '{topic}': no cloud within the sync tolerance; "
-                                "frame goes on without it")
-                continue
-            stamp_ns, msg = frame.clouds[topic]
-            try:
-                points = pointcloud2_to_array(msg, topic)
-            except PointCloudError as error:
-                warnings.append(f"frame {index}: {error}")
-                points = np.zeros(0, dtype=[("x", np.float32), ("y", np.float32), ("z", np.float32)])
-            sources.append(SourceCloud(topic, points, stamp_ns))
-            scan.source_topics.append(topic)
-            scan.source_stamps.append(ns_to_time(stamp_ns))
-            scan.source_point_counts.append(int(msg.width) * int(msg.height))
-            scan.raw_clouds.append(msg)
+        sources = self._source_clouds(index, frame, scan, warnings)
         merged = merge_clouds(sources, self.extrinsics, self.normaliser, index)
         warnings.extend(merged.warnings)
         xyz = merged.xyz
-        prior = None
-        if self.gyro is not None and self.previous_stamp_ns is not None:
-            prior = self.gyro.rotation_between(self.previous_stamp_ns, frame.stamp_ns)
-            if prior is None:
-                self.frames_without_imu += 1
-        self.previous_stamp_ns = frame.stamp_ns
+        prior = self._imu_prior(frame.stamp_ns)
         pose, valid = self.odometry.register(xyz, merged.points["time"], prior)
         if valid and self.params["deskew_cloud"] and len(xyz):
             moved = self.odometry.deskewed(xyz)
@@ -436,6 +428,38 @@ class OdometryNode(Node):
         self.window.sent()
         self._publish_odometry(scan)
         self.stage_ms.append((time.perf_counter() - started) * 1e3)
+
+    def _source_clouds(self, index: int, frame: PendingFrame, scan: Scan, warnings: list[str]) -> list[SourceCloud]:
+        """The frame's clouds in topic order (a missing or unreadable one named in ``warnings``), their
+        topics, stamps, sizes and raw messages recorded on ``scan``."""
+        sources = []
+        for topic in self.topics:
+            if topic not in frame.clouds:
+                warnings.append(f"frame {index}: topic '{topic}': no cloud within the sync tolerance; "
+                                "frame goes on without it")
+                continue
+            stamp_ns, msg = frame.clouds[topic]
+            try:
+                points = pointcloud2_to_array(msg, topic)
+            except PointCloudError as error:
+                warnings.append(f"frame {index}: {error}")
+                points = np.zeros(0, dtype=[("x", np.float32), ("y", np.float32), ("z", np.float32)])
+            sources.append(SourceCloud(topic, points, stamp_ns))
+            scan.source_topics.append(topic)
+            scan.source_stamps.append(ns_to_time(stamp_ns))
+            scan.source_point_counts.append(int(msg.width) * int(msg.height))
+            scan.raw_clouds.append(msg)
+        return sources
+
+    def _imu_prior(self, stamp_ns: int) -> np.ndarray | None:
+        """The IMU's rotation since the previous frame (None: no IMU, the first frame, or a gap)."""
+        prior = None
+        if self.gyro is not None and self.previous_stamp_ns is not None:
+            prior = self.gyro.rotation_between(self.previous_stamp_ns, stamp_ns)
+            if prior is None:
+                self.frames_without_imu += 1
+        self.previous_stamp_ns = stamp_ns
+        return prior
 
     def _publish_odometry(self, scan: Scan) -> None:
         odom = OdometryMsg()

@@ -14,7 +14,7 @@ CONFIG_DIR = Path(__file__).resolve().parent / "config"
 @dataclass(frozen=True)
 class NodeSpec:
     name: str  # ROS node name = section of the parameter file
-    module: str  # python -m module runs it; module.NODE_CLASS builds it in-process
+    module: str  # python -m module runs it; module.<node_class> builds it in-process
     node_class: str
     inputs: tuple[str, ...] = ()  # topics it subscribes to that the graph must connect before replay
     end_topic: str = ""  # its StreamEnd topic, for the timing table

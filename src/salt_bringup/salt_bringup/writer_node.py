@@ -93,7 +93,7 @@ class WriterNode(Node):
         self.written: set[int] = set()
         self.frame_report: list[dict] = []
         # Frames in the stream that were not written: dropped by the odometry's overload policy (told
-        # in the next Scan's warnings) or lost further down (gaps in the frame indices); run.json lists them.
+        # in the next Scan's skipped_before) or lost further down (gaps in the frame indices); run.json lists them.
         self.skipped_frames: list[dict] = []
         self.frames_dropped_upstream = 0
         self.problems: list[str] = []
@@ -104,6 +104,10 @@ class WriterNode(Node):
         self.finished = False  # finish() has begun (it runs once)
         self.summary_written = False  # ... and run.json is on disk: what a launcher in this process waits for
         self.started = time.monotonic()
+        self._connect()
+
+    def _connect(self) -> None:
+        """Publishers and subscriptions; the question to the odometry about the extrinsics it merged with."""
         self.label_pubs: dict[str, object] = {}
         for topic in [t for t in self.params["lidar_topics"] if t]:
             self._label_publisher(f"{graph_topics.LIDAR_LABELS_PREFIX}{lidar_name(topic)}")
@@ -257,41 +261,12 @@ class WriterNode(Node):
 
     def _write_frame(self, scan: Scan, labels_msg: PointLabels) -> None:
         index = scan.frame_index
-        problems = list(scan.warnings)
-        try:
-            points = pointcloud2_to_array(scan.cloud, graph_topics.SCAN)
-        except PointCloudError as error:
-            problems.append(f"frame {index}: {error}")
-            points = np.zeros(0, dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("intensity", "f4"),
-                                        ("lidar_id", "u1"), ("point_index", "u4")])
-        labels = as_u32(labels_msg.labels)
-        if len(labels) != len(points):
-            problems.append(f"frame {index}: topic '{self.labels_topic}', field 'labels': {len(labels)} labels "
-                            f"for {len(points)} points; frame written unlabelled")
-            labels = np.zeros(len(points), np.uint32)
+        points, labels, problems = self._frame_points_and_labels(scan, labels_msg)
         for problem in problems:
             self.get_logger().warning(problem)
-        per_cloud = split_labels(labels, points["lidar_id"], points["point_index"],
-                                 list(scan.source_point_counts))
         stamp_ns = stamp_to_ns(scan.header.stamp)
-        for topic, stamp, raw, cloud_labels in zip(scan.source_topics, scan.source_stamps, scan.raw_clouds,
-                                                   per_cloud, strict=True):
-            out = PointLabels()
-            out.header = raw.header
-            out.frame_index = index
-            out.source_topic = topic
-            out.source_stamp = stamp
-            out.encoding = "segment_id"
-            out.labels = u32_array(cloud_labels)
-            label_topic = f"{graph_topics.LIDAR_LABELS_PREFIX}{lidar_name(topic)}"
-            publisher = self._label_publisher(label_topic)
-            serialized_labels = serialize_message(out)
-            if publisher.get_subscription_count():
-                publisher.publish(serialized_labels)
-            if self._bag():
-                source_ns = stamp_to_ns(stamp)
-                self.bag.write_raw(topic, "sensor_msgs/msg/PointCloud2", source_ns, serialize_message(raw))
-                self.bag.write_raw(label_topic, "salt_msgs/msg/PointLabels", source_ns, serialized_labels)
+        self._write_per_lidar_labels(scan, split_labels(labels, points["lidar_id"], points["point_index"],
+                                                        list(scan.source_point_counts)))
         labeled = structured(x=points["x"], y=points["y"], z=points["z"], intensity=points["intensity"],
                              label=labels)
         # serialised once: the same bytes go on the topic and into the bag
@@ -313,9 +288,51 @@ class WriterNode(Node):
                                   "clouds": {t: int(n) for t, n in zip(scan.source_topics,
                                                                         scan.source_point_counts, strict=True)},
                                   "warnings": problems})
+        self._acknowledge(scan)
+
+    def _frame_points_and_labels(self, scan: Scan, labels_msg: PointLabels) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """The merged cloud and its labels; a broken cloud or a label count that does not match is named
+        and the frame is written unlabelled (never dropped)."""
+        index = scan.frame_index
+        problems = list(scan.warnings)
+        try:
+            points = pointcloud2_to_array(scan.cloud, graph_topics.SCAN)
+        except PointCloudError as error:
+            problems.append(f"frame {index}: {error}")
+            points = np.zeros(0, dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("intensity", "f4"),
+                                        ("lidar_id", "u1"), ("point_index", "u4")])
+        labels = as_u32(labels_msg.labels)
+        if len(labels) != len(points):
+            problems.append(f"frame {index}: topic '{self.labels_topic}', field 'labels': {len(labels)} labels "
+                            f"for {len(points)} points; frame written unlabelled")
+            labels = np.zeros(len(points), np.uint32)
+        return points, labels, problems
+
+    def _write_per_lidar_labels(self, scan: Scan, per_cloud: list[np.ndarray]) -> None:
+        """/salt/labels/<lidar> (aligned with each raw cloud) on the topic and, with the raw cloud, in the bag."""
+        for topic, stamp, raw, cloud_labels in zip(scan.source_topics, scan.source_stamps, scan.raw_clouds,
+                                                   per_cloud, strict=True):
+            out = PointLabels()
+            out.header = raw.header
+            out.frame_index = scan.frame_index
+            out.source_topic = topic
+            out.source_stamp = stamp
+            out.encoding = "segment_id"
+            out.labels = u32_array(cloud_labels)
+            label_topic = f"{graph_topics.LIDAR_LABELS_PREFIX}{lidar_name(topic)}"
+            publisher = self._label_publisher(label_topic)
+            serialized_labels = serialize_message(out)
+            if publisher.get_subscription_count():
+                publisher.publish(serialized_labels)
+            if self._bag():
+                source_ns = stamp_to_ns(stamp)
+                self.bag.write_raw(topic, "sensor_msgs/msg/PointCloud2", source_ns, serialize_message(raw))
+                self.bag.write_raw(label_topic, "salt_msgs/msg/PointLabels", source_ns, serialized_labels)
+
+    def _acknowledge(self, scan: Scan) -> None:
         ack = FrameAck()
         ack.header = scan.header
-        ack.frame_index = index
+        ack.frame_index = scan.frame_index
         ack.frames_done = self.frames_done
         ack.source_topics = list(scan.source_topics)
         ack.source_stamps = list(scan.source_stamps)
