@@ -7,16 +7,14 @@ stream the tail is flushed with shorter windows, then `<output>/end` is publishe
 from __future__ import annotations
 
 import sys
-import time
 from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 
 from salt_aggregation.superframe import Superframe, SuperframeBuilder, SuperframeConfig
 from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
-from salt_common.params import ParamSpec, declare_parameters
+from salt_common.params import ParamSpec
 from salt_common.pointcloud import (
     PointCloudError,
     field_as,
@@ -25,7 +23,7 @@ from salt_common.pointcloud import (
     xyz_of,
 )
 from salt_common.ros_msgs import matrix_to_pose, to_ros_pointcloud2, u32_array
-from salt_common.ros_stage import StageEnd, StageReport, data_qos, run_node
+from salt_common.ros_stage import StageNode, run_node
 from salt_common.transforms import pose_msg_to_matrix
 from salt_msgs.msg import Scan
 from salt_msgs.msg import Superframe as SuperframeMsg
@@ -70,26 +68,19 @@ def to_message(superframe: Superframe) -> SuperframeMsg:
     return msg
 
 
-class SuperframeNode(Node):
+class SuperframeNode(StageNode):
+    input_type, output_type = Scan, SuperframeMsg
+    noun = "scans"
+
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("superframe", **node_kwargs)
-        self.params = declare_parameters(self, PARAMS)
+        super().__init__("superframe", PARAMS, **node_kwargs)
         self.builder = SuperframeBuilder(stage_config(self.params))
-        self.input_topic = self.params["input_topic"]
-        self.output_topic = self.params["output_topic"]
-        self.published = 0
         self.keyframes = 0
-        self.stage_ms: list[float] = []
-        self.pub = self.create_publisher(SuperframeMsg, self.output_topic, data_qos(50))
-        self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos(50))
-        self.end = StageEnd(self, [self.input_topic], self.output_topic, self.params["end_timeout_s"],
-                            self.finish, missing_noun="scans")
+        self.connect()
         self.get_logger().info(f"{self.input_topic} -> {self.output_topic} "
                                f"(sn={self.params['window_frames']}, voxel {self.params['voxel_size_m']} m)")
 
-    def on_scan(self, msg: Scan) -> None:
-        self.end.count(self.input_topic)
-        started = time.perf_counter()
+    def process(self, msg: Scan) -> list[SuperframeMsg] | None:
         try:
             points = pointcloud2_to_array(msg.cloud, self.input_topic)
             is_object = field_as(points, "ground", np.uint8, self.input_topic, kinds="u") == OBJECT
@@ -101,20 +92,17 @@ class SuperframeNode(Node):
                                           is_object, meta=msg.header)
         except (PointCloudError, ValueError) as error:
             self.get_logger().error(f"frame {msg.frame_index}: {error}; scan left out")
-            return
-        self._publish(completed)
-        self.stage_ms.append((time.perf_counter() - started) * 1e3)
+            return None
+        return [to_message(superframe) for superframe in completed]
 
-    def _publish(self, superframes: list[Superframe]) -> None:
-        for superframe in superframes:
-            self.pub.publish(to_message(superframe))
-            self.published += 1
-            self.keyframes += int(superframe.is_keyframe)
+    def published_hook(self, msg: SuperframeMsg) -> None:
+        self.keyframes += int(msg.is_keyframe)
 
-    def finish(self) -> StageReport:
-        self._publish(self.builder.flush())  # the tail, with shorter windows
-        return StageReport(self.published, f"end of stream after {self.published} superframes "
-                           f"({self.keyframes} keyframes)", self.stage_ms)
+    def flush(self) -> list[SuperframeMsg]:
+        return [to_message(superframe) for superframe in self.builder.flush()]  # the tail, shorter windows
+
+    def summary(self) -> str:
+        return f"end of stream after {self.published} superframes ({self.keyframes} keyframes)"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -7,6 +7,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from salt_common import topics as graph_topics
@@ -272,3 +273,68 @@ def _profiler_from_env() -> Any:
     profiler = cProfile.Profile()
     profiler.enable()
     return profiler
+
+
+class StageNode(Node):
+    """The shape every one-input, one-output stage node shares (ground_split, ground_cluster, superframe):
+    declares its parameters, subscribes ``input_topic``, publishes ``output_topic``, counts what arrives,
+    times each message, and at the end of stream flushes the core and announces its own end.
+
+    A subclass converts messages and calls its core: ``process(msg)`` returns the messages to publish
+    (None: the message could not be processed, already logged, not timed), ``flush()`` what the core
+    still holds at the end, ``summary()`` the end-of-stream line. ``published_hook`` sees each output."""
+
+    input_type: Any = None
+    output_type: Any = None
+    noun = "messages"  # what the input carries, for the end-of-stream report of missing ones
+    queue_depth = 50
+
+    def __init__(self, name: str, specs: Sequence[Any], **node_kwargs: Any) -> None:
+        from salt_common.params import declare_parameters
+
+        super().__init__(name, **node_kwargs)
+        self.params = declare_parameters(self, list(specs))
+        self.input_topic = self.params["input_topic"]
+        self.output_topic = self.params["output_topic"]
+        self.published = 0
+        self.stage_ms: list[float] = []
+
+    def connect(self) -> None:
+        """Subscribe and publish (call at the end of the subclass's ``__init__``, once the core is built)."""
+        self.pub = self.create_publisher(self.output_type, self.output_topic, data_qos(self.queue_depth))
+        self.create_subscription(self.input_type, self.input_topic, self._on_message, data_qos(self.queue_depth))
+        self.end = StageEnd(self, [self.input_topic], self.output_topic, self.params["end_timeout_s"],
+                            self.finish, missing_noun=self.noun)
+
+    def process(self, msg: Any) -> list[Any] | None:
+        raise NotImplementedError
+
+    def flush(self) -> list[Any]:
+        return []
+
+    def summary(self) -> str:
+        return f"end of stream after {self.published} {self.noun}"
+
+    def published_hook(self, msg: Any) -> None:
+        """Called for each message sent (a subclass counts what it reports)."""
+
+    def _on_message(self, msg: Any) -> None:
+        import time
+
+        self.end.count(self.input_topic)
+        started = time.perf_counter()
+        outputs = self.process(msg)
+        if outputs is None:
+            return
+        self._publish(outputs)
+        self.stage_ms.append((time.perf_counter() - started) * 1e3)
+
+    def _publish(self, outputs: list[Any]) -> None:
+        for out in outputs:
+            self.pub.publish(out)
+            self.published += 1
+            self.published_hook(out)
+
+    def finish(self) -> StageReport:
+        self._publish(self.flush())
+        return StageReport(self.published, self.summary(), self.stage_ms)

@@ -11,15 +11,13 @@ Either way the same patch keeps its id in every frame.
 from __future__ import annotations
 
 import sys
-import time
 from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 
 from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
-from salt_common.params import ParamSpec, declare_parameters
+from salt_common.params import ParamSpec
 from salt_common.pointcloud import (
     PointCloudError,
     field_as,
@@ -27,7 +25,7 @@ from salt_common.pointcloud import (
     xyz_of,
 )
 from salt_common.ros_msgs import u32_array
-from salt_common.ros_stage import StageEnd, StageReport, data_qos, run_node
+from salt_common.ros_stage import StageNode, run_node
 from salt_common.transforms import pose_msg_to_matrix, transform_points
 from salt_common.wire import CEILING_ID, POINT_CEILING, POINT_GROUND
 from salt_ground.ground_cluster import GroundClusterConfig, GroundClusterer
@@ -86,10 +84,12 @@ def _check_id_range(largest_id: int, name: str) -> None:
                          f"(ids from {CEILING_ID} up are the ceiling, unclustered ground and objects)")
 
 
-class GroundClusterNode(Node):
+class GroundClusterNode(StageNode):
+    input_type, output_type = Scan, PointLabels
+    noun = "scans"
+
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("ground_cluster", **node_kwargs)
-        self.params = declare_parameters(self, PARAMS)
+        super().__init__("ground_cluster", PARAMS, **node_kwargs)
         self.clusterer: GroundClusterer | GroundRegions
         if self.params["method"] == "regions":
             self.clusterer = GroundRegions(region_config(self.params))
@@ -99,19 +99,10 @@ class GroundClusterNode(Node):
             self.clusterer = GroundClusterer(cmeans_config(self.params))
             _check_id_range(self.clusterer.config.clusters, "clusters")
             summary = f"fuzzy c-means, {self.clusterer.config.clusters} clusters"
-        self.input_topic = self.params["input_topic"]
-        self.output_topic = self.params["output_topic"]
-        self.published = 0
-        self.stage_ms: list[float] = []
-        self.pub = self.create_publisher(PointLabels, self.output_topic, data_qos(50))
-        self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos(50))
-        self.end = StageEnd(self, [self.input_topic], self.output_topic, self.params["end_timeout_s"],
-                            self.finish, missing_noun="scans")
+        self.connect()
         self.get_logger().info(f"{self.input_topic} -> {self.output_topic} ({summary})")
 
-    def on_scan(self, msg: Scan) -> None:
-        self.end.count(self.input_topic)
-        started = time.perf_counter()
+    def process(self, msg: Scan) -> list[PointLabels] | None:
         try:
             points = pointcloud2_to_array(msg.cloud, self.input_topic)
             ground = field_as(points, "ground", np.uint8, self.input_topic, kinds="u")
@@ -123,7 +114,7 @@ class GroundClusterNode(Node):
                               for name, dtype in (("lidar_id", np.uint8), ("ring", np.uint16)))
         except PointCloudError as error:
             self.get_logger().error(f"frame {msg.frame_index}: {error}; scan dropped")
-            return
+            return None
         pose = pose_msg_to_matrix(msg.pose)
         world = transform_points(pose, xyz)
         if isinstance(self.clusterer, GroundRegions):
@@ -138,15 +129,12 @@ class GroundClusterNode(Node):
         out.source_stamp = msg.header.stamp
         out.encoding = "segment_id"
         out.labels = u32_array(segment_labels(ground, ids))
-        self.pub.publish(out)
-        self.published += 1
-        self.stage_ms.append((time.perf_counter() - started) * 1e3)
+        return [out]
 
-    def finish(self) -> StageReport:
-        return StageReport(self.published, f"end of stream after {self.published} scans, "
-                           f"{self.clusterer.n_cells} ground cells"
-                           + (f", {self.clusterer.regions} regions ({self.clusterer.ids_reused} ids given again)"
-                              if isinstance(self.clusterer, GroundRegions) else ""), self.stage_ms)
+    def summary(self) -> str:
+        return (f"end of stream after {self.published} scans, {self.clusterer.n_cells} ground cells"
+                + (f", {self.clusterer.regions} regions ({self.clusterer.ids_reused} ids given again)"
+                   if isinstance(self.clusterer, GroundRegions) else ""))
 
 
 def main(argv: list[str] | None = None) -> int:

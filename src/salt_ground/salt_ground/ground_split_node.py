@@ -7,19 +7,17 @@ in the base frame (ground_split.GroundSplitter, one estimator for the whole stre
 from __future__ import annotations
 
 import sys
-import time
 from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import PointField
 
 from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
-from salt_common.params import ParamSpec, declare_parameters
+from salt_common.params import ParamSpec
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import u8_array
-from salt_common.ros_stage import StageEnd, StageReport, data_qos, run_node
+from salt_common.ros_stage import StageNode, run_node
 from salt_ground.cloud_fields import UINT8_DATATYPE, with_uint8_field
 from salt_ground.ground_split import GroundSplitConfig, GroundSplitter
 from salt_msgs.msg import Scan
@@ -47,34 +45,25 @@ def stage_config(values: dict[str, Any]) -> GroundSplitConfig:
     return config
 
 
-class GroundSplitNode(Node):
+class GroundSplitNode(StageNode):
+    input_type = output_type = Scan
+    noun = "scans"
+
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("ground_split", **node_kwargs)
-        self.params = declare_parameters(self, PARAMS)
+        super().__init__("ground_split", PARAMS, **node_kwargs)
         self.splitter = GroundSplitter(stage_config(self.params))
-        self.input_topic = self.params["input_topic"]
-        self.output_topic = self.params["output_topic"]
-        self.published = 0
-        self.stage_ms: list[float] = []
-        self.pub = self.create_publisher(Scan, self.output_topic, data_qos(50))
-        self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos(50))
-        self.end = StageEnd(self, [self.input_topic], self.output_topic, self.params["end_timeout_s"],
-                            self.finish, missing_noun="scans")
+        self.connect()
         mode = "ground + ceiling" if self.splitter.config.indoor else "ground"
         self.get_logger().info(f"{self.input_topic} -> {self.output_topic} ({mode}, {self.params['beams']} beams)")
 
-    def on_scan(self, msg: Scan) -> None:
-        self.end.count(self.input_topic)
-        started = time.perf_counter()
+    def process(self, msg: Scan) -> list[Scan]:
         if not self.params["forward_raw_clouds"]:
             msg.raw_clouds = []
         try:
             points = pointcloud2_to_array(msg.cloud, self.input_topic)
         except PointCloudError as error:
             self.get_logger().error(f"frame {msg.frame_index}: {error}; scan forwarded unchanged")
-            self.pub.publish(msg)  # never lose a frame: the next stages label it as they can
-            self.published += 1
-            return
+            return [msg]  # never lose a frame: the next stages label it as they can
         try:
             labels = self.splitter.classify(xyz_of(points, self.input_topic))
         except (PointCloudError, ValueError, RuntimeError) as error:
@@ -89,12 +78,7 @@ class GroundSplitNode(Node):
         cloud.point_step = appended.point_step
         cloud.row_step = appended.point_step * cloud.width
         cloud.data = u8_array(appended.data)
-        self.pub.publish(msg)
-        self.published += 1
-        self.stage_ms.append((time.perf_counter() - started) * 1e3)
-
-    def finish(self) -> StageReport:
-        return StageReport(self.published, f"end of stream after {self.published} scans", self.stage_ms)
+        return [msg]
 
 
 def main(argv: list[str] | None = None) -> int:
