@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1]
 for package in ("salt_common", "salt_sim"):
     sys.path.insert(0, str(ROOT / "src" / package))
 
-from salt_sim.scene import build_scene  # noqa: E402
+from salt_sim.scenarios import build_scene  # noqa: E402
 from salt_sim.simulate import simulate  # noqa: E402
 
 

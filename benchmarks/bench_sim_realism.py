@@ -44,7 +44,7 @@ def points_to_fix(run: Path, gt: Path, classes: str) -> float:
     without the ``points_to_fix`` summary key)."""
     from salt_eval.classes import get_class_map
     from salt_eval.io import load
-    from salt_eval.metrics import oracle_point_classes
+    from salt_eval.semantic import oracle_point_classes
 
     data = load(run, gt)
     class_map = get_class_map(classes)

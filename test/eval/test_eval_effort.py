@@ -12,7 +12,8 @@ from eval_scene import Scene, row
 
 from salt_eval import cli, report
 from salt_eval.classes import get_class_map
-from salt_eval.metrics import evaluate_sequence, format_result
+from salt_eval.metrics import evaluate_sequence
+from salt_eval.result import format_result
 
 CAR, ROAD, BUILDING, UNLABELED = 10, 40, 50, 0  # raw SemanticKITTI ids (car = thing, road/building = stuff)
 

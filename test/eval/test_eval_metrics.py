@@ -8,14 +8,12 @@ import numpy as np
 import pytest
 from eval_scene import Scene, row
 
+from salt_eval.association import association_quality
 from salt_eval.classes import get_class_map
-from salt_eval.metrics import (
-    association_quality,
-    evaluate_sequence,
-    pair_counts,
-    panoptic_counts,
-    semantic_oracle,
-)
+from salt_eval.counting import pair_counts
+from salt_eval.metrics import evaluate_sequence
+from salt_eval.panoptic import panoptic_counts
+from salt_eval.semantic import semantic_oracle
 
 CAR, PERSON, ROAD, BUILDING, VEGETATION, MOVING_CAR = 10, 30, 40, 50, 70, 252
 

@@ -10,7 +10,7 @@ from salt_sim.ground import Ground, add_region
 from salt_sim.materials import mat
 from salt_sim.primitives import PrimitiveBuilder
 from salt_sim.raycast import cast_rays
-from salt_sim.scene import build_scene
+from salt_sim.scenarios import build_scene
 from salt_sim.sensors import MODELS, directions_from_angles, firing_pattern, make_rig
 from salt_sim.simulate import simulate
 

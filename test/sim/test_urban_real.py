@@ -19,7 +19,7 @@ from salt_sim import classes as C
 from salt_sim.cli import build_parser, main
 from salt_sim.materials import mat
 from salt_sim.realism import SensorRealism
-from salt_sim.scene import SCENARIOS, build_scene
+from salt_sim.scenarios import SCENARIOS, build_scene
 from salt_sim.scene_real import PARKING_WIDTH, ROAD_HALF
 from salt_sim.sensors import MODELS, firing_pattern
 from salt_sim.simulate import simulate

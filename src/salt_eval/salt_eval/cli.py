@@ -19,7 +19,8 @@ from typing import Any
 from salt_common.wire import OBJECT_ID_BASE  # ground ids below, objects from here (salt_msgs/PointLabels)
 from salt_eval.classes import CLASS_MAPS, DEFAULT_CLASS_MAP
 from salt_eval.io import EvalInputError, load
-from salt_eval.metrics import evaluate_sequence, format_result
+from salt_eval.metrics import evaluate_sequence
+from salt_eval.result import format_result
 
 
 def build_parser(prog: str = "salt eval") -> argparse.ArgumentParser:

@@ -28,14 +28,7 @@ from salt_common.bag import list_topics
 from salt_eval.classes import ClassMap, get_class_map
 from salt_eval.cli import add_protocol_arguments, evaluate_run
 from salt_eval.io import EvalInputError, SequenceData, is_bag, load_run
-from salt_eval.metrics import (
-    CLASS_COLUMNS,
-    CLASS_HEADERS,
-    SUMMARY_COLUMNS,
-    effort_cells,
-    oracle_point_classes,
-    panoptic_counts,
-)
+from salt_eval.panoptic import panoptic_counts
 from salt_eval.pictures import (
     bev_bounds,
     ceiling_height,
@@ -48,6 +41,8 @@ from salt_eval.pictures import (
     render_bev,
     segment_colours,
 )
+from salt_eval.result import CLASS_COLUMNS, CLASS_HEADERS, SUMMARY_COLUMNS, effort_cells
+from salt_eval.semantic import oracle_point_classes
 
 MAX_ACCUMULATED_POINTS = 1_500_000
 MAX_RUN_PICTURES = 80

@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from salt_sim.scene import SCENARIOS
+from salt_sim.scenarios import SCENARIOS
 from salt_sim.sensors import MODELS, RIG_NAMES
 
 

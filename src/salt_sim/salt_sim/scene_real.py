@@ -32,17 +32,16 @@ from salt_sim.ground import Ground, add_region
 from salt_sim.materials import mat
 from salt_sim.primitives import PrimitiveBuilder
 from salt_sim.realism import SensorRealism
-from salt_sim.scene import (
-    DynamicObject,
-    Scene,
-    _car_drawer,
-    _constant,
-    _cyclist_drawer,
-    _Ids,
-    _random_ground,
-    _sidewalk_loops,
-    _slab_strip,
-    _z,
+from salt_sim.scene import DynamicObject, Scene
+from salt_sim.scene_kit import (
+    InstanceIds,
+    car_drawer,
+    constant_speed,
+    cyclist_drawer,
+    ground_z,
+    random_ground,
+    sidewalk_loops,
+    slab_strip,
 )
 from salt_sim.trajectory import Mover, Path, SpeedProfile
 
@@ -79,7 +78,7 @@ def add_hedge(b: PrimitiveBuilder, rng: np.random.Generator, x0: float, x1: floa
         h = max(0.5, height + float(rng.normal(0.0, 0.12)))
         grow = float(rng.uniform(-0.08, 0.12))
         cx, cy = pos + piece / 2, (y0 + y1) / 2
-        z = _z(ground, cx, cy) + base
+        z = ground_z(ground, cx, cy) + base
         b.box((cx, cy, z + h / 2 - 0.05), (piece + 0.1, abs(y1 - y0) + grow, h + 0.1), 0.0, C.VEGETATION, 0,
               mat("foliage"), float(rng.uniform(0.8, 1.2)), mean_free_path=float(rng.uniform(0.12, 0.22)))
         pos += piece
@@ -95,11 +94,11 @@ def add_climber(b: PrimitiveBuilder, rng: np.random.Generator, x0: float, x1: fl
 
 # --------------------------------------------------------------------------- scene
 def urban_real(rng: np.random.Generator, seed: int) -> Scene:
-    slope, bumps = _random_ground(rng, 0.012, 0.12)
+    slope, bumps = random_ground(rng, 0.012, 0.12)
     ground = Ground(slope, bumps, C.TERRAIN, mat("grass_lawn"), np.zeros((0, 9)))
     regions: list[tuple] = []
     b = PrimitiveBuilder()
-    ids = _Ids()
+    ids = InstanceIds()
     extent = EXTENT
     y_kerbs = {-1: ROAD_HALF + GUTTER, 1: ROAD_HALF + PARKING_WIDTH}
     road_materials = ("asphalt_worn", "asphalt_worn", "cobble", "paving_grey")
@@ -142,7 +141,7 @@ def urban_real(rng: np.random.Generator, seed: int) -> Scene:
         def strip(a: float, c: float, lo: float, hi: float, semantic: int, material: str, offset: float,
                   _side: int = side) -> None:
             ya, yb = sorted((_side * lo, _side * hi))
-            _slab_strip(b, a, c, ya, yb, True, offset, semantic, mat(material))
+            slab_strip(b, a, c, ya, yb, True, offset, semantic, mat(material))
 
         strip(-extent, extent, y0, y_zone0, C.SIDEWALK, "kerb_stone", kerb)
         # Sidewalk proper: paving, cobbles or asphalt by stretches.
@@ -185,7 +184,8 @@ def urban_real(rng: np.random.Generator, seed: int) -> Scene:
                 ty = side * (y_zone0 + zone / 2 + float(rng.uniform(-0.15, 0.15)))
                 crown = float(rng.uniform(2.5, 4.5))
                 lean = (float(rng.normal(0, 0.4)), -side * float(rng.uniform(0.0, 1.0)))   # towards the road
-                add_street_tree(b, rng, t, ty, _z(ground, t, ty) + kerb, crown, float(rng.uniform(2.3, 3.6)), lean)
+                add_street_tree(b, rng, t, ty, ground_z(ground, t, ty) + kerb, crown, float(rng.uniform(2.3, 3.6)),
+                                lean)
                 trunks[side].append((t, ty))
             x += length
 
@@ -193,11 +193,12 @@ def urban_real(rng: np.random.Generator, seed: int) -> Scene:
         for k, (tx, ty) in enumerate(trunks[side]):
             if k % 3 == 1:
                 lx = tx + float(rng.choice([-1, 1]) * rng.uniform(0.9, 2.0))
-                O.add_street_lamp(b, lx, ty, _z(ground, lx, ty) + kerb, np.pi / 2 * -side, float(rng.uniform(5.5, 8)))
+                O.add_street_lamp(b, lx, ty, ground_z(ground, lx, ty) + kerb, np.pi / 2 * -side,
+                                  float(rng.uniform(5.5, 8)))
             elif rng.random() < 0.25:
                 sx = tx + float(rng.choice([-1, 1]) * rng.uniform(0.5, 1.2))
                 sy = side * (y_zone0 + 0.25)
-                O.add_traffic_sign(b, sx, sy, _z(ground, sx, sy) + kerb, 0.0 if side < 0 else np.pi,
+                O.add_traffic_sign(b, sx, sy, ground_z(ground, sx, sy) + kerb, 0.0 if side < 0 else np.pi,
                                    float(rng.uniform(2.0, 2.5)))
 
         # Frontage blocks behind the sidewalk.
@@ -212,7 +213,7 @@ def urban_real(rng: np.random.Generator, seed: int) -> Scene:
         cx = x + length / 2
         if rng.random() < 0.6:
             cy = y_kerbs[1] - float(rng.uniform(0.1, 0.3)) - width / 2
-            O.add_car(b, cx, cy, _z(ground, cx, cy), np.pi + float(rng.normal(0, 0.015)), size, C.CAR,
+            O.add_car(b, cx, cy, ground_z(ground, cx, cy), np.pi + float(rng.normal(0, 0.015)), size, C.CAR,
                       ids.new("car"), float(rng.uniform(0.3, 1.8)))
         x += length + float(rng.uniform(0.6, 2.5))
 
@@ -223,25 +224,25 @@ def urban_real(rng: np.random.Generator, seed: int) -> Scene:
         path = Path([(extent * 2, 1.5), (-extent * 2, 1.5)])
         start = float(rng.uniform(5, 25)) + 35.0 * k           # x at t = 0
         inst = ids.new("car")
-        dynamic.append(DynamicObject("car", C.MOVING_CAR, inst, Mover(path, _constant(speed), extent * 2 - start),
-                                     _car_drawer(str(rng.choice(sizes)), C.MOVING_CAR, inst,
+        dynamic.append(DynamicObject("car", C.MOVING_CAR, inst, Mover(path, constant_speed(speed), extent * 2 - start),
+                                     car_drawer(str(rng.choice(sizes)), C.MOVING_CAR, inst,
                                                  float(rng.uniform(0.4, 1.6)))))
     ahead = Path([(-extent * 2, -1.5), (extent * 2, -1.5)])
     inst = ids.new("car")
     dynamic.append(DynamicObject("car", C.MOVING_CAR, inst,
-                                 Mover(ahead, _constant(float(rng.uniform(7.5, 9.0))), extent * 2 + 18.0),
-                                 _car_drawer(str(rng.choice(sizes)), C.MOVING_CAR, inst, 1.0)))
+                                 Mover(ahead, constant_speed(float(rng.uniform(7.5, 9.0))), extent * 2 + 18.0),
+                                 car_drawer(str(rng.choice(sizes)), C.MOVING_CAR, inst, 1.0)))
     inst = ids.new("cyclist")
     dynamic.append(DynamicObject("cyclist", C.MOVING_BICYCLIST, inst,
                                  Mover(Path([(-extent * 2, -2.3), (extent * 2, -2.3)]),
-                                       _constant(float(rng.uniform(5.6, 6.2))), extent * 2 + 4.0),
-                                 _cyclist_drawer(C.MOVING_BICYCLIST, inst)))
+                                       constant_speed(float(rng.uniform(5.6, 6.2))), extent * 2 + 4.0),
+                                 cyclist_drawer(C.MOVING_BICYCLIST, inst)))
     for side in (-1, 1):
         kerb, zone, _ = sides[side]
         inner = y_kerbs[side] + KERB_STONE + zone
         spans = [(-float(rng.uniform(40, 80)), -float(rng.uniform(0, 10))),
                  (float(rng.uniform(0, 10)) + 2.0, float(rng.uniform(40, 80)))]
-        _sidewalk_loops(dynamic, ids, rng, True, inner, side, spans, kerb)
+        sidewalk_loops(dynamic, ids, rng, True, inner, side, spans, kerb)
 
     # Ego: 5 m/s, slows down for a while, pulls away (never faster than the cyclist ahead).
     ego_path = Path([(-25.0, -1.5), (extent * 2, -1.5)])
@@ -256,18 +257,19 @@ def _building(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, x0:
               near: float, depth: float, height: float) -> None:
     """A building over x0..x1 whose façade is at |y| = ``near`` and extends ``depth`` away from the street."""
     cx, cy = (x0 + x1) / 2, side * (near + depth / 2)
-    base = min(_z(ground, cx + dx, cy + dy) for dx in (-(x1 - x0) / 2, (x1 - x0) / 2) for dy in (-depth / 2, depth / 2))
+    base = min(ground_z(ground, cx + dx, cy + dy) for dx in (-(x1 - x0) / 2, (x1 - x0) / 2)
+               for dy in (-depth / 2, depth / 2))
     b.box((cx, cy, base - 1.0 + (height + 1.0) / 2), (x1 - x0, depth, height + 1.0), 0.0, C.BUILDING, 0,
           mat(str(rng.choice(["brick", "plaster", "concrete"]))), float(rng.uniform(0.7, 1.3)))
 
 
 def _fence(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, x0: float, x1: float, y: float,
            base: float, chain: bool) -> None:
-    zc = _z(ground, (x0 + x1) / 2, y) + base
+    zc = ground_z(ground, (x0 + x1) / 2, y) + base
     O.add_fence(b, x0, y, x1, y, zc, float(rng.uniform(1.0, 1.6)), chain)
 
 
-def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, regions: list[tuple], ids: _Ids,
+def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, regions: list[tuple], ids: InstanceIds,
               side: int, front: float, kerb: float) -> None:
     """Blocks behind the sidewalk (|y| >= ``front``): façades, front yards, parking courts."""
     sizes = list(O.CAR_SIZES)
@@ -282,7 +284,7 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
         kind = str(rng.choice(["facade", "yard", "court"], p=[0.35, 0.38, 0.27]))
         if kind == "facade":
             _building(b, rng, ground, x0, x1, side, front, float(rng.uniform(10, 16)), float(rng.uniform(8, 20)))
-            z = _z(ground, (x0 + x1) / 2, y(front)) + kerb
+            z = ground_z(ground, (x0 + x1) / 2, y(front)) + kerb
             pos = x0 + float(rng.uniform(0, 3))
             while pos < x1 - 2:                            # climbers and hedges against the façade
                 span = min(float(rng.uniform(2, 7)), x1 - pos)
@@ -301,7 +303,7 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
             lawn_base = kerb if lawn_raised else 0.0
             if lawn_raised:
                 ya, yb = sorted((y(front), y(front + depth + 0.5)))
-                _slab_strip(b, x0, x1, ya, yb, True, kerb, C.TERRAIN, mat("grass_lawn"))
+                slab_strip(b, x0, x1, ya, yb, True, kerb, C.TERRAIN, mat("grass_lawn"))
             drive = None
             if not lawn_raised and depth > 5.2 and rng.random() < 0.6:
                 drive = x0 + float(rng.uniform(2.0, length - 2.0))
@@ -310,8 +312,8 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
                 clen = O.CAR_SIZES[size][0]
                 gap = float(rng.uniform(0.0, 0.3))
                 cy = y(front + depth - gap - clen / 2)
-                O.add_car(b, drive, cy, _z(ground, drive, cy), side * np.pi / 2 + float(rng.normal(0, 0.03)), size,
-                          C.CAR, ids.new("car"), float(rng.uniform(0.3, 1.8)))
+                O.add_car(b, drive, cy, ground_z(ground, drive, cy), side * np.pi / 2 + float(rng.normal(0, 0.03)),
+                          size, C.CAR, ids.new("car"), float(rng.uniform(0.3, 1.8)))
             boundary = str(rng.choice(["hedge", "wood", "chain"], p=[0.45, 0.25, 0.3]))
             pieces = [(x0, x1)] if drive is None else [(x0, drive - 1.5), (drive + 1.5, x1)]
             for a, c in pieces:
@@ -330,7 +332,8 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
                         pos = a + float(rng.uniform(0.3, 2.0))
                         while pos < c - 0.3:
                             by = y(front + 0.05 + float(rng.uniform(-0.3, 0.3)))
-                            O.add_bush(b, rng, pos, by, _z(ground, pos, by) + lawn_base, float(rng.uniform(0.5, 1.1)))
+                            O.add_bush(b, rng, pos, by, ground_z(ground, pos, by) + lawn_base,
+                                       float(rng.uniform(0.5, 1.1)))
                             pos += float(rng.uniform(1.5, 4.0))
             if rng.random() < 0.75:                       # a yard tree whose crown reaches over the roof
                 tx = x0 + float(rng.uniform(1.5, length - 1.5))
@@ -339,13 +342,13 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
                 ty = y(front + depth - float(rng.uniform(0.8, 2.0)))
                 crown = float(rng.uniform(2.8, 4.5))
                 crown_base = max(2.3, house_h - float(rng.uniform(1.0, 2.5)))
-                add_street_tree(b, rng, tx, ty, _z(ground, tx, ty) + lawn_base, crown, crown_base,
+                add_street_tree(b, rng, tx, ty, ground_z(ground, tx, ty) + lawn_base, crown, crown_base,
                                 (0.0, side * float(rng.uniform(1, 2))))
         else:                                             # parking court: nose-in bays against a wall/hedge/fence
             court = 5.6
             back = front + court
             ya, yb = sorted((y(front), y(back)))
-            _slab_strip(b, x0, x1, ya, yb, True, kerb, C.PARKING, mat(str(rng.choice(["asphalt_worn", "cobble"]))))
+            slab_strip(b, x0, x1, ya, yb, True, kerb, C.PARKING, mat(str(rng.choice(["asphalt_worn", "cobble"]))))
             boundary = str(rng.choice(["wall", "hedge", "fence"], p=[0.4, 0.35, 0.25]))
             if boundary == "wall":
                 _building(b, rng, ground, x0, x1, side, back, float(rng.uniform(10, 15)), float(rng.uniform(6, 15)))
@@ -370,8 +373,8 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
                     if rng.random() < 0.8:
                         cy = y(back - float(rng.uniform(0.0, 0.3)) - cwid / 2)
                         cx = pos + clen / 2
-                        O.add_car(b, cx, cy, _z(ground, cx, cy) + kerb, float(rng.choice([0.0, np.pi])), size, C.CAR,
-                                  ids.new("car"), float(rng.uniform(0.3, 1.8)))
+                        O.add_car(b, cx, cy, ground_z(ground, cx, cy) + kerb, float(rng.choice([0.0, np.pi])), size,
+                                  C.CAR, ids.new("car"), float(rng.uniform(0.3, 1.8)))
                     pos += clen + float(rng.uniform(0.5, 1.5))
                 x += length + float(rng.uniform(0.0, 3.0))
                 continue
@@ -385,12 +388,12 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
                     cx = slot + float(rng.uniform(-0.12, 0.12))
                     nose_in = rng.random() < 0.7
                     yaw = side * np.pi / 2 + (0.0 if nose_in else np.pi) + float(rng.normal(0, 0.03))
-                    O.add_car(b, cx, cy, _z(ground, cx, cy) + kerb, yaw, size, C.CAR, ids.new("car"),
+                    O.add_car(b, cx, cy, ground_z(ground, cx, cy) + kerb, yaw, size, C.CAR, ids.new("car"),
                               float(rng.uniform(0.3, 1.8)))
                     if rng.random() < 0.12:               # somebody standing beside the car
                         py = y(back - clen + 0.4)
                         px = cx + float(rng.choice([-1, 1])) * 1.25
-                        O.add_person(b, px, py, _z(ground, px, py) + kerb, float(rng.uniform(-np.pi, np.pi)),
+                        O.add_person(b, px, py, ground_z(ground, px, py) + kerb, float(rng.uniform(-np.pi, np.pi)),
                                      float(rng.uniform(1.6, 1.9)), 0.0, C.PERSON, ids.new("person"), stride=0.0)
                 slot += 2.6
         x += length + float(rng.uniform(0.0, 3.0))

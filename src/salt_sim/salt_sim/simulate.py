@@ -15,7 +15,8 @@ import numpy as np
 
 from salt_sim import materials
 from salt_sim.raycast import cast_rays
-from salt_sim.scene import Scene, build_scene
+from salt_sim.scenarios import build_scene
+from salt_sim.scene import Scene
 from salt_sim.sensors import FRAME_PERIOD_S, MountedLidar, firing_pattern, make_rig
 
 START_NS = 1_700_000_000_000_000_000
