@@ -55,9 +55,13 @@ for iface in salt_msgs tf2_msgs; do
   fi
 done
 
-# 3. The Python packages, editable (no network: setuptools comes with the venv).
+# 3. The Python packages, editable. --no-deps: their declared dependencies are all pinned in
+#    requirements.txt (step 1), so nothing is resolved or downloaded here; --no-build-isolation: the
+#    venv's pinned setuptools builds them, offline. setup.py / setup.cfg / package.xml are for colcon
+#    (README: Building with colcon).
 packages=$(ls -d "$ROOT"/src/*/pyproject.toml | xargs -n1 dirname | sort)
-pkg_hash=$(hash_of $(for p in $packages; do echo "$p/pyproject.toml"; done))
+pkg_hash=$(hash_of $(for p in $packages; do for f in pyproject.toml setup.py setup.cfg package.xml; do
+  [ -f "$p/$f" ] && echo "$p/$f"; done; done))
 if ! fresh packages "$pkg_hash"; then
   log "installing the SALT-ROS packages"
   args=(); for p in $packages; do args+=(-e "$p"); done
