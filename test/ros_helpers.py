@@ -13,3 +13,25 @@ def spin_until(executor: Any, condition: Callable[[], bool], timeout_s: float = 
     while not condition() and time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
     assert condition(), f"not within {timeout_s} s"
+
+
+def single_lidar_scan(index: int, n_points: int, topic: str, frame_id: str = "hdl64", **fields: Any) -> Any:
+    """A salt_msgs/Scan of one LiDAR's ``n_points`` points at the origin (point_index 0..n-1), stamped
+    ``index + 1`` s, its raw cloud in ``frame_id``, as the odometry sends it to the writer; ``fields``: more
+    Scan fields."""
+    import numpy as np
+    from std_msgs.msg import Header
+
+    from salt_aggregation.merge import MERGED_DTYPE
+    from salt_common.pointcloud import structured
+    from salt_common.ros_msgs import ns_to_time, to_ros_pointcloud2
+    from salt_msgs.msg import Scan
+
+    header = Header(frame_id="base_link", stamp=ns_to_time(1_000_000_000 * (index + 1)))
+    points = np.zeros(n_points, MERGED_DTYPE)
+    points["point_index"] = np.arange(n_points)
+    raw = to_ros_pointcloud2(structured(x=points["x"], y=points["y"], z=points["z"]),
+                             Header(frame_id=frame_id, stamp=header.stamp))
+    return Scan(header=header, frame_index=index, cloud=to_ros_pointcloud2(points, header), source_topics=[topic],
+                source_stamps=[header.stamp], source_point_counts=[n_points], raw_clouds=[raw], odom_frame_id="odom",
+                pose_valid=True, **fields)

@@ -7,30 +7,22 @@ import json
 from pathlib import Path
 
 import numpy as np
+from ros_helpers import single_lidar_scan
 
 
 def test_clouds_lost_between_player_and_odometry_are_counted_and_the_run_is_not_complete(tmp_path: Path) -> None:
     import rclpy
-    from std_msgs.msg import Header
 
-    from salt_aggregation.merge import MERGED_DTYPE
     from salt_bringup.domain import DomainLease
     from salt_bringup.writer_node import WriterNode
-    from salt_common.pointcloud import structured
-    from salt_common.ros_msgs import ns_to_time, to_ros_pointcloud2, u32_array
+    from salt_common.ros_msgs import u32_array
     from salt_msgs.msg import PointLabels, Scan, StreamEnd
 
     n, topic = 100, "/lidar/hdl64/points"
 
     def scan(index: int) -> Scan:
-        header = Header(frame_id="base_link", stamp=ns_to_time(1_000_000_000 * (index + 1)))
-        points = np.zeros(n, MERGED_DTYPE)
-        points["point_index"] = np.arange(n)
-        raw = to_ros_pointcloud2(structured(x=points["x"], y=points["y"], z=points["z"]),
-                                 Header(frame_id="hdl64", stamp=header.stamp))
-        return Scan(header=header, frame_index=index, cloud=to_ros_pointcloud2(points, header), source_topics=[topic],
-                    source_stamps=[header.stamp], source_point_counts=[n], raw_clouds=[raw], odom_frame_id="odom",
-                    pose_valid=True, warnings=[f"frame {index}: duplicate stamp 5 ns (the same as frame 0)"] * index)
+        stamp_problems = [f"frame {index}: duplicate stamp 5 ns (the same as frame 0)"] * index
+        return single_lidar_scan(index, n, topic, warnings=stamp_problems)
 
     lease = DomainLease()
     rclpy.init(args=["salt", "--ros-args", "-p", f"out_dir:={tmp_path / 'run'}", "-p", "odometry_node:=''"],

@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from ros_helpers import single_lidar_scan
 
 from salt_bringup.writer_core import MAX_INSTANCE_IDS, SemanticKittiWriter
 from salt_common import semantic_kitti as kitti
@@ -81,27 +82,18 @@ def test_writer_node_keeps_32_bit_ids_on_topics_and_mcap_and_splits_the_kitti_ou
     import json
 
     import rclpy
-    from std_msgs.msg import Header
 
-    from salt_aggregation.merge import MERGED_DTYPE
     from salt_bringup.domain import DomainLease
     from salt_bringup.writer_node import WriterNode
     from salt_common.bag import read_messages
-    from salt_common.pointcloud import pointcloud2_to_array, structured
-    from salt_common.ros_msgs import ns_to_time, to_ros_pointcloud2, u32_array
+    from salt_common.pointcloud import pointcloud2_to_array
+    from salt_common.ros_msgs import u32_array
     from salt_msgs.msg import PointLabels, Scan
 
     n, topic = 40_000, "/lidar/hdl64/points"
 
     def scan(index: int) -> Scan:
-        header = Header(frame_id="base_link", stamp=ns_to_time(1_000_000_000 * (index + 1)))
-        points = np.zeros(n, MERGED_DTYPE)
-        points["point_index"] = np.arange(n)
-        raw = to_ros_pointcloud2(structured(x=points["x"], y=points["y"], z=points["z"]),
-                                 Header(frame_id="hdl64", stamp=header.stamp))
-        return Scan(header=header, frame_index=index, cloud=to_ros_pointcloud2(points, header), source_topics=[topic],
-                    source_stamps=[header.stamp], source_point_counts=[n], raw_clouds=[raw], odom_frame_id="odom",
-                    pose_valid=True)
+        return single_lidar_scan(index, n, topic)
 
     segment_ids = [np.arange(n, dtype=np.uint32) + 3_000_000_000 + index * n for index in range(2)]
     lease = DomainLease()

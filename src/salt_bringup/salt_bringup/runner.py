@@ -25,6 +25,15 @@ from salt_bringup.fork_server import ForkedProcess, ForkServer, ForkServerError,
 from salt_bringup.graph import PLAYER, GraphSpec, NodeSpec
 
 
+def log_tail(path: Path, lines: int = 15) -> str:
+    """The last ``lines`` lines of a log ('' when it cannot be read)."""
+    try:
+        with open(path, errors="replace") as handle:
+            return "".join(deque(handle, maxlen=lines))
+    except OSError:
+        return ""
+
+
 @dataclass
 class NodeProcess:
     spec: NodeSpec
@@ -32,11 +41,7 @@ class NodeProcess:
     log_path: Path
 
     def tail(self, lines: int = 15) -> str:
-        try:
-            with open(self.log_path, errors="replace") as handle:
-                return "".join(deque(handle, maxlen=lines))
-        except OSError:
-            return ""
+        return log_tail(self.log_path, lines)
 
 
 @dataclass
@@ -174,11 +179,7 @@ class Death:
         return f"{what} died: {how_it_ended(self.returncode)}; log {self.log_path}"
 
     def tail(self, lines: int = 15) -> str:
-        try:
-            with open(self.log_path, errors="replace") as handle:
-                return "".join(deque(handle, maxlen=lines))
-        except OSError:
-            return ""
+        return log_tail(self.log_path, lines)
 
     def as_json(self) -> dict:
         code = self.returncode
