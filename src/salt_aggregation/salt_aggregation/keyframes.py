@@ -21,12 +21,12 @@ class KeyframeConfig:
     """The keyframe rule's parameters (``SuperframeConfig`` extends them: the ``superframe`` node
     declares every knob under these names)."""
 
-    keyframe_translation_m: float = knob(10.0, "translation since the last keyframe that makes a new "
-                                         "keyframe, m", min_value=0.01, max_value=10000.0)
-    keyframe_rotation_deg: float = knob(45.0, "rotation since the last keyframe that makes a new "
-                                        "keyframe, degrees", min_value=0.01, max_value=180.0)
-    window_frames: int = knob(7, "sn: frames in a superframe (centre +/- floor(sn/2)); also the "
-                              "largest keyframe spacing", min_value=1, max_value=101)
+    keyframe_translation_m: float = knob(10.0, "translation since the last keyframe that makes a new keyframe, m",
+                                         min_value=0.01, max_value=10000.0)
+    keyframe_rotation_deg: float = knob(45.0, "rotation since the last keyframe that makes a new keyframe, degrees",
+                                        min_value=0.01, max_value=180.0)
+    window_frames: int = knob(7, "sn: frames in a superframe (centre +/- floor(sn/2)); also the largest keyframe "
+                              "spacing", min_value=1, max_value=101)
 
     @property
     def max_frames_between(self) -> int:

@@ -117,6 +117,24 @@ def _pixel_drawn(open_count: np.ndarray, tile_open: np.ndarray, blocks_w: int, t
 
 
 @njit(cache=True, nogil=True)
+def _fill_row_span(voxel_index: np.ndarray, depth: np.ndarray, rgb: np.ndarray, colours: np.ndarray,
+                   has_colours: bool, vid: int, index: np.uint32, d: np.float32, open_count: np.ndarray,
+                   tile_open: np.ndarray, blocks_w: int, tiles_w: int, width: int, r: int, c0: int,
+                   c1: int) -> None:
+    """Give voxel ``vid`` every still-empty pixel of row ``r`` from column ``c0`` to ``c1``: both the
+    rectangle and the hull path end in this (nearest first, so the first write wins)."""
+    base = r * width
+    for c in range(c0, c1 + 1):
+        p = base + c
+        if voxel_index[p] == NO_VOXEL:
+            voxel_index[p] = index
+            depth[p] = d
+            if has_colours:
+                rgb[p, 0], rgb[p, 1], rgb[p, 2] = colours[vid, 0], colours[vid, 1], colours[vid, 2]
+            _pixel_drawn(open_count, tile_open, blocks_w, tiles_w, r, c)
+
+
+@njit(cache=True, nogil=True)
 def draw_voxels(sort: np.ndarray, ids: np.ndarray, xs: np.ndarray, ys: np.ndarray, zs: np.ndarray,
                 us: np.ndarray, vs: np.ndarray, rus: np.ndarray, rvs: np.ndarray, world: np.ndarray,
                 origin: np.ndarray, offsets: np.ndarray, silhouette: np.ndarray, fx: np.float32,
@@ -175,14 +193,8 @@ def draw_voxels(sort: np.ndarray, ids: np.ndarray, xs: np.ndarray, ys: np.ndarra
             c0, c1 = max(int(np.rint(umin)), 0), min(int(np.rint(umax)), width - 1)
             r0, r1 = max(int(np.rint(vmin)), 0), min(int(np.rint(vmax)), height - 1)
             for r in range(r0, r1 + 1):
-                for c in range(c0, c1 + 1):
-                    p = r * width + c
-                    if voxel_index[p] == NO_VOXEL:
-                        voxel_index[p] = index
-                        depth[p] = d
-                        if has_colours:
-                            rgb[p, 0], rgb[p, 1], rgb[p, 2] = colours[vid, 0], colours[vid, 1], colours[vid, 2]
-                        _pixel_drawn(open_count, tile_open, blocks_w, tiles_w, r, c)
+                _fill_row_span(voxel_index, depth, rgb, colours, has_colours, vid, index, d, open_count, tile_open,
+                               blocks_w, tiles_w, width, r, c0, c1)
             continue
 
         # Exact hull: silhouette loop of the viewing region, its edges as left / right span bounds.
@@ -224,12 +236,5 @@ def draw_voxels(sort: np.ndarray, ids: np.ndarray, xs: np.ndarray, ys: np.ndarra
                 right = min(right, right_p[k] + right_q[k] * row_v)
             c0 = int(min(max(np.ceil(left), 0.0), width))
             c1 = int(min(max(np.floor(right), -1.0), width - 1))
-            base = r * width
-            for c in range(c0, c1 + 1):
-                p = base + c
-                if voxel_index[p] == NO_VOXEL:
-                    voxel_index[p] = index
-                    depth[p] = d
-                    if has_colours:
-                        rgb[p, 0], rgb[p, 1], rgb[p, 2] = colours[vid, 0], colours[vid, 1], colours[vid, 2]
-                    _pixel_drawn(open_count, tile_open, blocks_w, tiles_w, r, c)
+            _fill_row_span(voxel_index, depth, rgb, colours, has_colours, vid, index, d, open_count, tile_open,
+                           blocks_w, tiles_w, width, r, c0, c1)

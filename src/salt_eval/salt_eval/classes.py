@@ -22,38 +22,42 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: (name, is_thing, raw SemanticKITTI ids) in dense order; index 0 is "unlabeled" (ignored).
-_BASE_CLASSES: tuple[tuple[str, bool, tuple[int, ...]], ...] = (
-    ("unlabeled", False, (0, 1)),
-    ("car", True, (10, 252)),
-    ("bicycle", True, (11,)),
-    ("motorcycle", True, (15,)),
-    ("truck", True, (18, 258)),
-    ("other-vehicle", True, (13, 16, 20, 256, 257, 259)),
-    ("person", True, (30, 254)),
-    ("bicyclist", True, (31, 253)),
-    ("motorcyclist", True, (32, 255)),
-    ("road", False, (40, 60)),
-    ("parking", False, (44,)),
-    ("sidewalk", False, (48,)),
-    ("other-ground", False, (49,)),
-    ("building", False, (50,)),
-    ("fence", False, (51,)),
-    ("vegetation", False, (70,)),
-    ("trunk", False, (71,)),
-    ("terrain", False, (72,)),
-    ("pole", False, (80,)),
-    ("traffic-sign", False, (81,)),
+_ClassRow = tuple[str, bool, tuple[int, ...], tuple[int, int, int]]
+
+#: One row per dense class, in dense order: (name, is_thing, raw SemanticKITTI ids, BGR colour for
+#: pictures: our own palette, close to the usual KITTI look). Index 0 ("unlabeled") is ignored. The
+#: strict ``semantic-kitti`` map has the first ``_KITTI_CLASS_COUNT`` rows, ``salt`` all of them.
+_CLASSES: tuple[_ClassRow, ...] = (
+    ("unlabeled", False, (0, 1), (60, 60, 60)),
+    ("car", True, (10, 252), (245, 150, 100)),
+    ("bicycle", True, (11,), (230, 230, 100)),
+    ("motorcycle", True, (15,), (150, 60, 30)),
+    ("truck", True, (18, 258), (180, 30, 80)),
+    ("other-vehicle", True, (13, 16, 20, 256, 257, 259), (250, 80, 100)),
+    ("person", True, (30, 254), (40, 40, 255)),
+    ("bicyclist", True, (31, 253), (255, 40, 200)),
+    ("motorcyclist", True, (32, 255), (90, 30, 150)),
+    ("road", False, (40, 60), (255, 0, 255)),
+    ("parking", False, (44,), (255, 150, 255)),
+    ("sidewalk", False, (48,), (75, 0, 75)),
+    ("other-ground", False, (49,), (175, 0, 75)),
+    ("building", False, (50,), (0, 200, 255)),
+    ("fence", False, (51,), (50, 120, 255)),
+    ("vegetation", False, (70,), (0, 175, 0)),
+    ("trunk", False, (71,), (0, 60, 135)),
+    ("terrain", False, (72,), (80, 240, 150)),
+    ("pole", False, (80,), (150, 240, 255)),
+    ("traffic-sign", False, (81,), (255, 255, 255)),
+    # salt only: stuff the simulated scenes label columns, shelves and bins with, and the ids salt_sim
+    # gives the paper's indoor classes that SemanticKITTI lacks (salt_sim/classes.py)
+    ("other-structure", False, (52,), (0, 150, 255)),
+    ("other-object", False, (99,), (50, 255, 255)),
+    ("ceiling", False, (53,), (200, 200, 120)),
+    ("table", True, (90,), (40, 110, 200)),
+    ("sofa", True, (91,), (160, 80, 220)),
+    ("chair", True, (92,), (80, 200, 240)),
 )
-_SALT_EXTRA: tuple[tuple[str, bool, tuple[int, ...]], ...] = (
-    ("other-structure", False, (52,)),
-    ("other-object", False, (99,)),
-    # ids salt_sim gives the paper's indoor classes that SemanticKITTI lacks (salt_sim/classes.py)
-    ("ceiling", False, (53,)),
-    ("table", True, (90,)),
-    ("sofa", True, (91,)),
-    ("chair", True, (92,)),
-)
+_KITTI_CLASS_COUNT = 20  # "unlabeled" + the benchmark's 19 classes
 #: Raw ids known to SemanticKITTI but deliberately ignored by the strict map.
 _KITTI_IGNORED_RAW = (52, 99)
 
@@ -93,11 +97,10 @@ class ClassMap:
         return self.names.index(name)
 
 
-def _build(name: str, table: tuple[tuple[str, bool, tuple[int, ...]], ...],
-           ignored_known: tuple[int, ...]) -> ClassMap:
+def _build(name: str, table: tuple[_ClassRow, ...], ignored_known: tuple[int, ...]) -> ClassMap:
     lookup = np.zeros(RAW_ID_RANGE, dtype=np.uint8)
     known = np.zeros(RAW_ID_RANGE, dtype=bool)
-    for dense, (_, _, raws) in enumerate(table):
+    for dense, (_, _, raws, _) in enumerate(table):
         lookup[list(raws)] = dense
         known[list(raws)] = True
     known[list(ignored_known)] = True
@@ -112,40 +115,13 @@ def _build(name: str, table: tuple[tuple[str, bool, tuple[int, ...]], ...],
 
 
 CLASS_MAPS: dict[str, ClassMap] = {
-    "salt": _build("salt", _BASE_CLASSES + _SALT_EXTRA, ()),
-    "semantic-kitti": _build("semantic-kitti", _BASE_CLASSES, _KITTI_IGNORED_RAW),
+    "salt": _build("salt", _CLASSES, ()),
+    "semantic-kitti": _build("semantic-kitti", _CLASSES[:_KITTI_CLASS_COUNT], _KITTI_IGNORED_RAW),
 }
 DEFAULT_CLASS_MAP = "salt"
 
-#: BGR colours per dense class for pictures (our own palette, close to the usual KITTI look).
-CLASS_COLOURS_BGR: dict[str, tuple[int, int, int]] = {
-    "unlabeled": (60, 60, 60),
-    "car": (245, 150, 100),
-    "bicycle": (230, 230, 100),
-    "motorcycle": (150, 60, 30),
-    "truck": (180, 30, 80),
-    "other-vehicle": (250, 80, 100),
-    "person": (40, 40, 255),
-    "bicyclist": (255, 40, 200),
-    "motorcyclist": (90, 30, 150),
-    "road": (255, 0, 255),
-    "parking": (255, 150, 255),
-    "sidewalk": (75, 0, 75),
-    "other-ground": (175, 0, 75),
-    "building": (0, 200, 255),
-    "fence": (50, 120, 255),
-    "vegetation": (0, 175, 0),
-    "trunk": (0, 60, 135),
-    "terrain": (80, 240, 150),
-    "pole": (150, 240, 255),
-    "traffic-sign": (255, 255, 255),
-    "other-structure": (0, 150, 255),
-    "other-object": (50, 255, 255),
-    "ceiling": (200, 200, 120),
-    "table": (40, 110, 200),
-    "sofa": (160, 80, 220),
-    "chair": (80, 200, 240),
-}
+#: BGR colour per class name, for pictures.
+CLASS_COLOURS_BGR: dict[str, tuple[int, int, int]] = {name: colour for name, _, _, colour in _CLASSES}
 
 
 def get_class_map(name: str = DEFAULT_CLASS_MAP) -> ClassMap:

@@ -1,5 +1,6 @@
 """Building blocks the scenario builders share: instance ids, ground heights, random ground,
-raised strips, drawers of moving people / cars / cyclists, walkers on sidewalk loops."""
+raised strips, drawers of moving people / cars / cyclists, moving cars and cyclists on their
+paths, walkers on sidewalk loops."""
 
 from __future__ import annotations
 
@@ -10,12 +11,14 @@ import numpy as np
 from salt_sim import classes as C
 from salt_sim import objects as O
 from salt_sim.ground import Ground
+from salt_sim.materials import mat
 from salt_sim.primitives import PrimitiveBuilder
 from salt_sim.scene import DynamicObject
 from salt_sim.trajectory import Mover, Path, SpeedProfile
 
-__all__ = ["InstanceIds", "add_walker", "car_drawer", "constant_speed", "cyclist_drawer", "ground_z",
-           "person_drawer", "random_ground", "sidewalk_loops", "slab_strip"]
+__all__ = ["InstanceIds", "add_moving_car", "add_moving_cyclist", "add_walker", "car_drawer", "constant_speed",
+           "cyclist_drawer", "ground_z", "lane_along_x", "person_drawer", "random_ground", "sidewalk_loops",
+           "slab_strip", "start_outdoor_scene"]
 
 
 class InstanceIds:
@@ -43,6 +46,16 @@ def random_ground(rng: np.random.Generator, slope: float, bump: float) -> tuple[
         k = 2 * np.pi / (wavelength * rng.uniform(0.8, 1.25))
         bumps.append((amp, k, k * rng.uniform(0.6, 1.4), rng.uniform(0, 2 * np.pi), rng.uniform(0, 2 * np.pi)))
     return slope_xy, np.asarray(bumps)
+
+
+def start_outdoor_scene(rng: np.random.Generator, slope: float, bump: float, lawn: str
+                        ) -> tuple[Ground, list[tuple], PrimitiveBuilder, InstanceIds]:
+    """What every outdoor scenario starts from: random terrain (class TERRAIN, material ``lawn``),
+    an empty list of ground regions (the scenario stores them in ``ground.regions`` when done),
+    an empty primitive builder and fresh instance ids."""
+    slope_xy, bumps = random_ground(rng, slope, bump)
+    ground = Ground(slope_xy, bumps, C.TERRAIN, mat(lawn), np.zeros((0, 9)))
+    return ground, [], PrimitiveBuilder(), InstanceIds()
 
 
 def slab_strip(b: PrimitiveBuilder, x0: float, x1: float, y0: float, y1: float, along_x: bool,
@@ -80,6 +93,29 @@ def cyclist_drawer(semantic: int, instance: int) -> Callable:
 
 def constant_speed(speed: float) -> SpeedProfile:
     return SpeedProfile(speed)
+
+
+def lane_along_x(y: float, direction: int, x_at_start: float, reach: float) -> tuple[Path, float]:
+    """A straight lane along x at ``y``, driven in ``direction`` (+1 / -1) from x = -direction * reach
+    to direction * reach, and the arc length at which a mover on it is at ``x_at_start``."""
+    path = Path([(-direction * reach, y), (direction * reach, y)])
+    return path, reach + direction * x_at_start
+
+
+def add_moving_car(dynamic: list[DynamicObject], ids: InstanceIds, path: Path, speed: float, start_s: float,
+                   size: str, paint: float) -> None:
+    """A car of ``size`` (``O.CAR_SIZES``) driving ``path`` at ``speed`` from arc length ``start_s``."""
+    inst = ids.new("car")
+    dynamic.append(DynamicObject("car", C.MOVING_CAR, inst, Mover(path, constant_speed(speed), start_s),
+                                 car_drawer(size, C.MOVING_CAR, inst, paint)))
+
+
+def add_moving_cyclist(dynamic: list[DynamicObject], ids: InstanceIds, path: Path, speed: float,
+                       start_s: float) -> None:
+    """A cyclist riding ``path`` at ``speed`` from arc length ``start_s``."""
+    inst = ids.new("cyclist")
+    dynamic.append(DynamicObject("cyclist", C.MOVING_BICYCLIST, inst, Mover(path, constant_speed(speed), start_s),
+                                 cyclist_drawer(C.MOVING_BICYCLIST, inst)))
 
 
 def add_walker(dynamic: list[DynamicObject], ids: InstanceIds, rng: np.random.Generator, path: Path,

@@ -28,21 +28,12 @@ import numpy as np
 
 from salt_sim import classes as C
 from salt_sim import objects as O
+from salt_sim import scene_kit as kit
 from salt_sim.ground import Ground, add_region
 from salt_sim.materials import mat
 from salt_sim.primitives import PrimitiveBuilder
 from salt_sim.realism import SensorRealism
 from salt_sim.scene import DynamicObject, Scene
-from salt_sim.scene_kit import (
-    InstanceIds,
-    car_drawer,
-    constant_speed,
-    cyclist_drawer,
-    ground_z,
-    random_ground,
-    sidewalk_loops,
-    slab_strip,
-)
 from salt_sim.trajectory import Mover, Path, SpeedProfile
 
 EXTENT = 100.0          # the street runs along x in [-EXTENT, EXTENT]
@@ -78,7 +69,7 @@ def add_hedge(b: PrimitiveBuilder, rng: np.random.Generator, x0: float, x1: floa
         h = max(0.5, height + float(rng.normal(0.0, 0.12)))
         grow = float(rng.uniform(-0.08, 0.12))
         cx, cy = pos + piece / 2, (y0 + y1) / 2
-        z = ground_z(ground, cx, cy) + base
+        z = kit.ground_z(ground, cx, cy) + base
         b.box((cx, cy, z + h / 2 - 0.05), (piece + 0.1, abs(y1 - y0) + grow, h + 0.1), 0.0, C.VEGETATION, 0,
               mat("foliage"), float(rng.uniform(0.8, 1.2)), mean_free_path=float(rng.uniform(0.12, 0.22)))
         pos += piece
@@ -94,11 +85,7 @@ def add_climber(b: PrimitiveBuilder, rng: np.random.Generator, x0: float, x1: fl
 
 # --------------------------------------------------------------------------- scene
 def urban_real(rng: np.random.Generator, seed: int) -> Scene:
-    slope, bumps = random_ground(rng, 0.012, 0.12)
-    ground = Ground(slope, bumps, C.TERRAIN, mat("grass_lawn"), np.zeros((0, 9)))
-    regions: list[tuple] = []
-    b = PrimitiveBuilder()
-    ids = InstanceIds()
+    ground, regions, b, ids = kit.start_outdoor_scene(rng, 0.012, 0.12, "grass_lawn")
     extent = EXTENT
     y_kerbs = {-1: ROAD_HALF + GUTTER, 1: ROAD_HALF + PARKING_WIDTH}
     road_materials = ("asphalt_worn", "asphalt_worn", "cobble", "paving_grey")
@@ -141,7 +128,7 @@ def urban_real(rng: np.random.Generator, seed: int) -> Scene:
         def strip(a: float, c: float, lo: float, hi: float, semantic: int, material: str, offset: float,
                   _side: int = side) -> None:
             ya, yb = sorted((_side * lo, _side * hi))
-            slab_strip(b, a, c, ya, yb, True, offset, semantic, mat(material))
+            kit.slab_strip(b, a, c, ya, yb, True, offset, semantic, mat(material))
 
         strip(-extent, extent, y0, y_zone0, C.SIDEWALK, "kerb_stone", kerb)
         # Sidewalk proper: paving, cobbles or asphalt by stretches.
@@ -184,7 +171,7 @@ def urban_real(rng: np.random.Generator, seed: int) -> Scene:
                 ty = side * (y_zone0 + zone / 2 + float(rng.uniform(-0.15, 0.15)))
                 crown = float(rng.uniform(2.5, 4.5))
                 lean = (float(rng.normal(0, 0.4)), -side * float(rng.uniform(0.0, 1.0)))   # towards the road
-                add_street_tree(b, rng, t, ty, ground_z(ground, t, ty) + kerb, crown, float(rng.uniform(2.3, 3.6)),
+                add_street_tree(b, rng, t, ty, kit.ground_z(ground, t, ty) + kerb, crown, float(rng.uniform(2.3, 3.6)),
                                 lean)
                 trunks[side].append((t, ty))
             x += length
@@ -193,12 +180,12 @@ def urban_real(rng: np.random.Generator, seed: int) -> Scene:
         for k, (tx, ty) in enumerate(trunks[side]):
             if k % 3 == 1:
                 lx = tx + float(rng.choice([-1, 1]) * rng.uniform(0.9, 2.0))
-                O.add_street_lamp(b, lx, ty, ground_z(ground, lx, ty) + kerb, np.pi / 2 * -side,
+                O.add_street_lamp(b, lx, ty, kit.ground_z(ground, lx, ty) + kerb, np.pi / 2 * -side,
                                   float(rng.uniform(5.5, 8)))
             elif rng.random() < 0.25:
                 sx = tx + float(rng.choice([-1, 1]) * rng.uniform(0.5, 1.2))
                 sy = side * (y_zone0 + 0.25)
-                O.add_traffic_sign(b, sx, sy, ground_z(ground, sx, sy) + kerb, 0.0 if side < 0 else np.pi,
+                O.add_traffic_sign(b, sx, sy, kit.ground_z(ground, sx, sy) + kerb, 0.0 if side < 0 else np.pi,
                                    float(rng.uniform(2.0, 2.5)))
 
         # Frontage blocks behind the sidewalk.
@@ -213,7 +200,7 @@ def urban_real(rng: np.random.Generator, seed: int) -> Scene:
         cx = x + length / 2
         if rng.random() < 0.6:
             cy = y_kerbs[1] - float(rng.uniform(0.1, 0.3)) - width / 2
-            O.add_car(b, cx, cy, ground_z(ground, cx, cy), np.pi + float(rng.normal(0, 0.015)), size, C.CAR,
+            O.add_car(b, cx, cy, kit.ground_z(ground, cx, cy), np.pi + float(rng.normal(0, 0.015)), size, C.CAR,
                       ids.new("car"), float(rng.uniform(0.3, 1.8)))
         x += length + float(rng.uniform(0.6, 2.5))
 
@@ -221,28 +208,19 @@ def urban_real(rng: np.random.Generator, seed: int) -> Scene:
     dynamic: list[DynamicObject] = []
     for k in range(3):
         speed = float(rng.uniform(8, 12))
-        path = Path([(extent * 2, 1.5), (-extent * 2, 1.5)])
         start = float(rng.uniform(5, 25)) + 35.0 * k           # x at t = 0
-        inst = ids.new("car")
-        dynamic.append(DynamicObject("car", C.MOVING_CAR, inst, Mover(path, constant_speed(speed), extent * 2 - start),
-                                     car_drawer(str(rng.choice(sizes)), C.MOVING_CAR, inst,
-                                                 float(rng.uniform(0.4, 1.6)))))
-    ahead = Path([(-extent * 2, -1.5), (extent * 2, -1.5)])
-    inst = ids.new("car")
-    dynamic.append(DynamicObject("car", C.MOVING_CAR, inst,
-                                 Mover(ahead, constant_speed(float(rng.uniform(7.5, 9.0))), extent * 2 + 18.0),
-                                 car_drawer(str(rng.choice(sizes)), C.MOVING_CAR, inst, 1.0)))
-    inst = ids.new("cyclist")
-    dynamic.append(DynamicObject("cyclist", C.MOVING_BICYCLIST, inst,
-                                 Mover(Path([(-extent * 2, -2.3), (extent * 2, -2.3)]),
-                                       constant_speed(float(rng.uniform(5.6, 6.2))), extent * 2 + 4.0),
-                                 cyclist_drawer(C.MOVING_BICYCLIST, inst)))
+        path, start_s = kit.lane_along_x(1.5, -1, start, extent * 2)
+        kit.add_moving_car(dynamic, ids, path, speed, start_s, str(rng.choice(sizes)), float(rng.uniform(0.4, 1.6)))
+    ahead, start_s = kit.lane_along_x(-1.5, 1, 18.0, extent * 2)
+    kit.add_moving_car(dynamic, ids, ahead, float(rng.uniform(7.5, 9.0)), start_s, str(rng.choice(sizes)), 1.0)
+    path, start_s = kit.lane_along_x(-2.3, 1, 4.0, extent * 2)
+    kit.add_moving_cyclist(dynamic, ids, path, float(rng.uniform(5.6, 6.2)), start_s)
     for side in (-1, 1):
         kerb, zone, _ = sides[side]
         inner = y_kerbs[side] + KERB_STONE + zone
         spans = [(-float(rng.uniform(40, 80)), -float(rng.uniform(0, 10))),
                  (float(rng.uniform(0, 10)) + 2.0, float(rng.uniform(40, 80)))]
-        sidewalk_loops(dynamic, ids, rng, True, inner, side, spans, kerb)
+        kit.sidewalk_loops(dynamic, ids, rng, True, inner, side, spans, kerb)
 
     # Ego: 5 m/s, slows down for a while, pulls away (never faster than the cyclist ahead).
     ego_path = Path([(-25.0, -1.5), (extent * 2, -1.5)])
@@ -257,7 +235,7 @@ def _building(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, x0:
               near: float, depth: float, height: float) -> None:
     """A building over x0..x1 whose façade is at |y| = ``near`` and extends ``depth`` away from the street."""
     cx, cy = (x0 + x1) / 2, side * (near + depth / 2)
-    base = min(ground_z(ground, cx + dx, cy + dy) for dx in (-(x1 - x0) / 2, (x1 - x0) / 2)
+    base = min(kit.ground_z(ground, cx + dx, cy + dy) for dx in (-(x1 - x0) / 2, (x1 - x0) / 2)
                for dy in (-depth / 2, depth / 2))
     b.box((cx, cy, base - 1.0 + (height + 1.0) / 2), (x1 - x0, depth, height + 1.0), 0.0, C.BUILDING, 0,
           mat(str(rng.choice(["brick", "plaster", "concrete"]))), float(rng.uniform(0.7, 1.3)))
@@ -265,11 +243,11 @@ def _building(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, x0:
 
 def _fence(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, x0: float, x1: float, y: float,
            base: float, chain: bool) -> None:
-    zc = ground_z(ground, (x0 + x1) / 2, y) + base
+    zc = kit.ground_z(ground, (x0 + x1) / 2, y) + base
     O.add_fence(b, x0, y, x1, y, zc, float(rng.uniform(1.0, 1.6)), chain)
 
 
-def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, regions: list[tuple], ids: InstanceIds,
+def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, regions: list[tuple], ids: kit.InstanceIds,
               side: int, front: float, kerb: float) -> None:
     """Blocks behind the sidewalk (|y| >= ``front``): façades, front yards, parking courts."""
     sizes = list(O.CAR_SIZES)
@@ -284,7 +262,7 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
         kind = str(rng.choice(["facade", "yard", "court"], p=[0.35, 0.38, 0.27]))
         if kind == "facade":
             _building(b, rng, ground, x0, x1, side, front, float(rng.uniform(10, 16)), float(rng.uniform(8, 20)))
-            z = ground_z(ground, (x0 + x1) / 2, y(front)) + kerb
+            z = kit.ground_z(ground, (x0 + x1) / 2, y(front)) + kerb
             pos = x0 + float(rng.uniform(0, 3))
             while pos < x1 - 2:                            # climbers and hedges against the façade
                 span = min(float(rng.uniform(2, 7)), x1 - pos)
@@ -303,7 +281,7 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
             lawn_base = kerb if lawn_raised else 0.0
             if lawn_raised:
                 ya, yb = sorted((y(front), y(front + depth + 0.5)))
-                slab_strip(b, x0, x1, ya, yb, True, kerb, C.TERRAIN, mat("grass_lawn"))
+                kit.slab_strip(b, x0, x1, ya, yb, True, kerb, C.TERRAIN, mat("grass_lawn"))
             drive = None
             if not lawn_raised and depth > 5.2 and rng.random() < 0.6:
                 drive = x0 + float(rng.uniform(2.0, length - 2.0))
@@ -312,7 +290,7 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
                 clen = O.CAR_SIZES[size][0]
                 gap = float(rng.uniform(0.0, 0.3))
                 cy = y(front + depth - gap - clen / 2)
-                O.add_car(b, drive, cy, ground_z(ground, drive, cy), side * np.pi / 2 + float(rng.normal(0, 0.03)),
+                O.add_car(b, drive, cy, kit.ground_z(ground, drive, cy), side * np.pi / 2 + float(rng.normal(0, 0.03)),
                           size, C.CAR, ids.new("car"), float(rng.uniform(0.3, 1.8)))
             boundary = str(rng.choice(["hedge", "wood", "chain"], p=[0.45, 0.25, 0.3]))
             pieces = [(x0, x1)] if drive is None else [(x0, drive - 1.5), (drive + 1.5, x1)]
@@ -332,7 +310,7 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
                         pos = a + float(rng.uniform(0.3, 2.0))
                         while pos < c - 0.3:
                             by = y(front + 0.05 + float(rng.uniform(-0.3, 0.3)))
-                            O.add_bush(b, rng, pos, by, ground_z(ground, pos, by) + lawn_base,
+                            O.add_bush(b, rng, pos, by, kit.ground_z(ground, pos, by) + lawn_base,
                                        float(rng.uniform(0.5, 1.1)))
                             pos += float(rng.uniform(1.5, 4.0))
             if rng.random() < 0.75:                       # a yard tree whose crown reaches over the roof
@@ -342,13 +320,13 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
                 ty = y(front + depth - float(rng.uniform(0.8, 2.0)))
                 crown = float(rng.uniform(2.8, 4.5))
                 crown_base = max(2.3, house_h - float(rng.uniform(1.0, 2.5)))
-                add_street_tree(b, rng, tx, ty, ground_z(ground, tx, ty) + lawn_base, crown, crown_base,
+                add_street_tree(b, rng, tx, ty, kit.ground_z(ground, tx, ty) + lawn_base, crown, crown_base,
                                 (0.0, side * float(rng.uniform(1, 2))))
         else:                                             # parking court: nose-in bays against a wall/hedge/fence
             court = 5.6
             back = front + court
             ya, yb = sorted((y(front), y(back)))
-            slab_strip(b, x0, x1, ya, yb, True, kerb, C.PARKING, mat(str(rng.choice(["asphalt_worn", "cobble"]))))
+            kit.slab_strip(b, x0, x1, ya, yb, True, kerb, C.PARKING, mat(str(rng.choice(["asphalt_worn", "cobble"]))))
             boundary = str(rng.choice(["wall", "hedge", "fence"], p=[0.4, 0.35, 0.25]))
             if boundary == "wall":
                 _building(b, rng, ground, x0, x1, side, back, float(rng.uniform(10, 15)), float(rng.uniform(6, 15)))
@@ -373,7 +351,7 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
                     if rng.random() < 0.8:
                         cy = y(back - float(rng.uniform(0.0, 0.3)) - cwid / 2)
                         cx = pos + clen / 2
-                        O.add_car(b, cx, cy, ground_z(ground, cx, cy) + kerb, float(rng.choice([0.0, np.pi])), size,
+                        O.add_car(b, cx, cy, kit.ground_z(ground, cx, cy) + kerb, float(rng.choice([0.0, np.pi])), size,
                                   C.CAR, ids.new("car"), float(rng.uniform(0.3, 1.8)))
                     pos += clen + float(rng.uniform(0.5, 1.5))
                 x += length + float(rng.uniform(0.0, 3.0))
@@ -388,12 +366,12 @@ def _frontage(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, reg
                     cx = slot + float(rng.uniform(-0.12, 0.12))
                     nose_in = rng.random() < 0.7
                     yaw = side * np.pi / 2 + (0.0 if nose_in else np.pi) + float(rng.normal(0, 0.03))
-                    O.add_car(b, cx, cy, ground_z(ground, cx, cy) + kerb, yaw, size, C.CAR, ids.new("car"),
+                    O.add_car(b, cx, cy, kit.ground_z(ground, cx, cy) + kerb, yaw, size, C.CAR, ids.new("car"),
                               float(rng.uniform(0.3, 1.8)))
                     if rng.random() < 0.12:               # somebody standing beside the car
                         py = y(back - clen + 0.4)
                         px = cx + float(rng.choice([-1, 1])) * 1.25
-                        O.add_person(b, px, py, ground_z(ground, px, py) + kerb, float(rng.uniform(-np.pi, np.pi)),
+                        O.add_person(b, px, py, kit.ground_z(ground, px, py) + kerb, float(rng.uniform(-np.pi, np.pi)),
                                      float(rng.uniform(1.6, 1.9)), 0.0, C.PERSON, ids.new("person"), stride=0.0)
                 slot += 2.6
         x += length + float(rng.uniform(0.0, 3.0))

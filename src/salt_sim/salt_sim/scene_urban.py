@@ -7,31 +7,18 @@ import numpy as np
 
 from salt_sim import classes as C
 from salt_sim import objects as O
+from salt_sim import scene_kit as kit
 from salt_sim.ground import Ground, add_region
 from salt_sim.materials import mat
 from salt_sim.primitives import PrimitiveBuilder
 from salt_sim.scene import DynamicObject, Scene
-from salt_sim.scene_kit import (
-    InstanceIds,
-    car_drawer,
-    constant_speed,
-    cyclist_drawer,
-    ground_z,
-    random_ground,
-    sidewalk_loops,
-    slab_strip,
-)
 from salt_sim.trajectory import Mover, Path, SpeedProfile
 
 __all__ = ["urban"]
 
 
 def urban(rng: np.random.Generator, seed: int) -> Scene:
-    slope, bumps = random_ground(rng, 0.015, 0.18)
-    regions: list[tuple] = []
-    ground = Ground(slope, bumps, C.TERRAIN, mat("grass"), np.zeros((0, 9)))
-    b = PrimitiveBuilder()
-    ids = InstanceIds()
+    ground, regions, b, ids = kit.start_outdoor_scene(rng, 0.015, 0.18, "grass")
     extent = 140.0
     main_half, cross_half, walk_main, walk_cross = 5.8, 4.0, 3.0, 2.5
     curb = 0.15
@@ -70,11 +57,11 @@ def urban(rng: np.random.Generator, seed: int) -> Scene:
     # Sidewalks with curbs.
     for side in (-1, 1):
         y0, y1 = sorted((side * main_half, side * (main_half + walk_main)))
-        slab_strip(b, -extent, -cross_half, y0, y1, True, curb, C.SIDEWALK, mat("concrete"))
-        slab_strip(b, cross_half, extent, y0, y1, True, curb, C.SIDEWALK, mat("concrete"))
+        kit.slab_strip(b, -extent, -cross_half, y0, y1, True, curb, C.SIDEWALK, mat("concrete"))
+        kit.slab_strip(b, cross_half, extent, y0, y1, True, curb, C.SIDEWALK, mat("concrete"))
         x0, x1 = sorted((side * cross_half, side * (cross_half + walk_cross)))
-        slab_strip(b, x0, x1, main_half + walk_main, extent, False, curb, C.SIDEWALK, mat("concrete"))
-        slab_strip(b, x0, x1, -extent, -(main_half + walk_main), False, curb, C.SIDEWALK, mat("concrete"))
+        kit.slab_strip(b, x0, x1, main_half + walk_main, extent, False, curb, C.SIDEWALK, mat("concrete"))
+        kit.slab_strip(b, x0, x1, -extent, -(main_half + walk_main), False, curb, C.SIDEWALK, mat("concrete"))
 
     # Buildings along both roads, fences in front of some.
     def building_row(along_x: bool, side: int, lo: float, hi: float) -> None:
@@ -88,7 +75,7 @@ def urban(rng: np.random.Generator, seed: int) -> Scene:
             center_along = pos + width / 2
             center_across = side * (setback + depth / 2)
             cx, cy = (center_along, center_across) if along_x else (center_across, center_along)
-            base = min(ground_z(ground, cx + dx, cy + dy) for dx in (-width / 2, width / 2)
+            base = min(kit.ground_z(ground, cx + dx, cy + dy) for dx in (-width / 2, width / 2)
                        for dy in (-depth / 2, depth / 2))
             size = (width, depth, height + 1.0) if along_x else (depth, width, height + 1.0)
             b.box((cx, cy, base - 1.0 + (height + 1.0) / 2), size, 0.0, C.BUILDING, 0,
@@ -98,9 +85,11 @@ def urban(rng: np.random.Generator, seed: int) -> Scene:
                 fx0, fx1 = pos + 0.5, pos + width - 0.5
                 chain = bool(rng.random() < 0.5)
                 if along_x:
-                    O.add_fence(b, fx0, fy, fx1, fy, ground_z(ground, center_along, fy), rng.uniform(1.0, 1.8), chain)
+                    O.add_fence(b, fx0, fy, fx1, fy, kit.ground_z(ground, center_along, fy), rng.uniform(1.0, 1.8),
+                                chain)
                 else:
-                    O.add_fence(b, fy, fx0, fy, fx1, ground_z(ground, fy, center_along), rng.uniform(1.0, 1.8), chain)
+                    O.add_fence(b, fy, fx0, fy, fx1, kit.ground_z(ground, fy, center_along), rng.uniform(1.0, 1.8),
+                                chain)
             pos += width + rng.uniform(1.0, 6.0)
 
     for side in (-1, 1):
@@ -111,33 +100,21 @@ def urban(rng: np.random.Generator, seed: int) -> Scene:
 
     # Trees, bushes and hedges in the terrain strips; lamps and signs on the sidewalks.
     for side in (-1, 1):
-        for xs in np.arange(-extent + 5, extent - 5, 1.0):
-            if abs(xs) < 10:
-                continue
-            if rng.random() < 0.09:
-                ty = side * rng.uniform(9.5, 11.0)
-                O.add_tree(b, rng, xs, ty, ground_z(ground, xs, ty))
-            elif rng.random() < 0.05:
-                by = side * rng.uniform(9.3, 11.5)
-                O.add_bush(b, rng, xs, by, ground_z(ground, xs, by), rng.uniform(0.5, 1.2))
-        for ys in np.arange(-extent + 5, extent - 5, 1.0):
-            if abs(ys) < 12:
-                continue
-            if rng.random() < 0.08:
-                tx = side * rng.uniform(7.0, 8.8)
-                O.add_tree(b, rng, tx, ys, ground_z(ground, tx, ys))
+        _plant_row(b, rng, ground, True, side, extent, 10.0, 0.09, (9.5, 11.0), 0.05, (9.3, 11.5))
+        _plant_row(b, rng, ground, False, side, extent, 12.0, 0.08, (7.0, 8.8))
         for xs in np.arange(-extent + 10, extent, 24.0):
             ly = side * (main_half + 0.5)
-            O.add_street_lamp(b, xs + rng.uniform(-2, 2), ly, ground_z(ground, xs, ly) + curb, np.pi / 2 * -side,
+            O.add_street_lamp(b, xs + rng.uniform(-2, 2), ly, kit.ground_z(ground, xs, ly) + curb, np.pi / 2 * -side,
                               rng.uniform(6.0, 8.0))
     for sx, sy, facing in ((-6.5, -6.3, 0.0), (6.5, 6.3, np.pi), (-4.6, 9.5, -np.pi / 2), (4.6, -9.5, np.pi / 2)):
-        O.add_traffic_sign(b, sx, sy, ground_z(ground, sx, sy) + curb, facing, 2.2)
+        O.add_traffic_sign(b, sx, sy, kit.ground_z(ground, sx, sy) + curb, facing, 2.2)
     for _ in range(8):
         sx = float(rng.uniform(-extent + 10, extent - 10))
         if abs(sx) < 12:
             continue
         sy = float(rng.choice([-1, 1]) * (main_half + 0.35))
-        O.add_traffic_sign(b, sx, sy, ground_z(ground, sx, sy) + curb, 0.0 if sy < 0 else np.pi, rng.uniform(2.0, 2.6))
+        O.add_traffic_sign(b, sx, sy, kit.ground_z(ground, sx, sy) + curb, 0.0 if sy < 0 else np.pi,
+                           rng.uniform(2.0, 2.6))
 
     # Parked cars in the parking lanes.
     sizes = list(O.CAR_SIZES)
@@ -149,8 +126,8 @@ def urban(rng: np.random.Generator, seed: int) -> Scene:
             cx = x + length / 2
             if abs(cx) > 14 and rng.random() < 0.75:
                 cy = side * (main_half - 1.15)
-                O.add_car(b, cx, cy, ground_z(ground, cx, cy), 0.0 if side < 0 else np.pi, size, C.CAR, ids.new("car"),
-                          rng.uniform(0.3, 1.8))
+                O.add_car(b, cx, cy, kit.ground_z(ground, cx, cy), 0.0 if side < 0 else np.pi, size, C.CAR,
+                          ids.new("car"), rng.uniform(0.3, 1.8))
             x += length + rng.uniform(0.8, 3.0)
 
     # Moving objects.
@@ -160,48 +137,36 @@ def urban(rng: np.random.Generator, seed: int) -> Scene:
     # the ego turns at t ~ 7.5-9.5 s, then the second oncoming car (t 11-14 s) and the cross
     # road car (t 15.5-18 s). ``start`` = signed distance to the crossing at t = 0.
     oncoming_speed = float(rng.uniform(9, 13))
-    for y, heading_sign, start, speed in (
+    for y, direction, start, speed in (
             (1.75, -1, oncoming_speed * rng.uniform(0.3, 1.5), oncoming_speed),
             (-1.75, 1, rng.uniform(8, 15), rng.uniform(7, 9)),                     # ahead of the ego
             (1.75, -1, oncoming_speed * rng.uniform(11, 14), oncoming_speed)):
-        path = Path([(heading_sign * -extent * 2, y), (heading_sign * extent * 2, y)])
-        s0 = start + extent * 2 if heading_sign > 0 else extent * 2 - start
-        inst = ids.new("car")
-        size = str(rng.choice(sizes))
-        dynamic.append(DynamicObject("car", C.MOVING_CAR, inst, Mover(path, constant_speed(speed), s0),
-                                     car_drawer(size, C.MOVING_CAR, inst, float(rng.uniform(0.4, 1.6)))))
+        path, start_s = kit.lane_along_x(y, direction, start, extent * 2)
+        kit.add_moving_car(dynamic, ids, path, speed, start_s, str(rng.choice(sizes)), float(rng.uniform(0.4, 1.6)))
     cross_path = Path([(-1.75, extent * 2), (-1.75, -extent * 2)])
     cross_speed = float(rng.uniform(8, 11))
-    inst = ids.new("car")
-    dynamic.append(DynamicObject("car", C.MOVING_CAR, inst,
-                                 Mover(cross_path, constant_speed(cross_speed),
-                                       extent * 2 - cross_speed * rng.uniform(15.5, 18.0)),
-                                 car_drawer("sedan", C.MOVING_CAR, inst, 1.0)))
+    kit.add_moving_car(dynamic, ids, cross_path, cross_speed, extent * 2 - cross_speed * rng.uniform(15.5, 18.0),
+                       "sedan", 1.0)
     for side in (-1, 1):
         spans = [(-float(rng.uniform(40, 90)), -cross_half - 1.0), (cross_half + 1.0, float(rng.uniform(40, 90)))]
         spans += [(-float(rng.uniform(25, 60)), -cross_half - 1.0), (cross_half + 1.0, float(rng.uniform(25, 60)))]
-        sidewalk_loops(dynamic, ids, rng, True, main_half, side, spans, curb)
+        kit.sidewalk_loops(dynamic, ids, rng, True, main_half, side, spans, curb)
         # Cross-road sidewalks: one loop each, north-west and south-east of the junction.
         north = side < 0
         span = ((main_half + walk_main + 1.0, float(rng.uniform(30, 70))) if north
                 else (-float(rng.uniform(30, 70)), -main_half - walk_main - 1.0))
-        sidewalk_loops(dynamic, ids, rng, False, cross_half, side, [span], curb)
+        kit.sidewalk_loops(dynamic, ids, rng, False, cross_half, side, [span], curb)
     # Cyclists at the lane edges cross the junction at t 4.5-6.5 s (between the turning car and the ego).
     for y, direction in ((-3.2, 1), (3.2, -1)):
         speed = float(rng.uniform(4, 6))
         start = -direction * speed * rng.uniform(4.5, 6.5)          # x at t = 0
-        path = Path([(-direction * extent * 2, y), (direction * extent * 2, y)])
-        inst = ids.new("cyclist")
-        dynamic.append(DynamicObject("cyclist", C.MOVING_BICYCLIST, inst,
-                                     Mover(path, constant_speed(speed), extent * 2 + direction * start),
-                                     cyclist_drawer(C.MOVING_BICYCLIST, inst)))
+        path, start_s = kit.lane_along_x(y, direction, start, extent * 2)
+        kit.add_moving_cyclist(dynamic, ids, path, speed, start_s)
 
     # A car coming down the cross road turns left into the main road, in front of the waiting ego
     # (slower than the car already ahead in that lane).
     turn_path = Path([(-1.75, 80.0), (-1.75, -1.75), (extent * 2, -1.75)], radius=5.0)
-    inst = ids.new("car")
-    dynamic.append(DynamicObject("car", C.MOVING_CAR, inst, Mover(turn_path, constant_speed(6.5), 58.0),
-                                 car_drawer("suv", C.MOVING_CAR, inst, 0.7)))
+    kit.add_moving_car(dynamic, ids, turn_path, 6.5, 58.0, "suv", 0.7)
 
     # Ego: drive, brake to a stop before the stop line, wait, turn left into the cross road.
     ego_path = Path([(-21.5, -1.75), (1.75, -1.75), (1.75, extent * 2)], radius=6.0)
@@ -209,3 +174,21 @@ def urban(rng: np.random.Generator, seed: int) -> Scene:
                                  ("hold", 2.0, 0), ("to", 11.0, 1.5)))
     return Scene("urban", seed, ground, None, b.build(), dynamic, Mover(ego_path, profile), "vehicle", 1.73,
                  ids.names)
+
+
+def _plant_row(b: PrimitiveBuilder, rng: np.random.Generator, ground: Ground, along_x: bool, side: int,
+               extent: float, keep_clear: float, tree_chance: float, tree_band: tuple[float, float],
+               bush_chance: float = 0.0, bush_band: tuple[float, float] = (0.0, 0.0)) -> None:
+    """Trees (and bushes, where ``bush_chance`` > 0) every metre beside one road, ``tree_band`` /
+    ``bush_band`` away from its axis on ``side``, none within ``keep_clear`` of the junction."""
+    for along in np.arange(-extent + 5, extent - 5, 1.0):
+        if abs(along) < keep_clear:
+            continue
+        if rng.random() < tree_chance:
+            across = side * rng.uniform(*tree_band)
+            x, y = (along, across) if along_x else (across, along)
+            O.add_tree(b, rng, x, y, kit.ground_z(ground, x, y))
+        elif bush_chance > 0 and rng.random() < bush_chance:
+            across = side * rng.uniform(*bush_band)
+            x, y = (along, across) if along_x else (across, along)
+            O.add_bush(b, rng, x, y, kit.ground_z(ground, x, y), rng.uniform(0.5, 1.2))

@@ -369,24 +369,22 @@ class LabelModel:
             return {"instance": keep >> 16, "merged": drop >> 16, "changed": changed}
 
     def undo(self) -> dict:
-        with self.lock:
-            if not self.undo_stack:
-                raise EditError("nothing to undo")
-            edit = self.undo_stack.pop()
-            self.labels[edit.indices] = edit.before
-            self.redo_stack.append(edit)
-            self.version += 1
-            return {"undone": edit.description, "changed": int(edit.indices.size)}
+        return self._replay("undo", "undone", self.undo_stack, self.redo_stack)
 
     def redo(self) -> dict:
+        return self._replay("redo", "redone", self.redo_stack, self.undo_stack)
+
+    def _replay(self, action: str, done_key: str, source: list[Edit], target: list[Edit]) -> dict:
+        """Undo or redo the newest edit of ``source`` and move it onto ``target``: undo puts back the
+        labels from before the edit, redo the ones after it."""
         with self.lock:
-            if not self.redo_stack:
-                raise EditError("nothing to redo")
-            edit = self.redo_stack.pop()
-            self.labels[edit.indices] = edit.after
-            self.undo_stack.append(edit)
+            if not source:
+                raise EditError(f"nothing to {action}")
+            edit = source.pop()
+            self.labels[edit.indices] = edit.before if action == "undo" else edit.after
+            target.append(edit)
             self.version += 1
-            return {"redone": edit.description, "changed": int(edit.indices.size)}
+            return {done_key: edit.description, "changed": int(edit.indices.size)}
 
     # ---------------------------------------------------------------- save
     def save(self, folder: object = "labels") -> dict:

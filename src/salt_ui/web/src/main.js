@@ -3,6 +3,7 @@
 // window (positions, presegment id and label of a representative point per display point).
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
+import { MODES, TOOLS, buildButtons, shortcuts } from './controls.js';
 
 const UNLABELED_RGB = [96, 96, 96];
 const NO_SEGMENT_RGB = [150, 150, 150];
@@ -569,13 +570,6 @@ function setMode(mode) {
   recolor();
 }
 
-const TOOL_HINTS = {
-  paint: 'Click a point: its presegment takes the selected class in every frame.',
-  lasso: 'Drag a lasso, or click corners and press Enter: visible points inside take the class.',
-  split: 'Lasso part of an instance: it gets a new instance id.',
-  merge: 'Click an instance, then another: the second joins the first.',
-};
-
 function setTool(tool) {
   state.tool = tool;
   clearLasso(); state.mergeFirst = -1; marker.visible = false; requestRender();
@@ -583,7 +577,7 @@ function setTool(tool) {
   const drawing = tool === 'lasso' || tool === 'split';
   controls.mouseButtons.LEFT = drawing ? null : THREE.MOUSE.ROTATE;
   renderer.domElement.style.cursor = drawing ? 'crosshair' : (tool === 'paint' ? 'cell' : 'pointer');
-  $('tool-hint').textContent = TOOL_HINTS[tool];
+  $('tool-hint').textContent = TOOLS.find((entry) => entry.id === tool).hint;
 }
 
 function setPointSize(size) {
@@ -647,8 +641,7 @@ window.addEventListener('keydown', (event) => {
   const last = state.info.frames - 1;
   const [start, end] = state.window;
   const actions = {
-    p: () => setTool('paint'), l: () => setTool('lasso'), x: () => setTool('split'), m: () => setTool('merge'),
-    g: () => setMode('mixed'), s: () => setMode('segments'), c: () => setMode('classes'), i: () => setMode('instances'),
+    ...shortcuts(TOOLS, setTool), ...shortcuts(MODES, setMode),
     a: () => autoInstance(), r: () => fitCamera(), u: () => showAll(),
     h: () => toggleHidden(state.currentClass), H: () => showOnly(state.currentClass),
     f: () => setWindow(0, last),
@@ -668,8 +661,8 @@ window.addEventListener('keydown', (event) => {
 });
 
 function wireControls() {
-  for (const b of $('tools').querySelectorAll('button')) b.addEventListener('click', () => setTool(b.dataset.tool));
-  for (const b of $('modes').querySelectorAll('button')) b.addEventListener('click', () => setMode(b.dataset.mode));
+  buildButtons($('tools'), TOOLS, 'tool', setTool);
+  buildButtons($('modes'), MODES, 'mode', setMode);
   $('point-size').addEventListener('input', (e) => setPointSize(Number(e.target.value)));
   const onFrames = (changed) => {
     let start = Number($('frame-start').value); let end = Number($('frame-end').value);
