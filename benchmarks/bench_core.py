@@ -5,9 +5,10 @@ graph's biggest messages. Prints figures (BENCHMARKS.md, "Why 5 frames/s is out 
     .venv/bin/python benchmarks/bench_core.py                 # 12 full-resolution urban frames, 480 x 360
     .venv/bin/python benchmarks/bench_core.py --frames 24 --width 640 --height 480
 
-The core run is ``salt_segmentation.offline`` (ground split, ground clustering, superframes, renders of
-a fixed 8-camera rig, bi-level DBSCAN prompts, watershed, Algorithm 2, 4D NMS, smoothing, labels): the
-graph's middle stages without the odometry (ground-truth poses), the camera optimiser and the nodes.
+The core run is ``salt_bringup.composed.label_frames`` (the graph's own stage cores after the odometry:
+ground split, ground regions, superframes, renders of a fixed 8-camera rig, bi-level DBSCAN prompts,
+watershed, Algorithm 2, 4D NMS, smoothing, labels; segmentation on a second thread): ground-truth
+poses, no camera optimiser, no nodes.
 """
 
 from __future__ import annotations
@@ -33,16 +34,16 @@ STREAMER = ("import numpy as np, time\n"  # a memory-streaming competitor: 64 MB
 
 
 def core_ms_per_frame(frames: list, width: int, height: int, repeats: int) -> float:
-    """Best of ``repeats`` passes: CPU ms per frame of the offline pipeline (first pass warms numba)."""
-    from salt_segmentation.offline import OfflineConfig, label_frames
+    """Best of ``repeats`` passes: CPU ms per frame of the composed stages (first pass warms numba)."""
+    from salt_bringup.composed import label_frames
 
-    config = OfflineConfig(width=width, height=height)
+    config = {"pseudo_camera": {"image_width_px": width, "image_height_px": height, "optimise": False}}
     inputs = [(i, x[:, :3], x[:, 3], pose) for i, x, pose in frames]
-    list(label_frames(iter(inputs[:3]), config))
+    label_frames(iter(inputs[:3]), config)
     best = float("inf")
     for _ in range(repeats):
         started = time.process_time()
-        out = list(label_frames(iter(inputs), config))
+        out = label_frames(iter(inputs), config)
         assert len(out) == len(inputs)
         best = min(best, (time.process_time() - started) / len(inputs) * 1e3)
     return best

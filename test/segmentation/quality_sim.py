@@ -18,12 +18,11 @@ for _pkg in sorted((_ROOT / "src").iterdir()):
     if (_pkg / _pkg.name).is_dir():
         sys.path.insert(0, str(_pkg))
 
+from salt_bringup.composed import label_frames  # noqa: E402
 from salt_eval.metrics import evaluate_sequence  # noqa: E402
 from salt_ground.ground_split import GroundSplitConfig  # noqa: E402
 from salt_segmentation.baseline import BaselineConfig, label_scan  # noqa: E402
-from salt_segmentation.offline import OfflineConfig, label_frames  # noqa: E402
-from salt_segmentation.pipeline import PipelineConfig  # noqa: E402
-from salt_segmentation.superframe_fusion import ablation_config  # noqa: E402
+from salt_segmentation.superframe_fusion import ABLATIONS  # noqa: E402
 from salt_sim.bag_output import merged_scan  # noqa: E402
 from salt_sim.simulate import simulate  # noqa: E402
 
@@ -53,23 +52,24 @@ def main(argv: list[str] | None = None) -> int:
             config = BaselineConfig(ground=GroundSplitConfig(sensor_height_m=0.0))
             pred = np.concatenate([label_scan(f[1][:, :3], config) for f in frames])
         else:
-            pipeline = PipelineConfig()
-            view = "pseudo"
+            # the graph's stages after the odometry (ground-truth poses), salt.yaml's parameters and these
+            segmentation: dict = {}
+            camera: dict = {"cameras": args.cameras, "optimise": False}  # a fixed rig, as before
             if variant in ("3d_nms_only", "4d_nms_without_smoothing", "no_4d_nms"):
-                pipeline.fusion = ablation_config(variant)
+                segmentation["fusion"] = dict(ABLATIONS[variant])
             elif variant in ("bev", "origin"):
-                view = variant
+                camera["view"] = variant
             elif variant == "no_leftovers":
-                pipeline.leftover_clusters = False
+                segmentation["leftover_clusters"] = False
             elif variant == "box_smoothing_only":  # the paper's smoothing rule alone
-                pipeline.fusion.overlap_fraction = 0.0
+                segmentation["fusion"] = {"overlap_fraction": 0.0}
             elif variant.startswith("overlap"):  # e.g. overlap70: overlap smoothing at 0.7
-                pipeline.fusion.overlap_fraction = int(variant[len("overlap"):]) / 100.0
-            config = OfflineConfig(pipeline=pipeline, view=view, cameras=args.cameras)
+                segmentation["fusion"] = {"overlap_fraction": int(variant[len("overlap"):]) / 100.0}
+            overrides = {"segmentation": segmentation, "pseudo_camera": camera,
+                         "ground_split": {"sensor_height_m": 0.0}}
             if args.scenario == "indoor":  # the sim's hall: base_link on the floor, 3 m ceiling
-                config.ground = GroundSplitConfig(sensor_height_m=0.0, indoor=True, ceiling_height_m=3.0,
-                                                  flat_band_m=0.0)  # as before the flat band's indoor default
-            labelled = list(label_frames(((i, xyzi[:, :3], xyzi[:, 3], pose) for i, xyzi, _, pose in frames), config))
+                overrides["ground_split"].update(indoor=True, ceiling_height_m=3.0, flat_band_m=0.0)
+            labelled = label_frames(((i, xyzi[:, :3], xyzi[:, 3], pose) for i, xyzi, _, pose in frames), overrides)
             assert [lf.frame_index for lf in labelled] == [f[0] for f in frames]
             pred = np.concatenate([lf.labels for lf in labelled])
             assert (pred != 0).all(), "every point must be labelled"

@@ -17,13 +17,11 @@ from sensor_msgs.msg import Imu, PointCloud2
 
 from salt_aggregation.frame_queue import OVERLOAD_POLICIES, FrameQueue, InFlightWindow
 from salt_aggregation.imu_prior import GyroIntegrator
-from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_clouds
-from salt_aggregation.odometry import Odometry, OdometryConfig
-from salt_aggregation.stamps import StampCheck
+from salt_aggregation.odometry import OdometryConfig
+from salt_aggregation.odometry_stage import OdometryStage, parse_extrinsics
 from salt_aggregation.sync import FrameSynchroniser, PendingFrame
 from salt_common import topics as graph_topics
 from salt_common.params import ParamSpec, declare_parameters
-from salt_common.pointcloud import PointCloudError, pointcloud2_to_array
 from salt_common.ros_msgs import matrix_to_pose, ns_to_time, stamp_to_ns, to_ros_pointcloud2
 from salt_common.ros_stage import (
     DATA_DEPTH,
@@ -117,30 +115,25 @@ class OdometryNode(Node):
         self.params = declare_parameters(self, PARAMS)
         topics = list(self.params["lidar_topics"])
         self.topics = topics
-        self.extrinsics = self._parse_extrinsics(topics, list(self.params["lidar_extrinsics"]))
+        self.extrinsics = parse_extrinsics(topics, list(self.params["lidar_extrinsics"]))
         # Live: extrinsics by each cloud's frame_id through the static TF tree, unless given.
         self.tf_tree = StaticTfTree()
         self.cloud_frames: dict[str, str] = {}
         self.tf_live = not self.extrinsics and bool(self.params["tf_static_topic"])
         self.tf_wait_started: float | None = None
         self.tf_gave_up = False
-        scales = list(self.params["intensity_scales"])
-        fixed = {t: float(s) for t, s in zip(topics, scales, strict=False) if s > 0}
-        self.normaliser = IntensityNormaliser(fixed_scales=fixed)
         self.sync = FrameSynchroniser(topics, int(self.params["sync_tolerance_ms"] * 1e6),
                                       self.params["max_wait_s"], self.params["max_pending_frames"])
-        self.odometry = Odometry(OdometryConfig(
-            backend=self.params["odometry_backend"], max_range_m=self.params["max_range_m"],
-            min_range_m=self.params["min_range_m"], voxel_size_m=self.params["voxel_size_m"]))
-        self.frame_index = 0
-        self.previous_stamp_ns: int | None = None
-        self.stamp_check = StampCheck()  # duplicate, out-of-order and zero stamps are named
         self.gyro: GyroIntegrator | None = None
-        self.frames_without_imu = 0
         self.imu_wait_started: float | None = None
         self.imu_stalled = False
         if self.params["imu_topic"]:
             self._subscribe_imu()
+        # the merge, IMU prior, KISS-ICP and deskewing: the pure core (the composed runner calls it too)
+        self.stage = OdometryStage(topics, self.extrinsics, OdometryConfig(
+            backend=self.params["odometry_backend"], max_range_m=self.params["max_range_m"],
+            min_range_m=self.params["min_range_m"], voxel_size_m=self.params["voxel_size_m"]),
+            list(self.params["intensity_scales"]), self.params["deskew_cloud"], self.gyro)
         self.end = EndOfStream()
         self.stage_ms: list[float] = []
         # the recent track (RViz needs no more); turned into a Path message only while someone listens
@@ -214,14 +207,6 @@ class OdometryNode(Node):
                 f"DDS's keep-last queue (depth {DATA_DEPTH} per topic), which loses the oldest uncounted; use "
                 "drop_oldest for live input")
 
-    def _parse_extrinsics(self, topics: list[str], flat: list[float]) -> dict[str, np.ndarray]:
-        if flat == [0.0] or not flat:
-            return {}
-        if len(flat) != 7 * len(topics):
-            raise ValueError(f"parameter 'odometry.lidar_extrinsics': expected 7 numbers per topic "
-                             f"({7 * len(topics)} for {len(topics)} topics), got {len(flat)}")
-        return {t: xyzquat_to_matrix(flat[7 * i: 7 * i + 7]) for i, t in enumerate(topics)}
-
     def on_cloud(self, topic: str, msg: PointCloud2) -> None:
         # Only bookkeeping here: the merge and KISS-ICP run from a timer, so every topic's
         # queue is drained promptly and the sync's wall-time waits measure real arrival.
@@ -275,7 +260,8 @@ class OdometryNode(Node):
         allowed = self.window.allows(time.monotonic())
         if self.window.timeouts != timeouts:
             self.get_logger().warning(
-                f"frame {self.frame_index}: no acknowledgement on /salt/ack for {self.window.timeout_s:.0f} s with "
+                f"frame {self.stage.frame_index}: no acknowledgement on /salt/ack for {self.window.timeout_s:.0f} s "
+                f"with "
                 f"{self.window.in_flight()} frames in flight; publishing one more anyway")
         return allowed
 
@@ -335,7 +321,7 @@ class OdometryNode(Node):
         takes one message per subscription per cycle; DDS repairs a lost sample only at its next
         heartbeat). After a wait runs out the IMU counts as stalled and no frame waits again until a
         new sample arrives: an IMU that stops costs one wait, not one per frame."""
-        if self.gyro is None or self.previous_stamp_ns is None or self.imu_stalled:
+        if self.gyro is None or self.stage.previous_stamp_ns is None or self.imu_stalled:
             return False
         if self.gyro.complete_until(frame.stamp_ns):
             return False
@@ -345,7 +331,7 @@ class OdometryNode(Node):
             return True
         self.imu_stalled = True
         self.get_logger().warning(
-            f"frame {self.frame_index}: topic '{self.params['imu_topic']}': no sample up to the frame's stamp "
+            f"frame {self.stage.frame_index}: topic '{self.params['imu_topic']}': no sample up to the frame's stamp "
             f"after {self.params['imu_wait_s']:.1f} s; going on without the IMU prior until it sends again")
         return False
 
@@ -368,98 +354,48 @@ class OdometryNode(Node):
                 self.publish_frame(frame)
             self._report_unmatched()
             dropped = self.ready_frames.dropped
-            counts = {graph_topics.SCAN: self.frame_index, StreamEnd.DROPPED_FRAMES: dropped,
+            counts = {graph_topics.SCAN: self.stage.frame_index, StreamEnd.DROPPED_FRAMES: dropped,
                       **{StreamEnd.LOST_PREFIX + t: n for t, n in lost.items()}}
-            self.end_pub.publish(make_stream_end(self, counts, self.frame_index, "end_of_stream", self.stage_ms))
+            self.end_pub.publish(make_stream_end(self, counts, self.stage.frame_index, "end_of_stream", self.stage_ms))
             median = float(np.median(self.stage_ms)) if self.stage_ms else 0.0
-            self.get_logger().info(f"end of stream after {self.frame_index} frames; median {median:.1f} ms/frame")
+            self.get_logger().info(f"end of stream after {self.stage.frame_index} frames; median {median:.1f} ms/frame")
             if dropped:
                 self.get_logger().warning(f"{dropped} frames dropped by overload_policy drop_oldest "
                                           f"(max_queued_frames {self.params['max_queued_frames']}); listed in run.json")
             if self.gyro is not None:
                 self.get_logger().info(
                     f"IMU '{self.params['imu_topic']}': {self.gyro.samples} samples, rotation prior in "
-                    f"{self.odometry.prior_frames} frames, {self.frames_without_imu} frames without IMU coverage "
-                    "(constant-velocity prediction)")
+                    f"{self.stage.odometry.prior_frames} frames, {self.stage.frames_without_imu} frames without IMU "
+                    "coverage (constant-velocity prediction)")
 
     def _report_unmatched(self) -> None:
         while self.sync.unmatched:
             self.get_logger().warning(self.sync.unmatched.pop(0))
 
-    def _stamp_topic(self, frame: PendingFrame) -> str:
-        """The topic whose cloud gave the frame its stamp: the primary LiDAR's, else the earliest cloud's."""
-        if self.topics[0] in frame.clouds:
-            return self.topics[0]
-        return min(frame.clouds, key=lambda topic: frame.clouds[topic][0]) if frame.clouds else self.topics[0]
-
     def publish_frame(self, frame: PendingFrame) -> None:
         started = time.perf_counter()
-        index = self.frame_index
-        self.frame_index += 1
-        warnings: list[str] = []
-        stamp_problem = self.stamp_check.check(index, frame.stamp_ns, self._stamp_topic(frame))
-        if stamp_problem:
-            warnings.append(stamp_problem)
+        out = self.stage.push(frame)
         scan = Scan()
-        sources = self._source_clouds(index, frame, scan, warnings)
-        merged = merge_clouds(sources, self.extrinsics, self.normaliser, index)
-        warnings.extend(merged.warnings)
-        xyz = merged.xyz
-        prior = self._imu_prior(frame.stamp_ns)
-        pose, valid = self.odometry.register(xyz, merged.points["time"], prior)
-        if valid and self.params["deskew_cloud"] and len(xyz):
-            moved = self.odometry.deskewed(xyz)
-            merged.points["x"], merged.points["y"], merged.points["z"] = moved[:, 0], moved[:, 1], moved[:, 2]
-        if not valid:
-            warnings.append(f"frame {index}: only {len(xyz)} points; pose kept from the previous frame")
-        scan.header.stamp = ns_to_time(frame.stamp_ns)
+        scan.header.stamp = ns_to_time(out.stamp_ns)
         scan.header.frame_id = self.params["base_frame"]
-        scan.frame_index = index
-        scan.cloud = to_ros_pointcloud2(merged.points, scan.header)
-        scan.pose = matrix_to_pose(pose)
+        scan.frame_index = out.frame_index
+        scan.cloud = to_ros_pointcloud2(out.points, scan.header)
+        scan.pose = matrix_to_pose(out.pose)
         scan.odom_frame_id = self.params["odom_frame"]
-        scan.pose_valid = valid
-        for warning in warnings:
+        scan.pose_valid = out.pose_valid
+        scan.source_topics = out.source_topics
+        scan.source_stamps = [ns_to_time(stamp) for stamp in out.source_stamps_ns]
+        scan.source_point_counts = out.source_point_counts
+        scan.raw_clouds = out.raw_clouds
+        for warning in out.warnings:
             self.get_logger().warning(warning)
         # Frames dropped before this one ride along (already logged) so the writer can list them.
-        scan.warnings = warnings
+        scan.warnings = out.warnings
         scan.skipped_before, self.skipped = self.skipped, []
         self.scan_pub.publish(scan)
         self.window.sent()
         self._publish_odometry(scan)
         self.stage_ms.append((time.perf_counter() - started) * 1e3)
-
-    def _source_clouds(self, index: int, frame: PendingFrame, scan: Scan, warnings: list[str]) -> list[SourceCloud]:
-        """The frame's clouds in topic order (a missing or unreadable one named in ``warnings``), their
-        topics, stamps, sizes and raw messages recorded on ``scan``."""
-        sources = []
-        for topic in self.topics:
-            if topic not in frame.clouds:
-                warnings.append(f"frame {index}: topic '{topic}': no cloud within the sync tolerance; "
-                                "frame goes on without it")
-                continue
-            stamp_ns, msg = frame.clouds[topic]
-            try:
-                points = pointcloud2_to_array(msg, topic)
-            except PointCloudError as error:
-                warnings.append(f"frame {index}: {error}")
-                points = np.zeros(0, dtype=[("x", np.float32), ("y", np.float32), ("z", np.float32)])
-            sources.append(SourceCloud(topic, points, stamp_ns))
-            scan.source_topics.append(topic)
-            scan.source_stamps.append(ns_to_time(stamp_ns))
-            scan.source_point_counts.append(int(msg.width) * int(msg.height))
-            scan.raw_clouds.append(msg)
-        return sources
-
-    def _imu_prior(self, stamp_ns: int) -> np.ndarray | None:
-        """The IMU's rotation since the previous frame (None: no IMU, the first frame, or a gap)."""
-        prior = None
-        if self.gyro is not None and self.previous_stamp_ns is not None:
-            prior = self.gyro.rotation_between(self.previous_stamp_ns, stamp_ns)
-            if prior is None:
-                self.frames_without_imu += 1
-        self.previous_stamp_ns = stamp_ns
-        return prior
 
     def _publish_odometry(self, scan: Scan) -> None:
         odom = OdometryMsg()

@@ -11,6 +11,7 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import Image
 
+from salt_alignment.pictures import save_keyframe_picture
 from salt_alignment.pseudo_camera import PseudoCameraConfig, PseudoCameraStage
 from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
@@ -86,22 +87,7 @@ class PseudoCameraNode(Node):
             self._save_picture(superframe.frame_index, [v.rgb for v in views])
 
     def _save_picture(self, frame_index: int, images: list[np.ndarray]) -> None:
-        """All cameras of one keyframe in a 2-row mosaic, written atomically."""
-        import cv2
-
-        from salt_common.semantic_kitti import atomic_write_bytes
-
-        columns = (len(images) + 1) // 2 if len(images) > 1 else 1
-        blank = np.zeros_like(images[0])
-        rows = [np.concatenate((images[r * columns:(r + 1) * columns] + [blank] * columns)[:columns], axis=1)
-                for r in range((len(images) + columns - 1) // columns)]
-        mosaic = np.concatenate(rows, axis=0)
-        scale = min(1.0, 1600 / mosaic.shape[1])
-        mosaic = cv2.resize(mosaic, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-        ok, png = cv2.imencode(".png", cv2.cvtColor(mosaic, cv2.COLOR_RGB2BGR))
-        if ok:
-            path = f"{self.params['pictures_dir']}/pseudo_images_keyframe_{frame_index:06d}.png"
-            atomic_write_bytes(path, png.tobytes())
+        save_keyframe_picture(self.params["pictures_dir"], frame_index, images)
 
     @staticmethod
     def _image(rgb: np.ndarray, header) -> Image:

@@ -41,6 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
                        "PointCloud2 topics of the bag, sorted)")
     label.add_argument("--indoor", action="store_true", help="indoor scene: the ground split also takes "
                        "out the ceiling")
+    label.add_argument("--composed", action="store_true", help="run the salt graph's stages in this one process, "
+                       "frames handed over in memory (no DDS, no node processes; the same labels, faster); "
+                       "refuses --remote, --group, --single-process, --no-fork, --rate, --no-lockstep, "
+                       "--static-peers, --domain-id")
     label.add_argument("--force", action="store_true", help=FORCE_HELP)
     label.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: a free one, "
                        "whatever ROS_DOMAIN_ID says: the replay needs no other node, and its own domain keeps "
@@ -81,6 +85,11 @@ def main(argv: list[str] | None = None) -> int:
         module = importlib.import_module(SUBCOMMANDS[argv[0]][0])
         return int(module.main(argv[1:]) or 0)
     args = build_parser().parse_args(argv)
+    if getattr(args, "composed", False):
+        # One BLAS / OpenMP thread, as every node of the graph gets (domain.ros_environment): set before
+        # numpy loads BLAS, else its pool on top of the composed stages' threads oversubscribes the cores.
+        for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            os.environ.setdefault(name, "1")
     from salt_bringup.label import run_label, run_live
     from salt_bringup.options import RunOptions
 

@@ -65,7 +65,18 @@ def _check_graph_options(graph: GraphSpec, args: RunOptions, with_player: bool) 
     process_groups(graph, specs, args.group)
 
 
+def _composed_refusals(args: RunOptions) -> dict[str, bool]:
+    """The options of `salt label` that --composed (one process, no DDS, lockstep) has no use for."""
+    return {"--remote": bool(args.remote), "--group": bool(args.group), "--single-process": args.single_process,
+            "--no-fork": args.no_fork, "--rate": args.rate is not None, "--no-lockstep": args.no_lockstep,
+            "--static-peers": bool(args.static_peers), "--domain-id": args.domain_id is not None}
+
+
 def run_label(args: RunOptions) -> int:
+    if args.composed:
+        from salt_bringup.composed import check_composed_options
+
+        check_composed_options(args.graph, _composed_refusals(args))
     graph = _graph(args.graph)
     bag = args.bag.resolve()
     summary = summarise_bag(bag)
@@ -104,13 +115,24 @@ def run_label(args: RunOptions) -> int:
         # A frame per cloud of the busiest LiDAR (clouds of the others join its frames): a lower
         # bound, the bar never shows more done than in total.
         total = max((summary.counts.get(t, 0) for t in params["player"]["lidar_topics"]), default=0)
-        status = _run(graph, params, out, args, total, lease, with_player=True)
+        status = (_run_composed(params, out, total) if args.composed
+                  else _run(graph, params, out, args, total, lease, with_player=True))
         _record_bag_problems(out, summary)
         status = _check_something_labelled(out, status, "salt label")
     finally:
         lease.release()
         settle_replaced(out, moved, "salt label")
         lock.release()
+    return status
+
+
+def _run_composed(params: dict, out: Path, total: int) -> int:
+    from salt_bringup.composed import run_composed
+    from salt_bringup.options import print_summary
+
+    dump_params(params, out / "params.yaml")
+    status = run_composed(params, out, total)
+    print_summary(out)
     return status
 
 

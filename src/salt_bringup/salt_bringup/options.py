@@ -31,6 +31,7 @@ class RunOptions:
     no_lockstep: bool = False
     lidar_topics: list[str] | None = None
     indoor: bool = False
+    composed: bool = False
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> RunOptions:

@@ -103,3 +103,34 @@ def refuse_unknown_parameters(node: Any) -> None:
             hints.append(f"'{node.get_name()}.{name}'" + (f" (did you mean '{near[0]}'?)" if near else ""))
         raise ParameterValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(hints)}: "
                                   f"not a parameter of node '{node.get_name()}'")
+
+
+def flatten_groups(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested maps of a parameter file (``fusion: {use_4d_nms: false}``) as dotted names, as rcl reads them."""
+    flat: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, dict):
+            flat.update(flatten_groups(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def values_from_mapping(specs: list[ParamSpec], given: dict[str, Any], node_name: str,
+                        ignored: frozenset[str] = frozenset()) -> dict[str, Any]:
+    """What ``declare_parameters`` + ``refuse_unknown_parameters`` give a node, without ROS: every spec's
+    validated value (the default when not given); a name no spec declares (and not in ``ignored``) is
+    refused with the nearest declared one."""
+    import difflib
+
+    flat = flatten_groups(given)
+    declared = {spec.name for spec in specs}
+    unknown = sorted(set(flat) - declared - ROS_OWN_PARAMETERS - ignored)
+    if unknown:
+        hints = []
+        for name in unknown:
+            near = difflib.get_close_matches(name, sorted(declared), n=1, cutoff=0.5)
+            hints.append(f"'{node_name}.{name}'" + (f" (did you mean '{near[0]}'?)" if near else ""))
+        raise ParameterValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(hints)}: "
+                                  f"not a parameter of node '{node_name}'")
+    return {spec.name: spec.validate(flat.get(spec.name, spec.default), node_name) for spec in specs}

@@ -9,17 +9,17 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-import numpy as np
 from sensor_msgs.msg import PointField
 
 from salt_common import topics as graph_topics
-from salt_common.config import config_from_params, param_specs
+from salt_common.config import param_specs
 from salt_common.params import ParamSpec
-from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, xyz_of
+from salt_common.pointcloud import PointCloudError, pointcloud2_to_array
 from salt_common.ros_msgs import u8_array
 from salt_common.ros_stage import StageNode, run_node
 from salt_ground.cloud_fields import UINT8_DATATYPE, with_uint8_field
-from salt_ground.ground_split import GroundSplitConfig, GroundSplitter
+from salt_ground.ground_split import GroundSplitConfig
+from salt_ground.ground_stages import GroundSplitStage, split_config
 from salt_msgs.msg import Scan
 
 # The stage's parameters come from GroundSplitConfig's knobs; these few are the node's own.
@@ -35,14 +35,7 @@ NODE_PARAMS = [
 PARAMS = param_specs(GroundSplitConfig) + NODE_PARAMS
 
 
-def stage_config(values: dict[str, Any]) -> GroundSplitConfig:
-    """Ground split config from validated parameter values; ValueError names a bad one."""
-    config = config_from_params(GroundSplitConfig, values)
-    try:
-        config.validate()
-    except ValueError as error:
-        raise ValueError(f"ground_split parameters: {error}") from error
-    return config
+stage_config = split_config  # the name the tests and tools know
 
 
 class GroundSplitNode(StageNode):
@@ -51,7 +44,8 @@ class GroundSplitNode(StageNode):
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("ground_split", PARAMS, **node_kwargs)
-        self.splitter = GroundSplitter(stage_config(self.params))
+        self.stage = GroundSplitStage(split_config(self.params))
+        self.splitter = self.stage.splitter
         self.connect()
         mode = "ground + ceiling" if self.splitter.config.indoor else "ground"
         self.get_logger().info(f"{self.input_topic} -> {self.output_topic} ({mode}, {self.params['beams']} beams)")
@@ -64,12 +58,9 @@ class GroundSplitNode(StageNode):
         except PointCloudError as error:
             self.get_logger().error(f"frame {msg.frame_index}: {error}; scan forwarded unchanged")
             return [msg]  # never lose a frame: the next stages label it as they can
-        try:
-            labels = self.splitter.classify(xyz_of(points, self.input_topic))
-        except (PointCloudError, ValueError, RuntimeError) as error:
-            self.get_logger().error(f"frame {msg.frame_index}: ground split failed ({error}); "
-                                    "every point counted as an object")
-            labels = np.zeros(len(points), np.uint8)
+        labels, problem = self.stage.push(points, self.input_topic)
+        if problem:
+            self.get_logger().error(f"frame {msg.frame_index}: {problem}")
         appended = with_uint8_field(points, "ground", labels)
         cloud = msg.cloud
         if appended.added:

@@ -7,14 +7,13 @@ from __future__ import annotations
 import sys
 import time
 import traceback
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from rclpy.node import Node
 
 from salt_common import topics as graph_topics
-from salt_common.config import config_from_params, param_specs
+from salt_common.config import param_specs
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import as_u32, pose_msg_to_matrix, u32_array
@@ -26,10 +25,9 @@ from salt_common.ros_stage import (
     median_ms,
     run_node,
 )
-from salt_common.wire import NO_VOXEL
 from salt_msgs.msg import PointLabels, PseudoImage, StreamEnd, Superframe
-from salt_segmentation.label_space import fill_frame_voxels, frame_point_labels
-from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
+from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput
+from salt_segmentation.segmentation_stage import FrameMeta, SegmentationStage, fallback_labels, pipeline_config
 
 # the node's own parameters; the stage's come from PipelineConfig's knobs (param_specs)
 NODE_PARAMS = [
@@ -45,35 +43,12 @@ NODE_PARAMS = [
 PARAMS = NODE_PARAMS + param_specs(PipelineConfig)
 
 
-def pipeline_config(params: dict[str, Any], node_name: str = "segmentation") -> PipelineConfig:
-    """The stage's config from the declared parameters; a bad value is refused naming its ROS parameter."""
-    config: PipelineConfig = config_from_params(PipelineConfig, params)
-    if config.backend == "sam2" and not config.sam2.checkpoint and not config.sam2.allow_random_weights:
-        raise ValueError(f"parameter '{node_name}.sam2.checkpoint' is empty: backend 'sam2' needs a checkpoint (no "
-                         "weights ship or download here); use backend 'watershed' without one")
-    try:
-        config.validate()  # the config's own checks, reported with the ROS parameter's (dotted) name
-    except ValueError as error:
-        raise ValueError(f"parameter '{node_name}.{str(error).split('=', 1)[0]}': {error}") from None
-    return config
-
-
-@dataclass
-class FrameMeta:
-    """What the labels of a frame need once the pipeline has finished it."""
-
-    header: object  # std_msgs/Header of the centre frame
-    frame_index: int
-    point_voxel: np.ndarray
-    ground: np.ndarray
-    centres: np.ndarray  # superframe voxel centres: unlabelled voxels take their nearest labelled one
-
-
 class SegmentationNode(Node):
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__("segmentation", **node_kwargs)
         p = self.params = declare_parameters(self, PARAMS)
-        self.pipeline = ZeroShotSegmentation(pipeline_config(p, self.get_name()))
+        self.stage = SegmentationStage(pipeline_config(p, self.get_name()), p["fill_unlabelled_voxels"])
+        self.pipeline = self.stage.pipeline
         self.superframes: dict[int, Superframe] = {}
         self.views: dict[int, dict[int, PseudoImage]] = {}
         self.ground: dict[int, PointLabels] = {}
@@ -81,7 +56,7 @@ class SegmentationNode(Node):
         self.frames_out = 0
         self.stage_ms: list[float] = []
         self.io_seconds = {"messages_in": 0.0, "labels_out": 0.0}
-        self.failed_frames: set[int] = set()  # frames whose segmentation raised: fallback labels sent
+        self.failed_frames = self.stage.failed_frames  # frames whose segmentation raised: fallback labels
         self.pub = self.create_publisher(PointLabels, p["output_topic"], data_qos())
         inputs = ((p["superframe_topic"], Superframe, self.on_superframe),
                   (p["image_topic"], PseudoImage, self.on_image),
@@ -138,7 +113,7 @@ class SegmentationNode(Node):
                 converted = time.perf_counter()
                 finals = self.pipeline.push(frame)
             except Exception as error:  # one frame's failure must not end a long run
-                self.failed_frames.add(index)
+                self.stage.mark_failed(index)
                 self.get_logger().error(f"frame {index}: segmentation failed ({type(error).__name__}: {error}); its "
                                         f"objects are labelled 0, its ground clusters kept\n{traceback.format_exc()}")
                 for inputs in (self.superframes, self.ground, self.views):
@@ -186,15 +161,8 @@ class SegmentationNode(Node):
 
     # --- output -----------------------------------------------------------------------
     def _publish(self, finals) -> None:
-        for final in finals:
-            if final.frame_index in self.failed_frames:
-                continue  # its fallback labels went out when it failed
-            meta: FrameMeta = final.meta
-            voxel_labels = final.voxel_labels
-            if self.params["fill_unlabelled_voxels"]:
-                voxel_labels = fill_frame_voxels(meta.point_voxel, voxel_labels, meta.centres)
-            labels = frame_point_labels(meta.point_voxel, voxel_labels, meta.ground)
-            self._send(labels, meta.header, meta.frame_index)
+        for frame in self.stage.labelled(finals):
+            self._send(frame.labels, frame.header, frame.frame_index)
 
     def _publish_fallback(self, index: int) -> None:
         """A frame whose inputs never all arrived still gets labels: its ground ids, objects 0."""
@@ -207,11 +175,8 @@ class SegmentationNode(Node):
 
     @staticmethod
     def _fallback_labels(superframe: Superframe | None, ground: PointLabels | None) -> np.ndarray:
-        n = len(ground.labels) if ground is not None else len(superframe.point_voxel)
-        labels = as_u32(ground.labels).copy() if ground is not None else np.zeros(n, np.uint32)
-        if superframe is not None and len(superframe.point_voxel) == n:
-            labels[as_u32(superframe.point_voxel) != NO_VOXEL] = 0
-        return labels
+        return fallback_labels(as_u32(superframe.point_voxel) if superframe is not None else None,
+                               as_u32(ground.labels) if ground is not None else None)
 
     def _send(self, labels: np.ndarray, header: object, index: int) -> None:
         out = PointLabels()
@@ -245,3 +210,5 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+__all__ = ["NODE_PARAMS", "PARAMS", "SegmentationNode", "main", "pipeline_config"]

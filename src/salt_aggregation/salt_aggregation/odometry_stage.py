@@ -1,0 +1,132 @@
+"""The odometry stage as one streaming core (pure core, no rclpy): a synchronised frame of 1..N LiDAR
+clouds in, the merged cloud in the base frame with its KISS-ICP pose out.
+
+The odometry node (``odometry_node``) and the composed runner (``salt_bringup.composed``) both call it:
+``push(frame)`` per frame of the ``FrameSynchroniser``, in order. The clouds are PointCloud2 messages
+of either kind (rclpy or rosbags); the IMU's samples go into ``gyro`` as they arrive.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from salt_aggregation.imu_prior import GyroIntegrator
+from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_clouds
+from salt_aggregation.odometry import Odometry, OdometryConfig
+from salt_aggregation.stamps import StampCheck
+from salt_aggregation.sync import PendingFrame
+from salt_common.pointcloud import PointCloudError, pointcloud2_to_array
+
+__all__ = ["OdometryFrame", "OdometryStage", "parse_extrinsics"]
+
+EMPTY_CLOUD_DTYPE = np.dtype([("x", np.float32), ("y", np.float32), ("z", np.float32)])
+
+
+@dataclass
+class OdometryFrame:
+    """One frame out of the odometry: what the Scan message carries."""
+
+    frame_index: int
+    stamp_ns: int
+    points: np.ndarray  # merge.MERGED_DTYPE, in the base frame (deskewed to mid-sweep when asked)
+    pose: np.ndarray  # 4x4, base frame in the odometry frame
+    pose_valid: bool
+    warnings: list[str]
+    source_topics: list[str] = field(default_factory=list)
+    source_stamps_ns: list[int] = field(default_factory=list)
+    source_point_counts: list[int] = field(default_factory=list)
+    raw_clouds: list[Any] = field(default_factory=list)  # the frame's messages, in source_topics order
+
+
+def parse_extrinsics(topics: list[str], flat: list[float]) -> dict[str, np.ndarray]:
+    """``lidar_extrinsics`` (7 numbers [x, y, z, qx, qy, qz, qw] per topic; [0.0] or empty: none) by topic."""
+    from salt_common.transforms import xyzquat_to_matrix
+
+    if flat == [0.0] or not flat:
+        return {}
+    if len(flat) != 7 * len(topics):
+        raise ValueError(f"parameter 'odometry.lidar_extrinsics': expected 7 numbers per topic "
+                         f"({7 * len(topics)} for {len(topics)} topics), got {len(flat)}")
+    return {t: xyzquat_to_matrix(flat[7 * i: 7 * i + 7]) for i, t in enumerate(topics)}
+
+
+class OdometryStage:
+    """Merge, IMU rotation prior, KISS-ICP and deskewing of one frame after the other.
+
+    ``extrinsics`` is kept by reference: a caller that learns a LiDAR's transform later (live
+    /tf_static) adds it to the same dict and the next frame merges with it."""
+
+    def __init__(self, topics: list[str], extrinsics: dict[str, np.ndarray], config: OdometryConfig,
+                 intensity_scales: list[float] | None = None, deskew_cloud: bool = True,
+                 gyro: GyroIntegrator | None = None) -> None:
+        self.topics = list(topics)
+        self.extrinsics = extrinsics
+        fixed = {t: float(s) for t, s in zip(self.topics, intensity_scales or [], strict=False) if s > 0}
+        self.normaliser = IntensityNormaliser(fixed_scales=fixed)
+        self.odometry = Odometry(config)
+        self.deskew_cloud = deskew_cloud
+        self.gyro = gyro
+        self.frame_index = 0
+        self.previous_stamp_ns: int | None = None
+        self.frames_without_imu = 0
+        self.stamp_check = StampCheck()  # duplicate, out-of-order and zero stamps are named
+
+    def stamp_topic(self, frame: PendingFrame) -> str:
+        """The topic whose cloud gave the frame its stamp: the primary LiDAR's, else the earliest cloud's."""
+        if self.topics[0] in frame.clouds:
+            return self.topics[0]
+        return min(frame.clouds, key=lambda topic: frame.clouds[topic][0]) if frame.clouds else self.topics[0]
+
+    def push(self, frame: PendingFrame) -> OdometryFrame:
+        index = self.frame_index
+        self.frame_index += 1
+        out = OdometryFrame(index, frame.stamp_ns, np.zeros(0), np.eye(4), False, [])
+        stamp_problem = self.stamp_check.check(index, frame.stamp_ns, self.stamp_topic(frame))
+        if stamp_problem:
+            out.warnings.append(stamp_problem)
+        merged = merge_clouds(self._source_clouds(frame, out), self.extrinsics, self.normaliser, index)
+        out.warnings.extend(merged.warnings)
+        xyz = merged.xyz
+        pose, valid = self.odometry.register(xyz, merged.points["time"], self._imu_prior(frame.stamp_ns))
+        if valid and self.deskew_cloud and len(xyz):
+            moved = self.odometry.deskewed(xyz)
+            merged.points["x"], merged.points["y"], merged.points["z"] = moved[:, 0], moved[:, 1], moved[:, 2]
+        if not valid:
+            out.warnings.append(f"frame {index}: only {len(xyz)} points; pose kept from the previous frame")
+        out.points, out.pose, out.pose_valid = merged.points, pose, valid
+        return out
+
+    def _source_clouds(self, frame: PendingFrame, out: OdometryFrame) -> list[SourceCloud]:
+        """The frame's clouds in topic order (a missing or unreadable one named in ``out.warnings``), their
+        topics, stamps, sizes and raw messages recorded on ``out``."""
+        sources = []
+        for topic in self.topics:
+            if topic not in frame.clouds:
+                out.warnings.append(f"frame {out.frame_index}: topic '{topic}': no cloud within the sync "
+                                    "tolerance; frame goes on without it")
+                continue
+            stamp_ns, msg = frame.clouds[topic]
+            try:
+                points = pointcloud2_to_array(msg, topic)
+            except PointCloudError as error:
+                out.warnings.append(f"frame {out.frame_index}: {error}")
+                points = np.zeros(0, dtype=EMPTY_CLOUD_DTYPE)
+            sources.append(SourceCloud(topic, points, stamp_ns))
+            out.source_topics.append(topic)
+            out.source_stamps_ns.append(int(stamp_ns))
+            out.source_point_counts.append(int(msg.width) * int(msg.height))
+            out.raw_clouds.append(msg)
+        return sources
+
+    def _imu_prior(self, stamp_ns: int) -> np.ndarray | None:
+        """The IMU's rotation since the previous frame (None: no IMU, the first frame, or a gap)."""
+        prior = None
+        if self.gyro is not None and self.previous_stamp_ns is not None:
+            prior = self.gyro.rotation_between(self.previous_stamp_ns, stamp_ns)
+            if prior is None:
+                self.frames_without_imu += 1
+        self.previous_stamp_ns = stamp_ns
+        return prior
