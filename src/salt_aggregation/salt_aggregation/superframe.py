@@ -210,24 +210,42 @@ class SuperframeBuilder:
 
     def _build(self, centre_index: int) -> Superframe:
         half = self.config.half_window
-        centre = self._frames[centre_index]
-        members = sorted(i for i in self._frames if abs(i - centre_index) <= half)
-        moved, values, lengths = [], [], []
-        for index in members:
-            frame = self._frames[index]
-            relative = (centre.inverse_pose @ frame.pose).astype(np.float32)
-            moved.append(relative[:3, :3] @ frame.xyz_t + relative[:3, 3:])
-            values.append(frame.intensity)
-            lengths.append(frame.xyz_t.shape[1])
-        voxels = voxelise(np.concatenate(moved, axis=1), np.concatenate(values), self.config.voxel_size_m,
-                          transposed=True)
-        point_voxel = {}
-        for index, part in zip(members, np.split(voxels.point_voxel, np.cumsum(lengths)[:-1]), strict=True):
-            frame = self._frames[index]
-            full = np.full(frame.n_points, NO_VOXEL, dtype=np.uint32)
-            full[frame.object_index] = part
-            point_voxel[index] = full
-        return Superframe(
-            frame_index=centre_index, is_keyframe=centre.is_keyframe, keyframe_index=centre.keyframe_index,
-            member_frames=members, voxel_size_m=self.config.voxel_size_m, pose=centre.pose, voxels=voxels,
-            point_voxel=point_voxel, meta=centre.meta)
+        members = [self._frames[i] for i in sorted(self._frames) if abs(i - centre_index) <= half]
+        return superframe_of(self._frames[centre_index], members, self.config.voxel_size_m)
+
+
+def superframe_of(centre: _Frame, members: list[_Frame], voxel_size_m: float) -> Superframe:
+    """The superframe of ``centre`` from its window's frames (``members``, in frame order, centre included)."""
+    moved, values, lengths = [], [], []
+    for frame in members:
+        relative = (centre.inverse_pose @ frame.pose).astype(np.float32)
+        moved.append(relative[:3, :3] @ frame.xyz_t + relative[:3, 3:])
+        values.append(frame.intensity)
+        lengths.append(frame.xyz_t.shape[1])
+    voxels = voxelise(np.concatenate(moved, axis=1), np.concatenate(values), voxel_size_m, transposed=True)
+    point_voxel = {}
+    for frame, part in zip(members, np.split(voxels.point_voxel, np.cumsum(lengths)[:-1]), strict=True):
+        full = np.full(frame.n_points, NO_VOXEL, dtype=np.uint32)
+        full[frame.object_index] = part
+        point_voxel[frame.index] = full
+    return Superframe(
+        frame_index=centre.index, is_keyframe=centre.is_keyframe, keyframe_index=centre.keyframe_index,
+        member_frames=[frame.index for frame in members], voxel_size_m=voxel_size_m, pose=centre.pose,
+        voxels=voxels, point_voxel=point_voxel, meta=centre.meta)
+
+
+def window_superframe(frames: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]], centre_index: int,
+                      voxel_size_m: float) -> Superframe:
+    """The superframe of ``centre_index`` from a window of object points only: (frame index, pose 4x4,
+    xyz (N, 3) base frame, intensity (N,)) per frame, in frame order. For callers that build some
+    superframes only (the live profile's heavy pass), not one per frame; a keyframe by construction."""
+    members = []
+    for index, pose, xyz, intensity in frames:
+        pose = np.asarray(pose, dtype=np.float64)
+        members.append(_Frame(index=int(index), pose=pose, inverse_pose=np.linalg.inv(pose),
+                              object_index=np.arange(len(xyz)),
+                              xyz_t=np.ascontiguousarray(np.asarray(xyz, dtype=np.float32).T),
+                              intensity=np.asarray(intensity, dtype=np.float32), n_points=len(xyz),
+                              is_keyframe=True, keyframe_index=int(centre_index)))
+    centre = next(frame for frame in members if frame.index == centre_index)
+    return superframe_of(centre, members, voxel_size_m)

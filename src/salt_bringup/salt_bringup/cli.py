@@ -45,6 +45,11 @@ def build_parser() -> argparse.ArgumentParser:
                        "frames handed over in memory (no DDS, no node processes; the same labels, faster); "
                        "refuses --remote, --group, --single-process, --no-fork, --rate, --no-lockstep, "
                        "--static-peers, --domain-id")
+    label.add_argument("--profile", choices=("batch", "live"), default="batch", help="batch (default): the "
+                       "paper's profile, a superframe, renders and a segmentation for every frame (quality first); "
+                       "live: every frame labelled at once from a world voxel map that the heavy pass refines in a "
+                       "process of its own (one process like --composed; --rate paces the replay, e.g. 1 = the "
+                       "recorded 10 Hz)")
     label.add_argument("--force", action="store_true", help=FORCE_HELP)
     label.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: a free one, "
                        "whatever ROS_DOMAIN_ID says: the replay needs no other node, and its own domain keeps "

@@ -47,14 +47,15 @@ IMU_TYPE = "sensor_msgs/msg/Imu"
 WIRING_PARAMETERS = frozenset({"ready_links"})
 
 
-def check_composed_options(graph: str, given: dict[str, Any]) -> None:
-    """--composed runs the salt graph from a bag in one process: refuse, by name, what it cannot do."""
+def check_composed_options(graph: str, given: dict[str, Any], mode: str = "--composed") -> None:
+    """--composed (and --profile live) run the salt graph from a bag in one process: refuse, by name, what they
+    cannot do."""
     if graph != "salt":
-        raise ValueError(f"--composed runs the salt graph only, not '{graph}'")
+        raise ValueError(f"{mode} runs the salt graph only, not '{graph}'")
     refused = [option for option, value in given.items() if value]
     if refused:
-        raise ValueError(f"--composed does not support {', '.join(refused)}: it runs every stage in this process, "
-                         "in lockstep, as fast as they go (no DDS, no node processes, no replay rate)")
+        raise ValueError(f"{mode} does not support {', '.join(refused)}: it runs every stage in this process, "
+                         "in lockstep, as fast as they go (no DDS, no node processes)")
 
 
 def wire_pose(matrix: np.ndarray) -> np.ndarray:

@@ -73,10 +73,14 @@ def _composed_refusals(args: RunOptions) -> dict[str, bool]:
 
 
 def run_label(args: RunOptions) -> int:
-    if args.composed:
+    live = args.profile == "live"
+    if args.composed or live:
         from salt_bringup.composed import check_composed_options
 
-        check_composed_options(args.graph, _composed_refusals(args))
+        refusals = _composed_refusals(args)
+        if live:
+            refusals.pop("--rate")  # the live profile paces its replay: latency at the sensor's rate
+        check_composed_options(args.graph, refusals, "--profile live" if live else "--composed")
     graph = _graph(args.graph)
     bag = args.bag.resolve()
     summary = summarise_bag(bag)
@@ -88,10 +92,13 @@ def run_label(args: RunOptions) -> int:
     _check_lidar_topics(bag, summary, args.lidar_topics or [])
     out = out_dir(args.out)
     user = _load_user_params(args.params)
+    live_section = _live_section(user, live)
     for node in ("player", "odometry", "writer"):
         given = user.get(node, {}).get("lidar_topics") or []
         _check_lidar_topics(bag, summary, [given] if isinstance(given, str) else list(given))
     params = resolve_label_params(graph, user, summary, bag, out, args.lidar_topics)
+    if live:
+        params["live"] = live_section
     if args.rate is not None:
         params["player"]["rate"] = args.rate
     if args.no_lockstep:
@@ -115,8 +122,12 @@ def run_label(args: RunOptions) -> int:
         # A frame per cloud of the busiest LiDAR (clouds of the others join its frames): a lower
         # bound, the bar never shows more done than in total.
         total = max((summary.counts.get(t, 0) for t in params["player"]["lidar_topics"]), default=0)
-        status = (_run_composed(params, out, total) if args.composed
-                  else _run(graph, params, out, args, total, lease, with_player=True))
+        if live:
+            status = _run_composed(params, out, total, live_rate=args.rate or 0.0)
+        elif args.composed:
+            status = _run_composed(params, out, total)
+        else:
+            status = _run(graph, params, out, args, total, lease, with_player=True)
         _record_bag_problems(out, summary)
         status = _check_something_labelled(out, status, "salt label")
     finally:
@@ -126,12 +137,30 @@ def run_label(args: RunOptions) -> int:
     return status
 
 
-def _run_composed(params: dict, out: Path, total: int) -> int:
+def _live_section(user: dict, live: bool) -> dict:
+    """The live profile's own knobs (``live:`` in --params), checked before the output is touched; the
+    batch profile refuses the section rather than ignore it."""
+    section = user.pop("live", None)
+    if section is None:
+        return {}
+    if not live:
+        raise ValueError("--params has a 'live' section: it is read by --profile live only")
+    from salt_bringup.live_profile import live_config
+
+    live_config({"live": section})
+    return section
+
+
+def _run_composed(params: dict, out: Path, total: int, live_rate: float | None = None) -> int:
+    """One process: the composed stages (batch profile) or, with ``live_rate`` (0: as fast as it goes), the
+    live profile."""
     from salt_bringup.composed import run_composed
+    from salt_bringup.live_profile import run_live_profile
     from salt_bringup.options import print_summary
 
     dump_params(params, out / "params.yaml")
-    status = run_composed(params, out, total)
+    status = (run_composed(params, out, total) if live_rate is None
+              else run_live_profile(params, out, total, live_rate))
     print_summary(out)
     return status
 

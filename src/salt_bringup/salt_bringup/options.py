@@ -32,6 +32,7 @@ class RunOptions:
     lidar_topics: list[str] | None = None
     indoor: bool = False
     composed: bool = False
+    profile: str = "batch"  # "live": salt_bringup.live_profile
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> RunOptions:

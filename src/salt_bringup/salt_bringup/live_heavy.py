@@ -1,0 +1,160 @@
+"""The live profile's heavy pass: superframe, pseudo-camera renders and zero-shot segmentation of some
+frames, in a process of its own (pure core, no rclpy).
+
+The per-frame path (``live_profile``) labels every frame at once from a world voxel map; this pass
+refines the map. It takes a window of frames (the object points of frames c - h .. c + h and their poses)
+whenever it is free and gives back the voxel labels of the centre frame c in the world frame. Each
+window is a keyframe of its own (prompts made afresh; the 4D NMS of ``TemporalFusion`` links its
+segments to the earlier windows'), so a slow pass makes fewer, not later, refinements: frames are
+never waited for.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from typing import Any
+
+import numpy as np
+
+from salt_aggregation.superframe import SuperframeConfig, window_superframe
+from salt_alignment.pseudo_camera import PseudoCameraConfig, PseudoCameraStage
+from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
+
+__all__ = ["HeavyConfigs", "HeavyPass", "HeavyResult", "HeavyWindow", "HeavyWorker"]
+
+
+@dataclass
+class HeavyConfigs:
+    superframe: SuperframeConfig
+    camera: PseudoCameraConfig
+    pipeline: PipelineConfig
+    optimise_every: int = 5  # the rig's Eq. t / Eq. r search (~150 ms) on every n-th window only
+
+
+@dataclass
+class HeavyWindow:
+    centre_index: int
+    frames: list[tuple[int, np.ndarray, np.ndarray, np.ndarray]]  # (index, pose 4x4, object xyz (N, 3), intensity)
+
+
+@dataclass
+class HeavyResult:
+    frame_index: int
+    world_centres: np.ndarray  # (V, 3) float32 voxel centres in the odometry (world) frame
+    voxel_labels: np.ndarray  # (V,) uint32 heavy segment ids (the pass's own id space), 0 = none
+    seconds: float  # wall time of the pass that finished it
+
+
+class HeavyPass:
+    """``push(window)`` -> the results the segmentation finished (the same object runs in ``HeavyWorker``)."""
+
+    def __init__(self, configs: HeavyConfigs) -> None:
+        self.configs = configs
+        self.camera = PseudoCameraStage(configs.camera)
+        self.segmentation = ZeroShotSegmentation(configs.pipeline)
+        self.windows = 0
+        self._frames: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # centres (base), pose: until finished
+
+    def push(self, window: HeavyWindow) -> list[HeavyResult]:
+        started = time.perf_counter()
+        superframe = window_superframe(window.frames, window.centre_index, self.configs.superframe.voxel_size_m)
+        centres = np.asarray(superframe.voxels.centres, dtype=np.float64)
+        intensity = np.asarray(superframe.voxels.intensity, dtype=np.float32)
+        optimise = self.windows % max(self.configs.optimise_every, 1) == 0
+        self.windows += 1
+        views = self.camera.process(centres, intensity, float(superframe.voxel_size_m), superframe.pose, optimise)
+        rendered = [RenderedView(rgb=view.rgb, depth=np.asarray(view.render.depth, dtype=np.float32),
+                                 voxel_index=np.asarray(view.render.voxel_index, dtype=np.uint32),
+                                 k=np.asarray(view.camera.k, dtype=np.float64).reshape(3, 3), pose=view.camera.pose)
+                    for view in views]
+        self._frames[window.centre_index] = (centres, superframe.pose)
+        finals = self.segmentation.push(SuperframeInput(
+            frame_index=window.centre_index, is_keyframe=True, centres=centres,
+            voxel_size=float(superframe.voxel_size_m), pose=superframe.pose, views=rendered,
+            counts=np.asarray(superframe.voxels.count, dtype=np.float64)))
+        return self._results(finals, time.perf_counter() - started)
+
+    def flush(self) -> list[HeavyResult]:
+        return self._results(self.segmentation.flush(), 0.0)
+
+    def _results(self, finals: list[Any], seconds: float) -> list[HeavyResult]:
+        out = []
+        for final in finals:
+            centres, pose = self._frames.pop(final.frame_index)
+            world = centres @ pose[:3, :3].T + pose[:3, 3]
+            out.append(HeavyResult(final.frame_index, world.astype(np.float32),
+                                   np.asarray(final.voxel_labels, dtype=np.uint32), seconds))
+        return out
+
+
+def _worker_main(connection: Connection, configs: HeavyConfigs) -> None:
+    """The worker process: windows in, results out, until None."""
+    heavy = HeavyPass(configs)
+    connection.send("ready")
+    while True:
+        window = connection.recv()
+        if window is None:
+            connection.send(heavy.flush())
+            return
+        try:
+            connection.send(heavy.push(window))
+        except Exception as error:  # one window's failure costs that refinement only
+            connection.send(f"window at frame {window.centre_index}: {type(error).__name__}: {error}")
+
+
+class HeavyWorker:
+    """``HeavyPass`` in a spawned process, one window at a time: ``submit`` when not ``busy``, ``poll`` for
+    results (never blocks), ``close`` at the end. On 2 cores the per-frame path keeps one and this the other."""
+
+    def __init__(self, configs: HeavyConfigs, start_timeout_s: float = 300.0) -> None:
+        context = multiprocessing.get_context("spawn")  # no fork of a process with threads
+        self._connection, child = context.Pipe()
+        self.process = context.Process(target=_worker_main, args=(child, configs), name="salt-live-heavy",
+                                       daemon=True)
+        self.process.start()
+        child.close()
+        if not self._connection.poll(start_timeout_s) or self._connection.recv() != "ready":
+            raise RuntimeError("the live profile's heavy-pass process did not start")
+        self.busy = False
+        self.errors: list[str] = []
+        self.windows = 0
+
+    def submit(self, window: HeavyWindow) -> None:
+        if self.busy:
+            raise RuntimeError("heavy pass busy: submit one window at a time")
+        self._connection.send(window)
+        self.busy = True
+        self.windows += 1
+
+    def poll(self) -> list[HeavyResult]:
+        if not self.busy or not self._connection.poll():
+            return []
+        return self._receive()
+
+    def _receive(self) -> list[HeavyResult]:
+        reply = self._connection.recv()
+        self.busy = False
+        if isinstance(reply, str):
+            self.errors.append(reply)
+            return []
+        return reply
+
+    def close(self, timeout_s: float = 60.0) -> list[HeavyResult]:
+        """The result in flight (waited for) and the pass's tail; then the process ends."""
+        out: list[HeavyResult] = []
+        try:
+            if self.busy and self._connection.poll(timeout_s):
+                out += self._receive()
+            self._connection.send(None)
+            if self._connection.poll(timeout_s):
+                reply = self._connection.recv()
+                out += reply if isinstance(reply, list) else []
+        except (BrokenPipeError, EOFError, OSError) as error:
+            self.errors.append(f"heavy-pass process lost: {error}")
+        self.process.join(timeout_s)
+        if self.process.is_alive():
+            self.process.kill()
+        return out

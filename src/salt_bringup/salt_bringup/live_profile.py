@@ -1,0 +1,284 @@
+"""`--profile live`: every frame labelled as it arrives, the heavy chain refining a world map beside it.
+
+The batch profile (the paper's: a superframe, eight renders and a segmentation for every frame) is too
+slow for a 10 Hz LiDAR on two cores. Here, in one process (the composed stages, no DDS):
+
+* per frame, at once: odometry, ground split, ground ids (the region segmentation every
+  ``ground_every_frames`` frames, in between the ids the region map holds for the frame's cells), object
+  ids from the world voxel map (``salt_segmentation.live_map``: known voxels keep their id, new ones grow
+  from their neighbours or get a provisional id), labels written;
+* beside it, in a process of its own (``live_heavy``): whenever it is free, the window of the newest
+  complete superframe goes to the heavy pass (superframe, pseudo-cameras, promptable segmentation, 4D
+  NMS); its voxel labels, when they come back, replace the map's, with the ids the annotator already saw
+  kept (aliases).
+
+So a frame's labels never wait for the heavy pass: the latency is the per-frame path's, and a slower
+machine refines less often instead of dropping frames.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from salt_aggregation.superframe import SuperframeConfig
+from salt_aggregation.sync import FrameSynchroniser, PendingFrame
+from salt_alignment.pseudo_camera import PseudoCameraConfig
+from salt_bringup.composed import IMU_TYPE, ComposedGraph, node_values, odometry_stage, wire_pose
+from salt_bringup.composed_writer import ComposedWriter, StageClock
+from salt_bringup.exit_status import ExitStatus
+from salt_bringup.live_heavy import HeavyConfigs, HeavyWindow, HeavyWorker
+from salt_bringup.progress import ProgressBar
+from salt_common.config import check_knobs, config_from_params, knob, param_specs
+from salt_common.params import values_from_mapping
+from salt_common.pointcloud import field_as, xyz_of
+from salt_common.wire import POINT_GROUND, POINT_OBJECT
+from salt_ground.ground_cluster import transform_points
+from salt_ground.ground_regions import GroundRegions
+from salt_ground.ground_stages import GroundClusterStage, GroundSplitStage, segment_labels, split_config
+from salt_segmentation.label_space import LabelSpace
+from salt_segmentation.live_map import LiveMapConfig, LiveObjectMap
+from salt_segmentation.segmentation_stage import pipeline_config
+
+__all__ = ["LiveGraph", "LiveProfileConfig", "run_live_profile"]
+
+
+@dataclass
+class LiveProfileConfig:
+    """The live profile's own knobs (ROS: ``live.<name>``)."""
+
+    ground_every_frames: int = knob(5, "the ground region segmentation runs on every n-th frame; the frames "
+                                    "between take the ids the region map holds for their cells", min_value=1)
+    heavy_window_frames: int = knob(0, "frames of a heavy pass's superframe window (odd; 0 = the superframe "
+                                    "stage's window_frames)", min_value=0, max_value=99)
+    fusion_window_frames: int = knob(4, "the heavy pass's 4D NMS makes a frame final this many frames later "
+                                     "(the batch profile: segmentation.fusion.window_frames)", min_value=1)
+    optimise_every_windows: int = knob(5, "the pseudo-camera rig search (Eq. t / Eq. r) on every n-th heavy "
+                                       "window", min_value=1)
+    heavy: bool = knob(True, "run the heavy pass (false: the voxel map's provisional segments only)")
+    map: LiveMapConfig = field(default_factory=LiveMapConfig)
+
+    def validate(self) -> None:
+        check_knobs(self)
+        if self.heavy_window_frames and self.heavy_window_frames % 2 == 0:
+            raise ValueError(f"heavy_window_frames={self.heavy_window_frames}: must be odd (or 0)")
+        self.map.validate()
+
+
+def live_config(params: dict) -> LiveProfileConfig:
+    """The ``live`` section of the merged parameters (unknown names refused with the nearest)."""
+    values = values_from_mapping(param_specs(LiveProfileConfig), params.get("live", {}), "live")
+    config: LiveProfileConfig = config_from_params(LiveProfileConfig, values)
+    config.validate()
+    return config
+
+
+class LiveGround:
+    """Ground ids of every frame: the region segmentation on every n-th frame, a lookup in between."""
+
+    def __init__(self, stage: GroundClusterStage, every: int, unclustered_id: int) -> None:
+        self.stage, self.every, self.unclustered_id = stage, every, np.uint32(unclustered_id)
+        self.regions = stage.clusterer if isinstance(stage.clusterer, GroundRegions) else None
+
+    def push(self, frame_index: int, points: np.ndarray, ground: np.ndarray, pose: np.ndarray,
+             world: np.ndarray) -> np.ndarray:
+        """Segment ids of one split cloud (``world``: its points in the odometry frame)."""
+        if self.regions is None or frame_index % self.every == 0 or self.regions.n_cells == 0:
+            return self.stage.push(points, ground, pose)
+        world = world[ground == POINT_GROUND]
+        ids = self.regions.ids_of(world)
+        unknown = ids == 0
+        if unknown.any() and not unknown.all():
+            # a cell the map has not seen yet takes the id of the nearest known cell of this frame
+            cells = np.floor(world[~unknown, :2] / self.regions.config.cell_size_m).astype(np.int64)
+            _, first = np.unique((cells[:, 0] << 32) + (cells[:, 1] & 0xFFFFFFFF), return_index=True)
+            _, nearest = cKDTree(world[~unknown, :2][first]).query(world[unknown, :2], k=1)
+            ids[unknown] = ids[~unknown][first[nearest]]
+        ids[ids == 0] = self.unclustered_id
+        return segment_labels(ground, ids)
+
+
+class LiveGraph(ComposedGraph):
+    """The composed graph's intake (clouds synchronised, IMU, odometry) with the live per-frame path."""
+
+    def __init__(self, params: dict, out: Path) -> None:
+        odometry = node_values(params, "odometry", "salt_aggregation.odometry_node")
+        cluster = node_values(params, "ground_cluster", "salt_ground.ground_cluster_node")
+        self.config = live_config(params)
+        self.imu_topic = odometry["imu_topic"]
+        self.sync = FrameSynchroniser(list(odometry["lidar_topics"]), int(odometry["sync_tolerance_ms"] * 1e6),
+                                      odometry["max_wait_s"], odometry["max_pending_frames"])
+        self.odometry = odometry_stage(odometry)
+        split = node_values(params, "ground_split", "salt_ground.ground_split_node")
+        self.split = GroundSplitStage(split_config(split))
+        space = LabelSpace()
+        self.ground = LiveGround(GroundClusterStage(cluster["method"], cluster), self.config.ground_every_frames,
+                                 space.unclustered_ground_id)
+        self.objects = LiveObjectMap(self.config.map, space.allocator().allocate, space.unsegmented_object_id)
+        self.clock = StageClock()
+        self.writer = ComposedWriter(out, node_values(params, "writer", "salt_bringup.writer_node"), odometry)
+        self.heavy_configs = self._heavy_configs(params)
+        half = self.heavy_configs.superframe.half_window
+        self.window: deque[tuple[int, np.ndarray, np.ndarray, np.ndarray]] = deque(maxlen=2 * half + 1)
+        self.heavy: HeavyWorker | None = None
+        self.ready: deque[PendingFrame] = deque()
+        self.arrival_s: dict[int, float] = {}  # id(pending frame) -> when its last cloud arrived
+        self.latency_ms: list[float] = []
+        self.heavy_applied = 0
+        self.heavy_lag_frames: list[int] = []
+
+    def _heavy_configs(self, params: dict) -> HeavyConfigs:
+        superframe: SuperframeConfig = config_from_params(
+            SuperframeConfig, node_values(params, "superframe", "salt_aggregation.superframe_node"))
+        if self.config.heavy_window_frames:
+            superframe.window_frames = self.config.heavy_window_frames
+        superframe.validate()
+        camera = config_from_params(PseudoCameraConfig,
+                                    node_values(params, "pseudo_camera", "salt_alignment.pseudo_camera_node"))
+        pipeline = pipeline_config(node_values(params, "segmentation", "salt_segmentation.segmentation_node"))
+        pipeline.fusion.window_frames = self.config.fusion_window_frames
+        return HeavyConfigs(superframe, camera, pipeline, self.config.optimise_every_windows)
+
+    def start(self) -> None:
+        if self.config.heavy:
+            self.heavy = HeavyWorker(self.heavy_configs)
+
+    def stop(self) -> None:
+        self._close_heavy()
+        self.writer.interrupt(self.odometry.frame_index, self.clock)
+        self._add_summary()
+
+    def push_cloud(self, topic: str, stamp_ns: int, msg: Any, arrival_s: float | None = None) -> None:
+        arrival = time.monotonic() if arrival_s is None else arrival_s
+        self.writer.count_input(topic)
+        released = self.sync.add(topic, stamp_ns, msg, now_s=0.0)
+        for pending in released:
+            self.arrival_s[id(pending)] = arrival
+        self.ready.extend(released)
+        self._run_ready(final=False)
+
+    def finish(self) -> None:
+        released = self.sync.flush()
+        for pending in released:
+            self.arrival_s.setdefault(id(pending), time.monotonic())
+        self.ready.extend(released)
+        self._run_ready(final=True)
+        for warning in self.sync.unmatched:
+            print(f"salt label: odometry: {warning}", file=sys.stderr)
+        self._close_heavy()
+        self.writer.finish(self.odometry.frame_index, self.clock)
+        self._add_summary()
+
+    def _close_heavy(self) -> None:
+        if self.heavy is not None:
+            self.heavy.close()  # what comes back now labels no frame any more: only the process ends
+            for error in self.heavy.errors:
+                self.writer.problems.append(f"live heavy pass: {error}")
+
+    # --- one frame --------------------------------------------------------------------------
+    def _run_frame(self, pending: PendingFrame) -> None:
+        arrival = self.arrival_s.pop(id(pending), time.monotonic())
+        frame = self.clock.timed("odometry", self.odometry.push, pending)
+        for warning in frame.warnings:
+            print(f"salt label: odometry: {warning}", file=sys.stderr)
+        frame.pose = wire_pose(frame.pose)
+        ground, problem = self.clock.timed("ground_split", self.split.push, frame.points)
+        if problem:
+            print(f"salt label: ground_split: frame {frame.frame_index}: {problem}", file=sys.stderr)
+        xyz = np.ascontiguousarray(xyz_of(frame.points), dtype=np.float64)
+        world = transform_points(frame.pose, xyz)
+        labels = self.clock.timed("ground_cluster", self.ground.push, frame.frame_index, frame.points, ground,
+                                  frame.pose, world)
+        labels = self.clock.timed("live_map", self._object_labels, frame, ground, labels, xyz, world)
+        self.clock.timed("writer", self.writer.write_frame, frame, labels)
+        self.latency_ms.append((time.monotonic() - arrival) * 1e3)
+        self._feed_heavy()
+
+    def _object_labels(self, frame: Any, ground: np.ndarray, labels: np.ndarray, xyz: np.ndarray,
+                       world: np.ndarray) -> np.ndarray:
+        for result in self.heavy.poll() if self.heavy is not None else []:
+            self.objects.apply_heavy(result.frame_index, result.world_centres, result.voxel_labels)
+            self.heavy_applied += 1
+            self.heavy_lag_frames.append(frame.frame_index - result.frame_index)
+        objects = ground == POINT_OBJECT
+        labels = labels.copy()
+        labels[objects] = self.objects.label_points(frame.frame_index, world[objects])
+        self.window.append((frame.frame_index, frame.pose, xyz[objects].astype(np.float32),
+                            field_as(frame.points, "intensity", np.float32)[objects]))
+        return labels
+
+    def _feed_heavy(self) -> None:
+        """The newest complete window to the heavy pass when it is free."""
+        if self.heavy is None or self.heavy.busy or len(self.window) < self.window.maxlen:
+            return
+        centre = self.window[len(self.window) // 2][0]
+        self.heavy.submit(HeavyWindow(centre, list(self.window)))
+
+    def _add_summary(self) -> None:
+        """run.json: the profile, the latency of each frame's labels, how often the heavy pass landed."""
+        path = self.writer.run_dir / "run.json"
+        summary = json.loads(path.read_text())
+        latency = np.asarray(self.latency_ms) if self.latency_ms else np.zeros(1)
+        summary.update({
+            "mode": "composed", "profile": "live",
+            "latency_ms": {"p50": round(float(np.percentile(latency, 50)), 1),
+                           "p95": round(float(np.percentile(latency, 95)), 1), "max": round(float(latency.max()), 1)},
+            "heavy_windows": self.heavy.windows if self.heavy else 0, "heavy_applied": self.heavy_applied,
+            "heavy_lag_frames_median": float(np.median(self.heavy_lag_frames)) if self.heavy_lag_frames else None,
+            "live_map": {"voxels": len(self.objects), **self.objects.stats},
+        })
+        path.write_text(json.dumps(summary, indent=1))
+
+
+def run_live_profile(params: dict, out: Path, total: int, rate: float = 0.0) -> int:
+    """Replay the bag through the live profile: as fast as it goes (``rate`` 0), or paced at ``rate`` x the
+    recorded speed, each cloud arriving at its due time (latency counted from then: a profile that cannot keep
+    up shows it as growing latency, not as dropped frames)."""
+    from salt_common.bag import BagDamage, read_messages
+    from salt_common.typestore import get_typestore
+
+    store = get_typestore()
+    graph = LiveGraph(params, out)
+    lidar = set(graph.sync.topics)
+    topics = [*lidar, *([graph.imu_topic] if graph.imu_topic else [])]
+    progress = ProgressBar(total)
+    damage = BagDamage()
+    graph.start()
+    started, first_ns = time.monotonic(), None
+    try:
+        for topic, msgtype, log_ns, raw in read_messages(params["player"]["bag_path"], topics, raw=True,
+                                                         damage=damage):
+            msg = store.deserialize_cdr(bytes(raw), msgtype)
+            due = None
+            if rate > 0:
+                first_ns = log_ns if first_ns is None else first_ns
+                due = started + (log_ns - first_ns) / 1e9 / rate
+                time.sleep(max(0.0, due - time.monotonic()))
+            if topic in lidar:
+                graph.writer.keep_raw(topic, msg, raw)
+                graph.push_cloud(topic, int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec),
+                                 msg, arrival_s=due)
+            elif msgtype == IMU_TYPE:
+                graph.push_imu(msg)
+            progress.update(graph.writer.frames_done)
+        graph.writer.problems.extend(damage)
+        graph.finish()
+    except KeyboardInterrupt:
+        graph.stop()
+        return ExitStatus.INTERRUPTED
+    finally:
+        progress.update(graph.writer.frames_done, force=True)
+        progress.close()
+    latency = np.asarray(graph.latency_ms or [0.0])
+    print(f"salt label --profile live: {graph.writer.frames_done} frames in {time.monotonic() - started:.1f} s, "
+          f"latency p50 {np.percentile(latency, 50):.0f} ms / p95 {np.percentile(latency, 95):.0f} ms, "
+          f"{graph.heavy_applied} heavy passes landed", file=sys.stderr)
+    return ExitStatus.OK if graph.writer.complete else ExitStatus.INCOMPLETE
