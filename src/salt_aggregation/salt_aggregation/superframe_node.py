@@ -13,7 +13,7 @@ import numpy as np
 
 from salt_aggregation.superframe import Superframe, SuperframeBuilder, SuperframeConfig
 from salt_common import topics as graph_topics
-from salt_common.config import config_from_params, param_specs
+from salt_common.config import config_from_params, param_specs, validated
 from salt_common.params import ParamSpec
 from salt_common.pointcloud import (
     PointCloudError,
@@ -42,12 +42,7 @@ PARAMS = param_specs(SuperframeConfig) + NODE_PARAMS
 
 def stage_config(values: dict[str, Any]) -> SuperframeConfig:
     """Superframe config from validated parameter values; ValueError names a bad one."""
-    config = config_from_params(SuperframeConfig, values)
-    try:
-        config.validate()
-    except ValueError as error:
-        raise ValueError(f"superframe parameters: {error}") from error
-    return config
+    return validated(config_from_params(SuperframeConfig, values), "superframe parameters")
 
 
 def to_message(superframe: Superframe) -> SuperframeMsg:

@@ -129,7 +129,14 @@ class ComposedGraph:
         self.writer.interrupt(self.frames_in, self.clock)
 
     # --- input ----------------------------------------------------------------------------
-    def push_cloud(self, topic: str, stamp_ns: int, msg: Any) -> None:
+    mode = "--composed"
+
+    def summary_note(self) -> str:
+        """What the end-of-run line adds after the frames and seconds."""
+        return ""
+
+    def push_cloud(self, topic: str, stamp_ns: int, msg: Any, arrival_s: float | None = None) -> None:
+        """A LiDAR cloud (``arrival_s``: when a paced replay handed it over; unused here)."""
         self.writer.count_input(topic)
         self.ready.extend(self.sync.add(topic, stamp_ns, msg, now_s=0.0))  # no wall time: nothing stalls
         self._run_ready(final=False)
@@ -282,24 +289,35 @@ def label_frames(frames: Iterable[tuple[int, np.ndarray, np.ndarray, np.ndarray]
 
 def run_composed(params: dict, out: Path, total: int) -> int:
     """Replay the bag through the composed stages; the exit status as the graph's run gives it."""
+    return replay(ComposedGraph(params, out), params, total)
+
+
+def replay(graph: ComposedGraph, params: dict, total: int, rate: float = 0.0) -> int:
+    """The bag's clouds and IMU samples into ``graph`` in log-time order: as fast as it goes (``rate`` 0), or
+    paced at ``rate`` x the recorded speed, each cloud handed over at its due time (``arrival_s``)."""
     from salt_common.bag import BagDamage, read_messages
     from salt_common.typestore import get_typestore
 
     store = get_typestore()
-    graph = ComposedGraph(params, out)
     lidar = set(graph.sync.topics)
     topics = [*lidar, *([graph.imu_topic] if graph.imu_topic else [])]
     progress = ProgressBar(total)
     damage = BagDamage()
-    started = time.monotonic()
     graph.start()
+    started, first_ns = time.monotonic(), None
     try:
-        for topic, msgtype, _, raw in read_messages(params["player"]["bag_path"], topics, raw=True, damage=damage):
+        for topic, msgtype, log_ns, raw in read_messages(params["player"]["bag_path"], topics, raw=True,
+                                                         damage=damage):
             msg = store.deserialize_cdr(bytes(raw), msgtype)
+            due = None
+            if rate > 0:
+                first_ns = log_ns if first_ns is None else first_ns
+                due = started + (log_ns - first_ns) / 1e9 / rate
+                time.sleep(max(0.0, due - time.monotonic()))
             if topic in lidar:
                 graph.writer.keep_raw(topic, msg, raw)
                 graph.push_cloud(topic, int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec),
-                                 msg)
+                                 msg, arrival_s=due)
             elif msgtype == IMU_TYPE:
                 graph.push_imu(msg)
             progress.update(graph.writer.frames_done)
@@ -311,6 +329,6 @@ def run_composed(params: dict, out: Path, total: int) -> int:
     finally:
         progress.update(graph.writer.frames_done, force=True)
         progress.close()
-    print(f"salt label --composed: {graph.writer.frames_done} frames in {time.monotonic() - started:.1f} s",
-          file=sys.stderr)
+    print(f"salt label {graph.mode}: {graph.writer.frames_done} frames in {time.monotonic() - started:.1f} s"
+          f"{graph.summary_note()}", file=sys.stderr)
     return ExitStatus.OK if graph.writer.complete else ExitStatus.INCOMPLETE

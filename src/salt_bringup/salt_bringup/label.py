@@ -187,10 +187,19 @@ def _record_bag_problems(out: Path, summary) -> None:
 
 
 def run_live(args: RunOptions) -> int:
+    live = args.profile == "live"
+    if live:
+        from salt_bringup.composed import check_composed_options
+
+        check_composed_options(args.graph, {k: v for k, v in _composed_refusals(args).items() if k != "--domain-id"},
+                               "--profile live")
     graph = _graph(args.graph)
     out = out_dir(args.out)
     user = _load_user_params(args.params)
+    live_section = _live_section(user, live)
     params = resolve_label_params(graph, user, None, None, out, None)
+    if live:
+        params["live"] = live_section
     if not params.get("odometry", {}).get("lidar_topics"):
         raise ValueError("salt live: give odometry.lidar_topics in --params")
     params["writer"].setdefault("lidar_topics", params["odometry"]["lidar_topics"])
@@ -204,13 +213,47 @@ def run_live(args: RunOptions) -> int:
         lease.release()
         raise
     try:
-        status = _run(graph, params, out, args, 0, lease, with_player=False,
-                      detect_qos="sensor_reliability" not in user.get("odometry", {}))
+        detect_qos = "sensor_reliability" not in user.get("odometry", {})
+        if live:
+            status = _run_live_profile(params, out, lease, detect_qos)
+        else:
+            status = _run(graph, params, out, args, 0, lease, with_player=False, detect_qos=detect_qos)
         return _check_something_labelled(out, status, "salt live")
     finally:
         lease.release()
         settle_replaced(out, moved, "salt live")
         lock.release()
+
+
+def _run_live_profile(params: dict, out: Path, lease: DomainLease, detect_qos: bool) -> int:
+    """`salt live --profile live`: one rclpy node in this process (salt_bringup.live_node) until Ctrl-C."""
+    from salt_bringup.options import print_summary
+
+    env = ros_environment(lease.domain_id, None, live=True)
+    os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID",
+                                           "FASTRTPS_DEFAULT_PROFILES_FILE") if k in env})
+    odometry = params["odometry"]
+    sensors = [*odometry["lidar_topics"], *([odometry["imu_topic"]] if odometry.get("imu_topic") else [])]
+    try:
+        if detect_qos:
+            odometry["sensor_reliability"] = _detect_sensor_qos(sensors, lease.domain_id)
+    except KeyboardInterrupt:
+        print("\nsalt live: interrupted before the labeller started", file=sys.stderr)
+        return ExitStatus.INTERRUPTED
+    dump_params(params, out / "params.yaml")
+    from salt_bringup.live_node import run_live_profile_node
+
+    print(f"salt live --profile live: ROS_DOMAIN_ID {lease.domain_id}, topics {sensors}; Ctrl-C to stop",
+          file=sys.stderr)
+    graph, failure = run_live_profile_node(params, out, odometry.get("sensor_reliability", "reliable"))
+    print_summary(out)
+    received = ", ".join(f"{topic} {count}" for topic, count in sorted(graph.writer.inputs.items()))
+    print(f"salt live --profile live: messages received {received or 'none'}; {graph.writer.frames_done} frames "
+          f"labelled{graph.summary_note()}", file=sys.stderr)
+    if failure is not None:
+        print(f"salt live: the live profile failed: {type(failure).__name__}: {failure}", file=sys.stderr)
+        return ExitStatus.STAGE_DIED
+    return ExitStatus.OK
 
 
 def _check_something_labelled(out: Path, status: int, command: str) -> int:
@@ -370,8 +413,7 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: RunOpti
                     print(f"\nsalt: {describe_exit(node)}\n{node.tail()}", file=sys.stderr)
                 status = ExitStatus.STAGE_DIED
                 break
-            if with_player and time.monotonic() - last_progress > args.stall_timeout:
-                print(f"\nsalt: no frame finished for {args.stall_timeout} s; giving up", file=sys.stderr)
+            if with_player and _stalled(last_progress, args.stall_timeout):
                 status = ExitStatus.STALLED
                 break
         progress.update(monitor.frames_done, force=True)
@@ -388,6 +430,14 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: RunOpti
 
     print_summary(out)
     return status
+
+
+def _stalled(last_progress: float, stall_timeout_s: float) -> bool:
+    """True (and said) when no frame finished for ``stall_timeout_s``: the run gives up."""
+    if time.monotonic() - last_progress <= stall_timeout_s:
+        return False
+    print(f"\nsalt: no frame finished for {stall_timeout_s} s; giving up", file=sys.stderr)
+    return True
 
 
 def _warn(watch: TopicWatch | None) -> None:
@@ -450,8 +500,7 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: Ru
                 print(f"\nsalt: player failed: {player.failed}", file=sys.stderr)
                 status = ExitStatus.STAGE_DIED
                 break
-            if with_player and time.monotonic() - last_progress > args.stall_timeout:
-                print(f"\nsalt: no frame finished for {args.stall_timeout} s; giving up", file=sys.stderr)
+            if with_player and _stalled(last_progress, args.stall_timeout):
                 status = ExitStatus.STALLED
                 break
         else:

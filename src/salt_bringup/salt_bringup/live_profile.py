@@ -22,6 +22,7 @@ import json
 import sys
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,11 +33,9 @@ from scipy.spatial import cKDTree
 from salt_aggregation.superframe import SuperframeConfig
 from salt_aggregation.sync import FrameSynchroniser, PendingFrame
 from salt_alignment.pseudo_camera import PseudoCameraConfig
-from salt_bringup.composed import IMU_TYPE, ComposedGraph, node_values, odometry_stage, wire_pose
+from salt_bringup.composed import ComposedGraph, node_values, odometry_stage, replay, wire_pose
 from salt_bringup.composed_writer import ComposedWriter, StageClock
-from salt_bringup.exit_status import ExitStatus
 from salt_bringup.live_heavy import HeavyConfigs, HeavyWindow, HeavyWorker
-from salt_bringup.progress import ProgressBar
 from salt_common.config import check_knobs, config_from_params, knob, param_specs
 from salt_common.params import values_from_mapping
 from salt_common.pointcloud import field_as, xyz_of
@@ -109,6 +108,13 @@ class LiveGround:
 class LiveGraph(ComposedGraph):
     """The composed graph's intake (clouds synchronised, IMU, odometry) with the live per-frame path."""
 
+    mode = "--profile live"
+
+    def summary_note(self) -> str:
+        latency = np.asarray(self.latency_ms or [0.0])
+        return (f", latency p50 {np.percentile(latency, 50):.0f} ms / p95 {np.percentile(latency, 95):.0f} ms, "
+                f"{self.heavy_applied} heavy passes landed")
+
     def __init__(self, params: dict, out: Path) -> None:
         odometry = node_values(params, "odometry", "salt_aggregation.odometry_node")
         cluster = node_values(params, "ground_cluster", "salt_ground.ground_cluster_node")
@@ -134,6 +140,7 @@ class LiveGraph(ComposedGraph):
         self.latency_ms: list[float] = []
         self.heavy_applied = 0
         self.heavy_lag_frames: list[int] = []
+        self.on_labels: Callable[[Any, np.ndarray], None] | None = None  # e.g. publish them (live_node)
 
     def _heavy_configs(self, params: dict) -> HeavyConfigs:
         superframe: SuperframeConfig = config_from_params(
@@ -199,6 +206,8 @@ class LiveGraph(ComposedGraph):
                                   frame.pose, world)
         labels = self.clock.timed("live_map", self._object_labels, frame, ground, labels, xyz, world)
         self.clock.timed("writer", self.writer.write_frame, frame, labels)
+        if self.on_labels is not None:
+            self.on_labels(frame, labels)
         self.latency_ms.append((time.monotonic() - arrival) * 1e3)
         self._feed_heavy()
 
@@ -240,45 +249,6 @@ class LiveGraph(ComposedGraph):
 
 def run_live_profile(params: dict, out: Path, total: int, rate: float = 0.0) -> int:
     """Replay the bag through the live profile: as fast as it goes (``rate`` 0), or paced at ``rate`` x the
-    recorded speed, each cloud arriving at its due time (latency counted from then: a profile that cannot keep
-    up shows it as growing latency, not as dropped frames)."""
-    from salt_common.bag import BagDamage, read_messages
-    from salt_common.typestore import get_typestore
-
-    store = get_typestore()
-    graph = LiveGraph(params, out)
-    lidar = set(graph.sync.topics)
-    topics = [*lidar, *([graph.imu_topic] if graph.imu_topic else [])]
-    progress = ProgressBar(total)
-    damage = BagDamage()
-    graph.start()
-    started, first_ns = time.monotonic(), None
-    try:
-        for topic, msgtype, log_ns, raw in read_messages(params["player"]["bag_path"], topics, raw=True,
-                                                         damage=damage):
-            msg = store.deserialize_cdr(bytes(raw), msgtype)
-            due = None
-            if rate > 0:
-                first_ns = log_ns if first_ns is None else first_ns
-                due = started + (log_ns - first_ns) / 1e9 / rate
-                time.sleep(max(0.0, due - time.monotonic()))
-            if topic in lidar:
-                graph.writer.keep_raw(topic, msg, raw)
-                graph.push_cloud(topic, int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec),
-                                 msg, arrival_s=due)
-            elif msgtype == IMU_TYPE:
-                graph.push_imu(msg)
-            progress.update(graph.writer.frames_done)
-        graph.writer.problems.extend(damage)
-        graph.finish()
-    except KeyboardInterrupt:
-        graph.stop()
-        return ExitStatus.INTERRUPTED
-    finally:
-        progress.update(graph.writer.frames_done, force=True)
-        progress.close()
-    latency = np.asarray(graph.latency_ms or [0.0])
-    print(f"salt label --profile live: {graph.writer.frames_done} frames in {time.monotonic() - started:.1f} s, "
-          f"latency p50 {np.percentile(latency, 50):.0f} ms / p95 {np.percentile(latency, 95):.0f} ms, "
-          f"{graph.heavy_applied} heavy passes landed", file=sys.stderr)
-    return ExitStatus.OK if graph.writer.complete else ExitStatus.INCOMPLETE
+    recorded speed (latency counted from each cloud's due time: a profile that cannot keep up shows it as
+    growing latency, not as dropped frames)."""
+    return replay(LiveGraph(params, out), params, total, rate)

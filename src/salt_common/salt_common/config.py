@@ -21,7 +21,7 @@ from typing import Any
 
 from salt_common.params import ParameterValueError, ParamSpec
 
-__all__ = ["check_knobs", "config_from_params", "knob", "knob_names", "param_specs"]
+__all__ = ["check_knobs", "config_from_params", "knob", "knob_names", "param_specs", "validated"]
 
 _KNOB = "salt_knob"
 
@@ -83,3 +83,13 @@ def check_knobs(config: Any, prefix: str = "") -> None:
             raise ValueError(f"{prefix}{name}={getattr(config, name)!r}: {reason}") from None
     for name in groups:
         check_knobs(getattr(config, name), f"{prefix}{name}.")
+
+
+def validated(config: Any, what: str, prefix: str = "") -> Any:
+    """``config`` once its ``validate`` passed; a bad knob raises ValueError ``"<what>: <prefix><name>=..."``
+    (``what``: whose parameters, e.g. ``"ground_split parameters"``)."""
+    try:
+        config.validate()
+    except ValueError as error:
+        raise ValueError(f"{what}: {prefix}{error}") from error
+    return config

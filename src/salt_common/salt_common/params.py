@@ -92,17 +92,21 @@ def refuse_unknown_parameters(node: Any) -> None:
     """Raise ParameterValueError when the parameter file (or overrides) gives ``node`` a parameter it never
     declared: rclpy ignores those without a word, so a misspelt ``fine_eps`` for ``fine_eps_m`` would run
     with the default. Call once the node has declared everything; names the nearest declared parameter."""
+    _refuse_unknown(set(node._parameter_overrides), set(node._parameters), node.get_name())
+
+
+def _refuse_unknown(given: set[str], declared: set[str], node_name: str) -> None:
+    """ParameterValueError naming each given name that is not declared (and not rcl's own), with the nearest."""
     import difflib
 
-    declared = set(node._parameters)
-    unknown = sorted(set(node._parameter_overrides) - declared - ROS_OWN_PARAMETERS)
+    unknown = sorted(given - declared - ROS_OWN_PARAMETERS)
     if unknown:
         hints = []
         for name in unknown:
             near = difflib.get_close_matches(name, sorted(declared), n=1, cutoff=0.5)
-            hints.append(f"'{node.get_name()}.{name}'" + (f" (did you mean '{near[0]}'?)" if near else ""))
+            hints.append(f"'{node_name}.{name}'" + (f" (did you mean '{near[0]}'?)" if near else ""))
         raise ParameterValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(hints)}: "
-                                  f"not a parameter of node '{node.get_name()}'")
+                                  f"not a parameter of node '{node_name}'")
 
 
 def flatten_groups(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -121,16 +125,6 @@ def values_from_mapping(specs: list[ParamSpec], given: dict[str, Any], node_name
     """What ``declare_parameters`` + ``refuse_unknown_parameters`` give a node, without ROS: every spec's
     validated value (the default when not given); a name no spec declares (and not in ``ignored``) is
     refused with the nearest declared one."""
-    import difflib
-
     flat = flatten_groups(given)
-    declared = {spec.name for spec in specs}
-    unknown = sorted(set(flat) - declared - ROS_OWN_PARAMETERS - ignored)
-    if unknown:
-        hints = []
-        for name in unknown:
-            near = difflib.get_close_matches(name, sorted(declared), n=1, cutoff=0.5)
-            hints.append(f"'{node_name}.{name}'" + (f" (did you mean '{near[0]}'?)" if near else ""))
-        raise ParameterValueError(f"unknown parameter{'s' if len(unknown) > 1 else ''} {', '.join(hints)}: "
-                                  f"not a parameter of node '{node_name}'")
+    _refuse_unknown(set(flat) - ignored, {spec.name for spec in specs}, node_name)
     return {spec.name: spec.validate(flat.get(spec.name, spec.default), node_name) for spec in specs}

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from salt_common.config import config_from_params
+from salt_common.config import config_from_params, validated
 from salt_common.pointcloud import PointCloudError, field_as, xyz_of
 from salt_common.transforms import transform_points
 from salt_common.wire import CEILING_ID, POINT_CEILING, POINT_GROUND
@@ -23,12 +23,7 @@ __all__ = ["GroundClusterStage", "GroundSplitStage", "cmeans_config", "region_co
 
 def split_config(values: dict[str, Any]) -> GroundSplitConfig:
     """Ground split config from validated parameter values; ValueError names a bad one."""
-    config = config_from_params(GroundSplitConfig, values)
-    try:
-        config.validate()
-    except ValueError as error:
-        raise ValueError(f"ground_split parameters: {error}") from error
-    return config
+    return validated(config_from_params(GroundSplitConfig, values), "ground_split parameters")
 
 
 def cmeans_config(values: dict[str, Any]) -> GroundClusterConfig:
@@ -37,21 +32,13 @@ def cmeans_config(values: dict[str, Any]) -> GroundClusterConfig:
     config.min_fit_cells = max(config.min_fit_cells, 10 * config.clusters)
     config.reservoir_cells = max(config.reservoir_cells, config.min_fit_cells)
     config.fit_sample_cells = max(config.fit_sample_cells, config.min_fit_cells)
-    try:
-        config.validate()
-    except ValueError as error:
-        raise ValueError(f"ground_cluster parameters: {error}") from error
-    return config
+    return validated(config, "ground_cluster parameters")
 
 
 def region_config(values: dict[str, Any]) -> GroundRegionConfig:
     """Region config from parameter values (cell_size_m shared with cmeans); ValueError names a bad one."""
     config = config_from_params(GroundRegionConfig, values, "regions.", cell_size_m=values["cell_size_m"])
-    try:
-        config.validate()
-    except ValueError as error:
-        raise ValueError(f"ground_cluster parameters: regions.{error}") from error
-    return config
+    return validated(config, "ground_cluster parameters", "regions.")
 
 
 def segment_labels(ground: np.ndarray, ground_ids: np.ndarray) -> np.ndarray:

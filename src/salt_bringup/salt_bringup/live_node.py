@@ -1,0 +1,120 @@
+"""`salt live --profile live`: the live profile on a robot's topics, one rclpy node in the `salt` process.
+
+The subscriptions take the clouds (and IMU samples) as CDR bytes and only queue them with the time they
+arrived; a worker thread hands them, in arrival order, to ``LiveGraph`` exactly as a bag replay does (the
+same deserialisation, the same stages). The queue is unbounded on purpose: a machine that cannot keep up
+shows a growing latency in run.json, and no frame is dropped. Each frame's labels go out on
+``/salt/labels`` (PointLabels on the merged cloud) and ``/salt/labeled_cloud`` (for RViz / Foxglove) as
+soon as they are made, and into the run folder as in `salt label`.
+"""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Imu, PointCloud2
+
+from salt_bringup.live_profile import LiveGraph
+from salt_common import topics as graph_topics
+from salt_common.pointcloud import structured
+from salt_common.ros_stage import data_qos, sensor_qos
+from salt_common.typestore import get_typestore, make_point_labels, make_pointcloud2
+from salt_msgs.msg import PointLabels
+
+__all__ = ["LiveProfileNode", "run_live_profile_node"]
+
+CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
+IMU_TYPE = "sensor_msgs/msg/Imu"
+
+
+class LiveProfileNode(Node):
+    """Robot topics in, ``LiveGraph`` on a worker thread, labels out."""
+
+    def __init__(self, graph: LiveGraph, reliability: str, **node_kwargs: Any) -> None:
+        super().__init__("salt_live", **node_kwargs)
+        self.graph = graph
+        self.store = get_typestore()
+        self.inbox: queue.Queue = queue.Queue()  # (type, topic, CDR bytes, arrival s); None ends the worker
+        self.failure: BaseException | None = None
+        self.inputs = [self.create_subscription(PointCloud2, topic, partial(self._arrived, CLOUD_TYPE, topic),
+                                                sensor_qos(reliability), raw=True) for topic in graph.sync.topics]
+        if graph.imu_topic:
+            self.inputs.append(self.create_subscription(Imu, graph.imu_topic,
+                                                        partial(self._arrived, IMU_TYPE, graph.imu_topic),
+                                                        sensor_qos(reliability, burst=True), raw=True))
+        self.labels_pub = self.create_publisher(PointLabels, graph_topics.LABELS, data_qos(8))
+        self.cloud_pub = self.create_publisher(PointCloud2, graph_topics.LABELED_CLOUD, data_qos(8))
+        graph.on_labels = self._publish
+        self.worker = threading.Thread(target=self._work, name="salt-live-profile", daemon=True)
+
+    def stop_input(self) -> None:
+        """No more clouds: what was received is still labelled (and published)."""
+        for subscription in self.inputs:
+            self.destroy_subscription(subscription)
+        self.inputs = []
+        self.inbox.put(None)
+
+    def _arrived(self, msgtype: str, topic: str, raw: bytes) -> None:
+        self.inbox.put((msgtype, topic, bytes(raw), time.monotonic()))
+
+    def _work(self) -> None:
+        try:
+            while (item := self.inbox.get()) is not None:
+                msgtype, topic, raw, arrival = item
+                msg = self.store.deserialize_cdr(raw, msgtype)
+                if msgtype == CLOUD_TYPE:
+                    self.graph.writer.keep_raw(topic, msg, raw)
+                    stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+                    self.graph.push_cloud(topic, stamp_ns, msg, arrival_s=arrival)
+                else:
+                    self.graph.push_imu(msg)
+        except BaseException as error:  # said by run_live_profile_node; the node stops taking input
+            self.failure = error
+
+    def _publish(self, frame: Any, labels: np.ndarray) -> None:
+        points, base = frame.points, self.graph.writer.base_frame
+        self.labels_pub.publish(bytes(self.store.serialize_cdr(make_point_labels(
+            labels, frame.stamp_ns, base, frame.frame_index, graph_topics.SCAN, "segment_id"),
+            "salt_msgs/msg/PointLabels")))
+        labeled = structured(x=points["x"], y=points["y"], z=points["z"], intensity=points["intensity"], label=labels)
+        self.cloud_pub.publish(bytes(self.store.serialize_cdr(make_pointcloud2(labeled, frame.stamp_ns, base),
+                                                              CLOUD_TYPE)))
+
+
+def run_live_profile_node(params: dict, out: Path, reliability: str) -> tuple[LiveGraph, BaseException | None]:
+    """Until Ctrl-C: subscribe, label, publish; then the clouds received are labelled to the last and the run
+    folder written. Returns the graph (its counts) and the worker's failure, if any."""
+    context = rclpy.Context()
+    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C is ours: flush first
+    graph = LiveGraph(params, out)
+    graph.start()
+    node = LiveProfileNode(graph, reliability, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    node.worker.start()
+    try:
+        while node.failure is None:
+            executor.spin_once(timeout_sec=0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        node.stop_input()
+        node.worker.join()
+        if node.failure is None:
+            graph.finish()
+        else:
+            graph.stop()
+        node.destroy_node()
+        executor.shutdown()
+        rclpy.shutdown(context=context)
+    return graph, node.failure
