@@ -87,3 +87,19 @@ def test_heavy_unsegmented_and_zero_voxels_are_left_out() -> None:
 def test_bad_config_is_refused_by_name(bad: dict) -> None:
     with pytest.raises(ValueError, match=next(iter(bad))):
         LiveMapConfig(**bad).validate()
+
+
+def test_the_next_heavy_pass_under_fresh_heavy_ids_keeps_the_output_ids() -> None:
+    """Each heavy window prompts afresh (new heavy ids): the same objects keep the ids the map gave them."""
+    live = new_map()
+    a, b = box((0, 0, 0), (1, 1, 1)), box((3, 0, 0), (1, 1, 1))
+    points = np.concatenate([a, b])
+    centres = (np.floor(points / VOXEL) + 0.5) * VOXEL
+    first_heavy = np.where(np.arange(len(points)) < len(a), 11, 12).astype(np.uint32)
+    live.label_points(0, points)
+    live.apply_heavy(0, centres, first_heavy)
+    before = live.label_points(1, points)
+    live.apply_heavy(1, centres, first_heavy + 100)  # the next window: the same objects, fresh heavy ids
+    after = live.label_points(2, points)
+    assert (after == before).all()
+    assert live.stats["adopted"] >= 2

@@ -11,7 +11,9 @@ never waited for.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
+import os
 import time
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -91,7 +93,10 @@ class HeavyPass:
 
 
 def _worker_main(connection: Connection, configs: HeavyConfigs) -> None:
-    """The worker process: windows in, results out, until None."""
+    """The worker process: windows in, results out, until None. It runs below the per-frame path's priority
+    (nice +5): every frame's labels come first, a refinement can wait."""
+    with contextlib.suppress(OSError):
+        os.nice(5)
     heavy = HeavyPass(configs)
     connection.send("ready")
     while True:

@@ -165,7 +165,10 @@ class LiveObjectMap:
         for i, heavy_id in enumerate(segments.tolist()):
             if heavy_id in self._alias:
                 out[i] = self._alias[heavy_id]
-        taken = set(self._alias.values())
+        # an output id goes to one segment of this pass: to the heavy id that already holds it (present
+        # here), else to the new segment that votes for it most; ids of earlier passes' segments absent now
+        # are free to be taken over (the same object under the next window's fresh heavy id)
+        taken = set(out[out != 0].tolist())
         new = np.flatnonzero(out == 0)
         known = mapped != 0
         if new.size and known.any():
