@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 
@@ -35,3 +36,22 @@ def single_lidar_scan(index: int, n_points: int, topic: str, frame_id: str = "hd
     return Scan(header=header, frame_index=index, cloud=to_ros_pointcloud2(points, header), source_topics=[topic],
                 source_stamps=[header.stamp], source_point_counts=[n_points], raw_clouds=[raw], odom_frame_id="odom",
                 pose_valid=True, **fields)
+
+
+def free_domain() -> int:
+    """A ROS domain no other salt run holds, released for the test to use."""
+    from salt_bringup.domain import DomainLease
+
+    lease = DomainLease()
+    lease.release()
+    return lease.domain_id
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str, log: Path) -> None:
+    """Poll ``predicate`` until true; past ``timeout`` s fail with the tail of the process's ``log``."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.3)
+    raise AssertionError(f"timed out waiting for {what}; salt said:\n{log.read_text()[-3000:]}")

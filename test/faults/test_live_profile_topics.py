@@ -9,67 +9,14 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-
-from salt_bringup.domain import DomainLease
+from ros_helpers import free_domain, wait_for
 
 pytestmark = pytest.mark.faults
 BAG = Path(__file__).resolve().parents[2] / "bags" / "urban64.mcap"
 LIDAR, IMU = "/lidar/hdl64/points", "/imu"
-
-# The bag's own CDR bytes, republished in log-time order at the recorded rate once salt listens; then it
-# counts the labels it hears back and prints the counts.
-ROBOT = """
-import sys, time, rclpy
-from rclpy.qos import QoSProfile, HistoryPolicy, ReliabilityPolicy
-from sensor_msgs.msg import Imu, PointCloud2
-from salt_msgs.msg import PointLabels
-from salt_common.bag import read_messages
-rclpy.init()
-node = rclpy.create_node('robot')
-keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-publishers = {sys.argv[2]: node.create_publisher(PointCloud2, sys.argv[2], keep_all),
-              sys.argv[3]: node.create_publisher(Imu, sys.argv[3], keep_all)}
-heard = {'labels': 0, 'cloud': 0}
-node.create_subscription(PointLabels, '/salt/labels', lambda m: heard.__setitem__('labels', heard['labels'] + 1),
-                         keep_all)
-node.create_subscription(PointCloud2, '/salt/labeled_cloud',
-                         lambda m: heard.__setitem__('cloud', heard['cloud'] + 1), keep_all)
-deadline = time.monotonic() + 240
-while publishers[sys.argv[2]].get_subscription_count() < 1 and time.monotonic() < deadline:
-    rclpy.spin_once(node, timeout_sec=0.1)
-started, first, sent = time.monotonic(), None, 0
-for topic, _, log_ns, raw in read_messages(sys.argv[1], list(publishers), raw=True):
-    first = log_ns if first is None else first
-    while time.monotonic() < started + (log_ns - first) / 1e9:
-        rclpy.spin_once(node, timeout_sec=0.002)
-    publishers[topic].publish(bytes(raw))
-    sent += topic == sys.argv[2]
-print('sent', sent, flush=True)
-deadline = time.monotonic() + 240
-while min(heard.values()) < sent and time.monotonic() < deadline:
-    rclpy.spin_once(node, timeout_sec=0.1)
-print('heard', heard['labels'], heard['cloud'], flush=True)
-"""
-
-
-def free_domain() -> int:
-    lease = DomainLease()
-    lease.release()
-    return lease.domain_id
-
-
-def wait_for(predicate, timeout: float, what: str, log: Path) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.3)
-    raise AssertionError(f"timed out waiting for {what}; salt said:\n{log.read_text()[-3000:]}")
-
 
 def test_live_profile_labels_every_cloud_of_a_10hz_robot_and_publishes_them(tmp_path):
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(free_domain()))
@@ -82,8 +29,8 @@ def test_live_profile_labels_every_cloud_of_a_10hz_robot_and_publishes_them(tmp_
                                  str(tmp_path / "run"), "--params", str(params)], stderr=handle,
                                 stdout=subprocess.DEVNULL, env=env)
     with open(robot_log, "w") as handle:
-        robot = subprocess.Popen([sys.executable, "-c", ROBOT, str(BAG), LIDAR, IMU], env=env, stdout=handle,
-                                 stderr=subprocess.STDOUT)
+        robot = subprocess.Popen([sys.executable, "-m", "salt_bringup.robot_replay", str(BAG), "--topics", LIDAR, IMU],
+                                 env=env, stdout=handle, stderr=subprocess.STDOUT)
     try:
         wait_for(lambda: "heard" in robot_log.read_text() or robot.poll() is not None, 480,
                  "the robot to hear the labels back", log)

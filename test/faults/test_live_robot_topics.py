@@ -9,12 +9,10 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
-
-from salt_bringup.domain import DomainLease
+from ros_helpers import free_domain, wait_for
 
 pytestmark = pytest.mark.faults
 TOPIC = "/lidar/velodyne/points"
@@ -45,12 +43,6 @@ time.sleep(60)  # stay up (a driver does) until the test ends
 """
 
 
-def free_domain() -> int:
-    lease = DomainLease()  # a domain no other salt run holds, released for the test to use
-    lease.release()
-    return lease.domain_id
-
-
 def live(tmp_path: Path, topic: str, env: dict[str, str], *extra: str,
          odometry: str = "") -> tuple[subprocess.Popen, Path]:
     params = tmp_path / "live.yaml"
@@ -61,15 +53,6 @@ def live(tmp_path: Path, topic: str, env: dict[str, str], *extra: str,
                                  str(tmp_path / "run"), "--params", str(params), *extra],
                                 stderr=handle, stdout=subprocess.DEVNULL, env=env)
     return salt, log
-
-
-def wait_for(predicate, timeout: float, what: str, log: Path) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return
-        time.sleep(0.3)
-    raise AssertionError(f"timed out waiting for {what}; salt said:\n{log.read_text()[-3000:]}")
 
 
 def stop(salt: subprocess.Popen) -> int:

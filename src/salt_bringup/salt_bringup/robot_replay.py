@@ -1,0 +1,89 @@
+"""A bag played as a robot would publish it: the recorded CDR bytes of the chosen topics, at the recorded
+rate, on their own topic names; then it listens for the labels `salt live` sends back and says how many
+it sent and heard (for the live tests and the live soak benchmark).
+
+    python -m salt_bringup.robot_replay BAG --topics /lidar/hdl64/points /imu [--loops N] [--wait-s 240]
+
+Prints ``sent N`` once everything is published and ``heard L C`` (PointLabels on /salt/labels, labelled
+clouds on /salt/labeled_cloud) when both reached N or the wait ran out. ``--loops N`` plays the bag N times,
+each loop's header stamps moved on by the bag's duration (a soak longer than the bag).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+__all__ = ["main"]
+
+TYPES = {"sensor_msgs/msg/PointCloud2": ("sensor_msgs.msg", "PointCloud2"),
+         "sensor_msgs/msg/Imu": ("sensor_msgs.msg", "Imu")}
+
+
+def main(argv: list[str] | None = None) -> int:
+    import importlib
+
+    import rclpy
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    from salt_common import topics as graph_topics
+    from salt_common.bag import read_messages
+    from salt_common.typestore import get_typestore
+    from salt_msgs.msg import PointLabels
+
+    parser = argparse.ArgumentParser(prog="robot_replay", description=__doc__.split("\n\n")[0])
+    parser.add_argument("bag")
+    parser.add_argument("--topics", nargs="+", required=True)
+    parser.add_argument("--loops", type=int, default=1)
+    parser.add_argument("--wait-s", type=float, default=240.0, help="how long to wait for salt, and for the labels")
+    args = parser.parse_args(argv)
+    store = get_typestore()
+    rclpy.init()
+    node = rclpy.create_node("robot_replay")
+    keep_all = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+    messages = list(read_messages(args.bag, args.topics, raw=True))
+    types = {topic: msgtype for topic, msgtype, _, _ in messages}
+    publishers = {}
+    for topic, msgtype in types.items():
+        module, name = TYPES[msgtype]
+        publishers[topic] = node.create_publisher(getattr(importlib.import_module(module), name), topic, keep_all)
+    heard = {"labels": 0, "clouds": 0}
+    node.create_subscription(PointLabels, graph_topics.LABELS,
+                             lambda _: heard.__setitem__("labels", heard["labels"] + 1), keep_all)
+    from sensor_msgs.msg import PointCloud2
+
+    node.create_subscription(PointCloud2, graph_topics.LABELED_CLOUD,
+                             lambda _: heard.__setitem__("clouds", heard["clouds"] + 1), keep_all)
+    clouds = [t for t, m in types.items() if m == "sensor_msgs/msg/PointCloud2"]
+    deadline = time.monotonic() + args.wait_s
+    while any(publishers[t].get_subscription_count() < 1 for t in clouds) and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    first_ns, last_ns = messages[0][2], messages[-1][2]
+    period_ns = max(last_ns - first_ns, 0) + 100_000_000  # a loop lasts the bag and one frame
+    started, sent = time.monotonic(), 0
+    for loop in range(args.loops):
+        shift = loop * period_ns
+        for topic, msgtype, log_ns, raw in messages:
+            due = started + (log_ns - first_ns + shift) / 1e9
+            while time.monotonic() < due:
+                rclpy.spin_once(node, timeout_sec=min(0.002, max(due - time.monotonic(), 0.0)))
+            data = bytes(raw)
+            if shift:
+                msg = store.deserialize_cdr(data, msgtype)
+                stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec + shift
+                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+                data = bytes(store.serialize_cdr(msg, msgtype))
+            publishers[topic].publish(data)
+            sent += topic in clouds
+    print(f"sent {sent}", flush=True)
+    deadline = time.monotonic() + args.wait_s
+    while min(heard.values()) < sent and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    print(f"heard {heard['labels']} {heard['clouds']}", flush=True)
+    node.destroy_node()
+    rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
