@@ -118,7 +118,7 @@ def expected(clouds, transforms) -> list[np.ndarray]:
 
 
 def test_late_tf_static_from_two_broadcasters_moves_each_lidar_by_its_frame_id(ros):
-    from salt_aggregation.odometry_node import tf_static_qos
+    from salt_common.ros_stage import tf_static_qos
 
     holders = []
 
@@ -145,7 +145,7 @@ def test_late_tf_static_from_two_broadcasters_moves_each_lidar_by_its_frame_id(r
 
 def test_without_tf_static_the_rig_is_merged_with_identity_after_the_wait(ros):
     node, executor, received, sent = run_rig(ros, lambda *_: None, overrides=[])
-    node.params["tf_wait_s"] = 0.5
+    node.tf.wait_s = 0.5
     spin_until(executor, lambda: len(received) == 2, 60.0)
     assert node.tf_gave_up
     xyz, lidar = merged_xyz(received[0])

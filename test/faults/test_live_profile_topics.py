@@ -29,7 +29,8 @@ def test_live_profile_labels_every_cloud_of_a_10hz_robot_and_publishes_them(tmp_
                                  str(tmp_path / "run"), "--params", str(params)], stderr=handle,
                                 stdout=subprocess.DEVNULL, env=env)
     with open(robot_log, "w") as handle:
-        robot = subprocess.Popen([sys.executable, "-m", "salt_bringup.robot_replay", str(BAG), "--topics", LIDAR, IMU],
+        robot = subprocess.Popen([sys.executable, "-m", "salt_bringup.robot_replay", str(BAG), "--topics", LIDAR, IMU,
+                                  "/tf_static"],
                                  env=env, stdout=handle, stderr=subprocess.STDOUT)
     try:
         wait_for(lambda: "heard" in robot_log.read_text() or robot.poll() is not None, 480,
@@ -53,3 +54,31 @@ def test_live_profile_labels_every_cloud_of_a_10hz_robot_and_publishes_them(tmp_
     assert summary["player_messages"][LIDAR] == sent
     assert summary["latency_ms"]["max"] > 0
     assert "frames labelled" in stderr and "latency p50" in stderr
+    # no extrinsics given: the LiDAR's mount from the robot's /tf_static, by the clouds' frame id
+    assert "topic '/lidar/hdl64/points': frame 'hdl64' at (0.000, 0.000, 1.730) m in 'base_link'" in stderr
+
+
+def test_live_is_the_default_profile_and_warns_about_a_silent_topic(tmp_path):
+    """`salt live` (salt graph, no --profile) runs the live profile; a topic nobody publishes is said within
+    seconds, and a run that labelled nothing exits 5."""
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(free_domain()))
+    params = tmp_path / "live.yaml"
+    params.write_text("odometry:\n  ros__parameters:\n    lidar_topics: [/lidar/nobody/points]\n"
+                      "    sensor_reliability: reliable\n")
+    log = tmp_path / "salt.stderr"
+    with open(log, "w") as handle:
+        salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "live", "--out", str(tmp_path / "run"),
+                                 "--params", str(params)], stderr=handle, stdout=subprocess.DEVNULL, env=env)
+    try:
+        wait_for(lambda: "warning: no publisher on '/lidar/nobody/points'" in log.read_text(), 180, "the warning", log)
+        salt.send_signal(signal.SIGINT)
+        code = salt.wait(timeout=240)
+    finally:
+        if salt.poll() is None:
+            salt.kill()
+            salt.wait()
+    stderr = log.read_text()
+    assert "salt live --profile live" in stderr  # the default profile said at start
+    assert code == 5, stderr[-3000:]
+    summary = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert summary["profile"] == "live" and summary["frames_out"] == 0 and summary["complete"] is False

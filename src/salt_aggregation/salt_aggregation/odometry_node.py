@@ -12,7 +12,6 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry as OdometryMsg
 from nav_msgs.msg import Path
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, PointCloud2
 
 from salt_aggregation.frame_queue import OVERLOAD_POLICIES, FrameQueue, InFlightWindow
@@ -20,6 +19,7 @@ from salt_aggregation.imu_prior import GyroIntegrator
 from salt_aggregation.odometry import OdometryConfig
 from salt_aggregation.odometry_stage import OdometryStage, parse_extrinsics
 from salt_aggregation.sync import FrameSynchroniser, PendingFrame
+from salt_aggregation.tf_extrinsics import TfExtrinsics
 from salt_common import topics as graph_topics
 from salt_common.params import ParamSpec, declare_parameters
 from salt_common.ros_msgs import matrix_to_pose, ns_to_time, stamp_to_ns, to_ros_pointcloud2
@@ -31,9 +31,9 @@ from salt_common.ros_stage import (
     run_node,
     sensor_qos,
     stream_end_counts,
+    tf_static_qos,
 )
 from salt_common.stream import EndOfStream
-from salt_common.tf_tree import StaticTfTree, normalise_frame
 from salt_common.transforms import xyzquat_to_matrix
 from salt_msgs.msg import FrameAck, Scan, SkippedFrame, StreamEnd
 
@@ -102,13 +102,6 @@ PARAMS = [
 ]
 
 
-def tf_static_qos() -> QoSProfile:
-    """tf2's static listener QoS: reliable, transient local (a late joiner gets every broadcaster's
-    latched transforms), depth 100."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
 class OdometryNode(Node):
     def __init__(self, **kwargs: Any) -> None:  # kwargs: rclpy Node's (context, parameter_overrides)
         super().__init__("odometry", **kwargs)
@@ -117,11 +110,9 @@ class OdometryNode(Node):
         self.topics = topics
         self.extrinsics = parse_extrinsics(topics, list(self.params["lidar_extrinsics"]))
         # Live: extrinsics by each cloud's frame_id through the static TF tree, unless given.
-        self.tf_tree = StaticTfTree()
-        self.cloud_frames: dict[str, str] = {}
+        self.tf = TfExtrinsics(topics, self.params["base_frame"], self.extrinsics, self.params["tf_wait_s"],
+                               self.params["tf_static_topic"])
         self.tf_live = not self.extrinsics and bool(self.params["tf_static_topic"])
-        self.tf_wait_started: float | None = None
-        self.tf_gave_up = False
         self.sync = FrameSynchroniser(topics, int(self.params["sync_tolerance_ms"] * 1e6),
                                       self.params["max_wait_s"], self.params["max_pending_frames"])
         self.gyro: GyroIntegrator | None = None
@@ -211,9 +202,8 @@ class OdometryNode(Node):
         # Only bookkeeping here: the merge and KISS-ICP run from a timer, so every topic's
         # queue is drained promptly and the sync's wall-time waits measure real arrival.
         self.end.count(topic)
-        if self.tf_live and topic not in self.cloud_frames:
-            self.cloud_frames[topic] = normalise_frame(msg.header.frame_id)
-            self._resolve_extrinsics()
+        if self.tf_live:
+            self._log_info(self.tf.saw_cloud(topic, msg.header.frame_id))
         self._queue(self.sync.add(topic, stamp_to_ns(msg.header.stamp), msg))
         self._report_unmatched()
 
@@ -268,51 +258,28 @@ class OdometryNode(Node):
     def _held(self, frame: PendingFrame) -> bool:
         return self._waiting_for_tf(frame) or self._waiting_for_imu(frame)
 
-    def on_tf_static(self, msg) -> None:  # tf2_msgs/TFMessage
-        for refused in self.tf_tree.add_message(msg):
-            self.get_logger().warning(f"topic '{self.params['tf_static_topic']}': {refused}")
-        self._resolve_extrinsics()
+    @property
+    def tf_gave_up(self) -> bool:
+        return self.tf.gave_up
 
-    def _resolve_extrinsics(self) -> None:
-        """T_base_sensor for every LiDAR whose frame_id is known and now in the tree (also after a
-        give-up: a late /tf_static still corrects the frames that follow)."""
-        base = self.params["base_frame"]
-        for topic, frame in self.cloud_frames.items():
-            if topic in self.extrinsics:
-                continue
-            matrix = self.tf_tree.lookup(base, frame) if frame else None
-            if matrix is not None:
-                self.extrinsics[topic] = matrix
-                x, y, z = matrix[:3, 3]
-                self.get_logger().info(f"topic '{topic}': frame '{frame}' at ({x:.3f}, {y:.3f}, {z:.3f}) m in "
-                                       f"'{base}' from {self.params['tf_static_topic']}")
+    def on_tf_static(self, msg) -> None:  # tf2_msgs/TFMessage
+        refused, found = self.tf.add_message(msg)
+        for warning in refused:
+            self.get_logger().warning(warning)
+        self._log_info(found)
+
+    def _log_info(self, lines: list[str]) -> None:
+        for line in lines:
+            self.get_logger().info(line)
 
     def _waiting_for_tf(self, frame: PendingFrame) -> bool:
-        """Hold the first frames (at most tf_wait_s) until every LiDAR of the frame has its transform:
-        /tf_static may arrive after the first clouds. Then go on with identity, saying so."""
-        if not self.tf_live or self.tf_gave_up:
+        """Hold the first frames (at most tf_wait_s) until every LiDAR of the frame has its transform."""
+        if not self.tf_live:
             return False
-        base = normalise_frame(self.params["base_frame"])
-        missing = [t for t in frame.clouds if t not in self.extrinsics and self.cloud_frames.get(t) != base]
-        if not missing:
-            return False
-        now = time.monotonic()
-        self.tf_wait_started = self.tf_wait_started or now
-        if now - self.tf_wait_started < self.params["tf_wait_s"]:
-            return True
-        self.tf_gave_up = True
-        tree = ", ".join(sorted(self.tf_tree.frames)) or "nothing received"
-        for topic in missing:
-            self.get_logger().warning(
-                f"topic '{topic}': frame_id '{self.cloud_frames.get(topic, '')}' has no transform to "
-                f"'{self.params['base_frame']}' on {self.params['tf_static_topic']} after "
-                f"{self.params['tf_wait_s']:.1f} s (frames: {tree}); its points are merged as in the base frame "
-                "(identity) until it comes")
-        if len(self.topics) > 1:
-            self.get_logger().warning(
-                f"{len(missing)} of {len(self.topics)} LiDARs merged with identity extrinsics: give "
-                "odometry.lidar_extrinsics (7 numbers [x, y, z, qx, qy, qz, qw] per topic) or publish /tf_static")
-        return False
+        hold, warnings = self.tf.waiting(list(frame.clouds))
+        for warning in warnings:
+            self.get_logger().warning(warning)
+        return hold
 
     def _waiting_for_imu(self, frame: PendingFrame) -> bool:
         """Hold a frame (at most imu_wait_s) until an IMU sample at or after its stamp has arrived, so

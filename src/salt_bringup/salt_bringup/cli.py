@@ -57,10 +57,11 @@ def build_parser() -> argparse.ArgumentParser:
     live = sub.add_parser("live", help="run the graph on live topics until Ctrl-C")
     live.add_argument("--out", type=Path, required=True, help="run folder for the outputs")
     _graph_options(live)
-    live.add_argument("--profile", choices=("batch", "live"), default="batch", help="batch (default): the graph "
-                      "of node processes, every frame through the heavy chain (frames are dropped when it falls "
-                      "behind); live: one process, every frame labelled at once from a world voxel map the heavy "
-                      "pass refines beside it (none dropped; latency in run.json)")
+    live.add_argument("--profile", choices=("batch", "live"), help="live (the default for the salt graph): one "
+                      "process, every frame labelled at once from a world voxel map the heavy pass refines beside "
+                      "it (none dropped; latency in run.json); batch (the default with another --graph or with "
+                      "--remote, --group, --single-process, --no-fork, --static-peers): the graph of node "
+                      "processes, every frame through the heavy chain (frames dropped when it falls behind)")
     live.add_argument("--force", action="store_true", help=FORCE_HELP)
     live.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the robot's topics (default: "
                       "$ROS_DOMAIN_ID when set, else a free one)")
@@ -94,7 +95,10 @@ def main(argv: list[str] | None = None) -> int:
         module = importlib.import_module(SUBCOMMANDS[argv[0]][0])
         return int(module.main(argv[1:]) or 0)
     args = build_parser().parse_args(argv)
-    if getattr(args, "composed", False) or getattr(args, "profile", "batch") == "live":
+    if args.command == "live" and args.profile is None:
+        graph_process_options = (args.remote, args.group, args.single_process, args.no_fork, args.static_peers)
+        args.profile = "live" if args.graph == "salt" and not any(graph_process_options) else "batch"
+    if getattr(args, "composed", False) or args.profile == "live":
         # One BLAS / OpenMP thread, as every node of the graph gets (domain.ros_environment): set before
         # numpy loads BLAS, else its pool on top of the composed stages' threads oversubscribes the cores.
         for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):

@@ -245,7 +245,8 @@ def _run_live_profile(params: dict, out: Path, lease: DomainLease, detect_qos: b
 
     print(f"salt live --profile live: ROS_DOMAIN_ID {lease.domain_id}, topics {sensors}; Ctrl-C to stop",
           file=sys.stderr)
-    graph, failure = run_live_profile_node(params, out, odometry.get("sensor_reliability", "reliable"))
+    graph, failure = run_live_profile_node(params, out, odometry.get("sensor_reliability", "reliable"),
+                                           lease.domain_id)
     print_summary(out)
     received = ", ".join(f"{topic} {count}" for topic, count in sorted(graph.writer.inputs.items()))
     print(f"salt live --profile live: messages received {received or 'none'}; {graph.writer.frames_done} frames "

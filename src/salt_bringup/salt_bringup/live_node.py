@@ -11,6 +11,7 @@ soon as they are made, and into the run folder as in `salt label`.
 from __future__ import annotations
 
 import queue
+import sys
 import threading
 import time
 from functools import partial
@@ -24,10 +25,12 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, PointCloud2
 
+from salt_aggregation.tf_extrinsics import TfExtrinsics
 from salt_bringup.live_profile import LiveGraph
+from salt_bringup.monitor import TopicWatch, publisher_reliabilities
 from salt_common import topics as graph_topics
 from salt_common.pointcloud import structured
-from salt_common.ros_stage import data_qos, sensor_qos
+from salt_common.ros_stage import data_qos, sensor_qos, tf_static_qos
 from salt_common.typestore import get_typestore, make_point_labels, make_pointcloud2
 from salt_msgs.msg import PointLabels
 
@@ -40,9 +43,15 @@ IMU_TYPE = "sensor_msgs/msg/Imu"
 class LiveProfileNode(Node):
     """Robot topics in, ``LiveGraph`` on a worker thread, labels out."""
 
-    def __init__(self, graph: LiveGraph, reliability: str, **node_kwargs: Any) -> None:
+    def __init__(self, graph: LiveGraph, reliability: str, tf: TfExtrinsics | None = None,
+                 **node_kwargs: Any) -> None:
         super().__init__("salt_live", **node_kwargs)
         self.graph = graph
+        self.tf = tf
+        if tf is not None:
+            from tf2_msgs.msg import TFMessage  # built by scripts/setup.sh (the ROS wheels lack it)
+
+            self.create_subscription(TFMessage, tf.source, self._on_tf_static, tf_static_qos())
         self.store = get_typestore()
         self.inbox: queue.Queue = queue.Queue()  # (type, topic, CDR bytes, arrival s); None ends the worker
         self.failure: BaseException | None = None
@@ -64,6 +73,26 @@ class LiveProfileNode(Node):
         self.inputs = []
         self.inbox.put(None)
 
+    def _on_tf_static(self, msg: Any) -> None:
+        refused, found = self.tf.add_message(msg)
+        for warning in refused:
+            self.get_logger().warning(warning)
+        for line in found:
+            self.get_logger().info(line)
+
+    def _await_transform(self, topic: str, frame_id: str) -> None:
+        """The first clouds wait (at most odometry.tf_wait_s) for their LiDAR's static transform; the
+        subscriptions go on queueing meanwhile."""
+        for line in self.tf.saw_cloud(topic, frame_id):
+            self.get_logger().info(line)
+        while True:
+            hold, warnings = self.tf.waiting([topic])
+            for warning in warnings:
+                self.get_logger().warning(warning)
+            if not hold:
+                return
+            time.sleep(0.05)
+
     def _arrived(self, msgtype: str, topic: str, raw: bytes) -> None:
         self.inbox.put((msgtype, topic, bytes(raw), time.monotonic()))
 
@@ -73,6 +102,8 @@ class LiveProfileNode(Node):
                 msgtype, topic, raw, arrival = item
                 msg = self.store.deserialize_cdr(raw, msgtype)
                 if msgtype == CLOUD_TYPE:
+                    if self.tf is not None:
+                        self._await_transform(topic, msg.header.frame_id)
                     self.graph.writer.keep_raw(topic, msg, raw)
                     stamp_ns = int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
                     self.graph.push_cloud(topic, stamp_ns, msg, arrival_s=arrival)
@@ -91,20 +122,35 @@ class LiveProfileNode(Node):
                                                               CLOUD_TYPE)))
 
 
-def run_live_profile_node(params: dict, out: Path, reliability: str) -> tuple[LiveGraph, BaseException | None]:
-    """Until Ctrl-C: subscribe, label, publish; then the clouds received are labelled to the last and the run
-    folder written. Returns the graph (its counts) and the worker's failure, if any."""
+def run_live_profile_node(params: dict, out: Path, reliability: str, domain_id: int
+                          ) -> tuple[LiveGraph, BaseException | None]:
+    """Until Ctrl-C: subscribe, label, publish (and say when a sensor topic has no publisher, or one with a QoS
+    the subscription cannot receive); then the clouds received are labelled to the last and the run folder
+    written. Returns the graph (its counts) and the worker's failure, if any."""
     context = rclpy.Context()
     rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)  # Ctrl-C is ours: flush first
     graph = LiveGraph(params, out)
     graph.start()
-    node = LiveProfileNode(graph, reliability, context=context)
+    odometry = graph.odometry_values
+    tf = None
+    if not graph.odometry.extrinsics and odometry["tf_static_topic"]:
+        # no extrinsics given: by each cloud's frame id from the robot's /tf_static, as the odometry node does
+        tf = TfExtrinsics(graph.sync.topics, odometry["base_frame"], graph.odometry.extrinsics, odometry["tf_wait_s"],
+                          odometry["tf_static_topic"])
+        graph.writer.extrinsics = graph.odometry.extrinsics  # labels.mcap's /tf_static: the transforms found
+    node = LiveProfileNode(graph, reliability, tf, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     node.worker.start()
+    sensors = [*graph.sync.topics, *([graph.imu_topic] if graph.imu_topic else [])]
+    watch = TopicWatch(sensors, reliability, partial(publisher_reliabilities, node), domain_id)
     try:
         while node.failure is None:
             executor.spin_once(timeout_sec=0.2)
+            if time.monotonic() - watch.last_check >= 1.0:
+                watch.last_check = time.monotonic()
+                for warning in watch.check():
+                    print(f"salt live: warning: {warning}", file=sys.stderr, flush=True)
     except KeyboardInterrupt:
         pass
     finally:

@@ -117,6 +117,7 @@ class LiveGraph(ComposedGraph):
 
     def __init__(self, params: dict, out: Path) -> None:
         odometry = node_values(params, "odometry", "salt_aggregation.odometry_node")
+        self.odometry_values = odometry  # validated, defaults filled (the live node reads its tf settings)
         cluster = node_values(params, "ground_cluster", "salt_ground.ground_cluster_node")
         self.config = live_config(params)
         self.imu_topic = odometry["imu_topic"]

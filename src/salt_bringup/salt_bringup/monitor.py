@@ -33,9 +33,13 @@ class MonitorNode(Node):
         self.end_pub.publish(make_stream_end(self, {}, 0, "shutdown"))
 
     def publisher_reliabilities(self, topic: str) -> list[str]:
-        """'reliable' / 'best_effort' for each publisher of ``topic`` the DDS discovery knows of."""
-        return [_RELIABILITY.get(info.qos_profile.reliability, "reliable")
-                for info in self.get_publishers_info_by_topic(topic)]
+        return publisher_reliabilities(self, topic)
+
+
+def publisher_reliabilities(node: Node, topic: str) -> list[str]:
+    """'reliable' / 'best_effort' for each publisher of ``topic`` the DDS discovery of ``node`` knows of."""
+    return [_RELIABILITY.get(info.qos_profile.reliability, "reliable")
+            for info in node.get_publishers_info_by_topic(topic)]
 
 
 _RELIABILITY = {ReliabilityPolicy.BEST_EFFORT: "best_effort", ReliabilityPolicy.RELIABLE: "reliable"}

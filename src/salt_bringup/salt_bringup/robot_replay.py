@@ -17,7 +17,8 @@ import time
 __all__ = ["main"]
 
 TYPES = {"sensor_msgs/msg/PointCloud2": ("sensor_msgs.msg", "PointCloud2"),
-         "sensor_msgs/msg/Imu": ("sensor_msgs.msg", "Imu")}
+         "sensor_msgs/msg/Imu": ("sensor_msgs.msg", "Imu"),
+         "tf2_msgs/msg/TFMessage": ("tf2_msgs.msg", "TFMessage")}  # /tf_static: transient local, published once
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -28,6 +29,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from salt_common import topics as graph_topics
     from salt_common.bag import read_messages
+    from salt_common.ros_stage import tf_static_qos
     from salt_common.typestore import get_typestore
     from salt_msgs.msg import PointLabels
 
@@ -46,7 +48,8 @@ def main(argv: list[str] | None = None) -> int:
     publishers = {}
     for topic, msgtype in types.items():
         module, name = TYPES[msgtype]
-        publishers[topic] = node.create_publisher(getattr(importlib.import_module(module), name), topic, keep_all)
+        qos = tf_static_qos() if msgtype.startswith("tf2_msgs") else keep_all
+        publishers[topic] = node.create_publisher(getattr(importlib.import_module(module), name), topic, qos)
     heard = {"labels": 0, "clouds": 0}
     node.create_subscription(PointLabels, graph_topics.LABELS,
                              lambda _: heard.__setitem__("labels", heard["labels"] + 1), keep_all)
@@ -64,6 +67,8 @@ def main(argv: list[str] | None = None) -> int:
     for loop in range(args.loops):
         shift = loop * period_ns
         for topic, msgtype, log_ns, raw in messages:
+            if loop and msgtype.startswith("tf2_msgs"):
+                continue  # static transforms once
             due = started + (log_ns - first_ns + shift) / 1e9
             while time.monotonic() < due:
                 rclpy.spin_once(node, timeout_sec=min(0.002, max(due - time.monotonic(), 0.0)))

@@ -48,6 +48,13 @@ def sensor_qos(reliability: str, burst: bool = False) -> QoSProfile:
                       reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
 
 
+def tf_static_qos() -> QoSProfile:
+    """tf2's static listener QoS: reliable, transient local (a late joiner gets every broadcaster's
+    latched transforms), depth 100."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
 def control_qos() -> QoSProfile:
     """Reliable and transient-local: a late joiner still gets the last control message."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
