@@ -1,24 +1,22 @@
 """Pseudo-camera node: /salt/superframe -> one salt_msgs/PseudoImage per camera on
-/salt/pseudo_image, and sensor_msgs/Image views for RViz/Foxglove."""
+/salt/pseudo_image, and sensor_msgs/Image views for RViz/Foxglove (salt_common.ros_stage.StageNode)."""
 
 from __future__ import annotations
 
 import sys
-import time
 from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 from sensor_msgs.msg import Image
 
 from salt_alignment.pictures import save_keyframe_picture
-from salt_alignment.pseudo_camera import PseudoCameraConfig, PseudoCameraStage
+from salt_alignment.pseudo_camera import PseudoCameraConfig, PseudoCameraStage, View
 from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
-from salt_common.params import ParamSpec, declare_parameters
+from salt_common.params import ParamSpec
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
 from salt_common.ros_msgs import f32_array, matrix_to_pose, pose_msg_to_matrix, u8_array, u32_array
-from salt_common.ros_stage import StageEnd, StageReport, burst_qos, data_qos, median_ms, run_node
+from salt_common.ros_stage import StageNode, data_qos, median_ms, run_node
 from salt_msgs.msg import PseudoImage, Superframe
 
 # The stage's parameters come from PseudoCameraConfig's knobs; these few are the node's own.
@@ -35,25 +33,20 @@ NODE_PARAMS = [
 PARAMS = param_specs(PseudoCameraConfig) + NODE_PARAMS
 
 
-class PseudoCameraNode(Node):
+class PseudoCameraNode(StageNode):
+    input_type, output_type, noun = Superframe, PseudoImage, "superframes"
+    burst_output = True  # eight images per superframe
+
     def __init__(self, **node_kwargs: Any) -> None:
-        super().__init__("pseudo_camera", **node_kwargs)
-        self.params = declare_parameters(self, PARAMS)
+        super().__init__("pseudo_camera", PARAMS, **node_kwargs)
         self.stage = PseudoCameraStage(config_from_params(PseudoCameraConfig, self.params))
-        self.input_topic, self.output_topic = self.params["input_topic"], self.params["output_topic"]
         self.frames_out = 0
-        self.images_out = 0
         self.pictures = 0
-        self.stage_ms: list[float] = []
-        self.pub = self.create_publisher(PseudoImage, self.output_topic, burst_qos())
         self.image_pubs = {i: self.create_publisher(Image, f"{self.output_topic}/cam{i}/rgb", data_qos(4))
                            for i in self.params["image_cameras"]}
-        self.create_subscription(Superframe, self.input_topic, self.on_superframe, data_qos())
-        self.end = StageEnd(self, [self.input_topic], self.output_topic, self.params["end_timeout_s"], self.finish)
+        self.connect()
 
-    def on_superframe(self, superframe: Superframe) -> None:
-        started = time.perf_counter()
-        self.end.count(self.input_topic)
+    def process(self, superframe: Superframe) -> list[PseudoImage]:
         try:
             voxels = pointcloud2_to_array(superframe.voxels, self.input_topic)
             centres = xyz_of(voxels, self.input_topic).astype(np.float64)
@@ -63,31 +56,30 @@ class PseudoCameraNode(Node):
             centres, intensity = np.zeros((0, 3)), np.zeros(0, np.float32)
         views = self.stage.process(centres, intensity, float(superframe.voxel_size_m),
                                    pose_msg_to_matrix(superframe.pose), bool(superframe.is_keyframe))
-        for view in views:
-            msg = PseudoImage()
-            msg.header.stamp = superframe.header.stamp
-            msg.header.frame_id = f"pseudo_camera_{view.camera_index}"
-            msg.frame_index = superframe.frame_index
-            msg.camera_index = view.camera_index
-            msg.camera_count = len(views)
-            msg.rgb = self._image(view.rgb, msg.header)
-            msg.voxel_index = u32_array(view.render.voxel_index.reshape(-1))
-            msg.depth_m = f32_array(view.render.depth.reshape(-1))
-            msg.k = [float(v) for v in view.camera.k.reshape(-1)]
-            msg.camera_pose = matrix_to_pose(view.camera.pose)
-            self.pub.publish(msg)
-            self.images_out += 1
-            image_pub = self.image_pubs.get(view.camera_index)
-            if image_pub is not None and image_pub.get_subscription_count():  # for a viewer only
-                image_pub.publish(msg.rgb)
         self.frames_out += 1
-        self.stage_ms.append((time.perf_counter() - started) * 1e3)
         if superframe.is_keyframe and self.params["pictures_dir"] and self.pictures < self.params["pictures_keyframes"]:
             self.pictures += 1
-            self._save_picture(superframe.frame_index, [v.rgb for v in views])
+            save_keyframe_picture(self.params["pictures_dir"], superframe.frame_index, [v.rgb for v in views])
+        return [self._message(superframe, view, len(views)) for view in views]
 
-    def _save_picture(self, frame_index: int, images: list[np.ndarray]) -> None:
-        save_keyframe_picture(self.params["pictures_dir"], frame_index, images)
+    def _message(self, superframe: Superframe, view: View, camera_count: int) -> PseudoImage:
+        msg = PseudoImage()
+        msg.header.stamp = superframe.header.stamp
+        msg.header.frame_id = f"pseudo_camera_{view.camera_index}"
+        msg.frame_index = superframe.frame_index
+        msg.camera_index = view.camera_index
+        msg.camera_count = camera_count
+        msg.rgb = self._image(view.rgb, msg.header)
+        msg.voxel_index = u32_array(view.render.voxel_index.reshape(-1))
+        msg.depth_m = f32_array(view.render.depth.reshape(-1))
+        msg.k = [float(v) for v in view.camera.k.reshape(-1)]
+        msg.camera_pose = matrix_to_pose(view.camera.pose)
+        return msg
+
+    def published_hook(self, msg: PseudoImage) -> None:
+        image_pub = self.image_pubs.get(msg.camera_index)
+        if image_pub is not None and image_pub.get_subscription_count():  # for a viewer only
+            image_pub.publish(msg.rgb)
 
     @staticmethod
     def _image(rgb: np.ndarray, header) -> Image:
@@ -99,10 +91,11 @@ class PseudoCameraNode(Node):
         image.data = u8_array(rgb)
         return image
 
-    def finish(self) -> StageReport:
-        # One PseudoImage per camera: the output topic counts images, frames_sent superframes.
-        summary = f"end of stream after {self.frames_out} superframes; median {median_ms(self.stage_ms):.1f} ms"
-        return StageReport(self.images_out, summary, self.stage_ms, frames=self.frames_out)
+    def frames_done(self) -> int:
+        return self.frames_out  # the output topic counts images, the StreamEnd's frames superframes
+
+    def summary(self) -> str:
+        return f"end of stream after {self.frames_out} superframes; median {median_ms(self.stage_ms):.1f} ms"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -295,6 +295,7 @@ class StageNode(Node):
     output_type: Any = None
     noun = "messages"  # what the input carries, for the end-of-stream report of missing ones
     queue_depth = 50
+    burst_output = False  # several outputs per input (the pseudo-cameras' images): a keep-all publisher
 
     def __init__(self, name: str, specs: Sequence[Any], **node_kwargs: Any) -> None:
         from salt_common.params import declare_parameters
@@ -308,7 +309,8 @@ class StageNode(Node):
 
     def connect(self) -> None:
         """Subscribe and publish (call at the end of the subclass's ``__init__``, once the core is built)."""
-        self.pub = self.create_publisher(self.output_type, self.output_topic, data_qos(self.queue_depth))
+        self.pub = self.create_publisher(self.output_type, self.output_topic,
+                                         burst_qos() if self.burst_output else data_qos(self.queue_depth))
         self.create_subscription(self.input_type, self.input_topic, self._on_message, data_qos(self.queue_depth))
         self.end = StageEnd(self, [self.input_topic], self.output_topic, self.params["end_timeout_s"],
                             self.finish, missing_noun=self.noun)
@@ -324,6 +326,10 @@ class StageNode(Node):
 
     def published_hook(self, msg: Any) -> None:
         """Called for each message sent (a subclass counts what it reports)."""
+
+    def frames_done(self) -> int | None:
+        """Frames the stage finished, where a frame is not one output message (None: the outputs)."""
+        return None
 
     def _on_message(self, msg: Any) -> None:
         import time
@@ -344,4 +350,4 @@ class StageNode(Node):
 
     def finish(self) -> StageReport:
         self._publish(self.flush())
-        return StageReport(self.published, self.summary(), self.stage_ms)
+        return StageReport(self.published, self.summary(), self.stage_ms, frames=self.frames_done())
