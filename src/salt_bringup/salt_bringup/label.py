@@ -92,13 +92,13 @@ def run_label(args: RunOptions) -> int:
     _check_lidar_topics(bag, summary, args.lidar_topics or [])
     out = out_dir(args.out)
     user = _load_user_params(args.params)
-    live_section = _live_section(user, live)
+    live_params = _live_params(user, live)
     for node in ("player", "odometry", "writer"):
         given = user.get(node, {}).get("lidar_topics") or []
         _check_lidar_topics(bag, summary, [given] if isinstance(given, str) else list(given))
     params = resolve_label_params(graph, user, summary, bag, out, args.lidar_topics)
     if live:
-        params["live"] = live_section
+        params["live"] = live_params
     if args.rate is not None:
         params["player"]["rate"] = args.rate
     if args.no_lockstep:
@@ -137,18 +137,14 @@ def run_label(args: RunOptions) -> int:
     return status
 
 
-def _live_section(user: dict, live: bool) -> dict:
-    """The live profile's own knobs (``live:`` in --params), checked before the output is touched; the
-    batch profile refuses the section rather than ignore it."""
-    section = user.pop("live", None)
-    if section is None:
+def _live_params(user: dict, live: bool) -> dict:
+    """The ``live:`` section of --params, checked (salt_bringup.live_profile.live_section; imported only here:
+    the batch profile does not load the live stages)."""
+    if not live and "live" not in user:
         return {}
-    if not live:
-        raise ValueError("--params has a 'live' section: it is read by --profile live only")
-    from salt_bringup.live_profile import live_config
+    from salt_bringup.live_profile import live_section
 
-    live_config({"live": section})
-    return section
+    return live_section(user, live)
 
 
 def _run_composed(params: dict, out: Path, total: int, live_rate: float | None = None) -> int:
@@ -196,10 +192,10 @@ def run_live(args: RunOptions) -> int:
     graph = _graph(args.graph)
     out = out_dir(args.out)
     user = _load_user_params(args.params)
-    live_section = _live_section(user, live)
+    live_params = _live_params(user, live)
     params = resolve_label_params(graph, user, None, None, out, None)
     if live:
-        params["live"] = live_section
+        params["live"] = live_params
     if not params.get("odometry", {}).get("lidar_topics"):
         raise ValueError("salt live: give odometry.lidar_topics in --params")
     params["writer"].setdefault("lidar_topics", params["odometry"]["lidar_topics"])
@@ -227,7 +223,7 @@ def run_live(args: RunOptions) -> int:
 
 def _run_live_profile(params: dict, out: Path, lease: DomainLease, detect_qos: bool) -> int:
     """`salt live --profile live`: one rclpy node in this process (salt_bringup.live_node) until Ctrl-C."""
-    from salt_bringup.options import print_summary
+    from salt_bringup.live_node import run_on_robot
 
     env = ros_environment(lease.domain_id, None, live=True)
     os.environ.update({k: env[k] for k in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DOMAIN_ID",
@@ -240,21 +236,7 @@ def _run_live_profile(params: dict, out: Path, lease: DomainLease, detect_qos: b
     except KeyboardInterrupt:
         print("\nsalt live: interrupted before the labeller started", file=sys.stderr)
         return ExitStatus.INTERRUPTED
-    dump_params(params, out / "params.yaml")
-    from salt_bringup.live_node import run_live_profile_node
-
-    print(f"salt live --profile live: ROS_DOMAIN_ID {lease.domain_id}, topics {sensors}; Ctrl-C to stop",
-          file=sys.stderr)
-    graph, failure = run_live_profile_node(params, out, odometry.get("sensor_reliability", "reliable"),
-                                           lease.domain_id)
-    print_summary(out)
-    received = ", ".join(f"{topic} {count}" for topic, count in sorted(graph.writer.inputs.items()))
-    print(f"salt live --profile live: messages received {received or 'none'}; {graph.writer.frames_done} frames "
-          f"labelled{graph.summary_note()}", file=sys.stderr)
-    if failure is not None:
-        print(f"salt live: the live profile failed: {type(failure).__name__}: {failure}", file=sys.stderr)
-        return ExitStatus.STAGE_DIED
-    return ExitStatus.OK
+    return run_on_robot(params, out, lease.domain_id)
 
 
 def _check_something_labelled(out: Path, status: int, command: str) -> int:
@@ -381,7 +363,8 @@ def _run_processes(graph: GraphSpec, params_file: Path, out: Path, args: RunOpti
             if monitor.frames_done != last_done:
                 last_done, last_progress = monitor.frames_done, time.monotonic()
             progress.update(monitor.frames_done)
-            _warn(topic_watch)
+            if topic_watch is not None:
+                topic_watch.say()
             if time.monotonic() > flush_deadline:
                 print(f"\nsalt live: the graph did not flush within {args.stall_timeout} s", file=sys.stderr)
                 status = ExitStatus.STALLED
@@ -441,15 +424,6 @@ def _stalled(last_progress: float, stall_timeout_s: float) -> bool:
     return True
 
 
-def _warn(watch: TopicWatch | None) -> None:
-    """Configured sensor topics nobody publishes (or with a QoS not received), said every half
-    minute while it lasts: a live run otherwise waits in silence."""
-    if watch is not None and time.monotonic() - watch.last_check >= 1.0:
-        watch.last_check = time.monotonic()
-        for warning in watch.check():
-            print(f"\nsalt live: warning: {warning}", file=sys.stderr)
-
-
 def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: RunOptions, total: int,
                         with_player: bool, watch: WatchFactory | None = None) -> int:
     import rclpy
@@ -496,7 +470,8 @@ def _run_single_process(graph: GraphSpec, params_file: Path, out: Path, args: Ru
             if monitor.frames_done != last_done:
                 last_done, last_progress = monitor.frames_done, time.monotonic()
             progress.update(monitor.frames_done)
-            _warn(topic_watch)
+            if topic_watch is not None:
+                topic_watch.say()
             if player is not None and player.failed:
                 print(f"\nsalt: player failed: {player.failed}", file=sys.stderr)
                 status = ExitStatus.STAGE_DIED

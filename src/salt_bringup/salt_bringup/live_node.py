@@ -34,7 +34,7 @@ from salt_common.ros_stage import data_qos, sensor_qos, tf_static_qos
 from salt_common.typestore import get_typestore, make_point_labels, make_pointcloud2
 from salt_msgs.msg import PointLabels
 
-__all__ = ["LiveProfileNode", "run_live_profile_node"]
+__all__ = ["LiveProfileNode", "run_live_profile_node", "run_on_robot"]
 
 CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
 IMU_TYPE = "sensor_msgs/msg/Imu"
@@ -147,10 +147,7 @@ def run_live_profile_node(params: dict, out: Path, reliability: str, domain_id: 
     try:
         while node.failure is None:
             executor.spin_once(timeout_sec=0.2)
-            if time.monotonic() - watch.last_check >= 1.0:
-                watch.last_check = time.monotonic()
-                for warning in watch.check():
-                    print(f"salt live: warning: {warning}", file=sys.stderr, flush=True)
+            watch.say()
     except KeyboardInterrupt:
         pass
     finally:
@@ -164,3 +161,25 @@ def run_live_profile_node(params: dict, out: Path, reliability: str, domain_id: 
         executor.shutdown()
         rclpy.shutdown(context=context)
     return graph, node.failure
+
+
+def run_on_robot(params: dict, out: Path, domain_id: int) -> int:
+    """`salt live --profile live` once its parameters are resolved (the sensor QoS chosen): until Ctrl-C; the
+    exit status, and what was received and labelled said on stderr."""
+    from salt_bringup.exit_status import ExitStatus
+    from salt_bringup.options import print_summary
+    from salt_bringup.params_file import dump_params
+
+    odometry = params["odometry"]
+    sensors = [*odometry["lidar_topics"], *([odometry["imu_topic"]] if odometry.get("imu_topic") else [])]
+    dump_params(params, out / "params.yaml")
+    print(f"salt live --profile live: ROS_DOMAIN_ID {domain_id}, topics {sensors}; Ctrl-C to stop", file=sys.stderr)
+    graph, failure = run_live_profile_node(params, out, odometry.get("sensor_reliability", "reliable"), domain_id)
+    print_summary(out)
+    received = ", ".join(f"{topic} {count}" for topic, count in sorted(graph.writer.inputs.items()))
+    print(f"salt live --profile live: messages received {received or 'none'}; {graph.writer.frames_done} frames "
+          f"labelled{graph.summary_note()}", file=sys.stderr)
+    if failure is not None:
+        print(f"salt live: the live profile failed: {type(failure).__name__}: {failure}", file=sys.stderr)
+        return ExitStatus.STAGE_DIED
+    return ExitStatus.OK

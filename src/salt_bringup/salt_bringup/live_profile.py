@@ -47,7 +47,7 @@ from salt_segmentation.label_space import LabelSpace
 from salt_segmentation.live_map import LiveMapConfig, LiveObjectMap
 from salt_segmentation.segmentation_stage import pipeline_config
 
-__all__ = ["LiveGraph", "LiveProfileConfig", "run_live_profile"]
+__all__ = ["LiveGraph", "LiveProfileConfig", "live_config", "live_section", "run_live_profile"]
 
 
 @dataclass
@@ -78,6 +78,18 @@ def live_config(params: dict) -> LiveProfileConfig:
     config: LiveProfileConfig = config_from_params(LiveProfileConfig, values)
     config.validate()
     return config
+
+
+def live_section(user: dict, live: bool) -> dict:
+    """The live profile's own knobs (``live:`` in --params, taken out of ``user``), checked before the output is
+    touched; the batch profile refuses the section rather than ignore it."""
+    section = user.pop("live", None)
+    if section is None:
+        return {}
+    if not live:
+        raise ValueError("--params has a 'live' section: it is read by --profile live only")
+    live_config({"live": section})
+    return section
 
 
 class LiveGround:

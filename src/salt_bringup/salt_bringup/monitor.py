@@ -4,6 +4,7 @@ end-of-stream signal for live runs."""
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Callable
 
@@ -81,6 +82,14 @@ class TopicWatch:
             return (f"incompatible QoS on '{topic}': its publisher is best_effort and the subscription reliable, "
                     "so no cloud arrives; set odometry.sensor_reliability: best_effort (or leave it unset)")
         return None
+
+    def say(self) -> None:
+        """The warnings due now on stderr, the graph queried at most once a second: a live run that receives
+        nothing otherwise waits in silence."""
+        if time.monotonic() - self.last_check >= 1.0:
+            self.last_check = time.monotonic()
+            for warning in self.check():
+                print(f"\nsalt live: warning: {warning}", file=sys.stderr, flush=True)
 
     def check(self, now: float | None = None) -> list[str]:
         now = time.monotonic() if now is None else now
