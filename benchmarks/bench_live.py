@@ -97,12 +97,11 @@ def main() -> None:
         for name, options in variants.items():
             result = run(bag, work / f"{drive}_{name}", [*options, *label_args], eval_args)
             results.setdefault(drive, {})[name] = result
-            print(line(drive, name, result), flush=True)
-            print("          stage ms/frame (median): " + ", ".join(
-                f"{k} {v:.0f}" for k, v in sorted(result["stage_ms"].items())), flush=True)
+            stages = ", ".join(f"{k} {v:.0f}" for k, v in sorted(result["stage_ms"].items()))
+            print(f"{line(drive, name, result)}\n          stage ms/frame (median): {stages}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
-    print(f"bags and runs in {work}")
+    print(f"bags and runs in {work} (--json: every figure)")
 
 
 if __name__ == "__main__":
