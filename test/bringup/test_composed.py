@@ -29,8 +29,7 @@ def label_files(run: Path) -> dict[str, bytes]:
 @pytest.mark.parametrize(("bag", "options"), [("urban64.mcap", []), ("campus3.mcap", []),
                                               ("indoor16.mcap", ["--indoor"])])
 def test_composed_labels_are_byte_identical_to_the_graph(tmp_path, bag, options):
-    if not (BAGS / bag).exists():
-        pytest.skip(f"demo bag {bag} not found")
+    assert (BAGS / bag).exists(), f"demo bag {bag} missing: the demo bags are part of the repository"
     graph, composed = tmp_path / "graph", tmp_path / "composed"
     result = salt("label", str(BAGS / bag), "--out", str(graph), *options)
     assert result.returncode == 0, result.stderr[-3000:]
