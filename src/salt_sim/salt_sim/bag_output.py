@@ -3,7 +3,12 @@
 Topics (doc/CONVENTIONS.md): ``/lidar/<name>/points`` (PointCloud2, sensor frame),
 ``/gt/<name>/labels`` (salt_msgs/PointLabels, semantic_kitti encoding, 1:1 with the
 cloud), ``/gt/pose`` (PoseStamped, base_link in world), ``/tf_static`` (extrinsics,
-written once first), ``/imu`` (sensor_msgs/Imu in base_link, 100 Hz).
+written once first), ``/imu`` (sensor_msgs/Imu in base_link, 100 Hz). With a camera
+(``--camera``): ``/camera/<name>/image_raw`` (sensor_msgs/Image rgb8) and
+``/camera/<name>/camera_info`` (sensor_msgs/CameraInfo, plumb_bob), both stamped with the
+frame's stamp and in frame ``camera_<name>_optical``, whose pose in base_link is on
+``/tf_static`` (parent base_link, child the optical frame: T_base_camera, which maps camera
+coordinates to base_link coordinates).
 """
 
 from __future__ import annotations
@@ -17,6 +22,7 @@ from salt_common import semantic_kitti as sk
 from salt_common.bag import BagWriter, resolve_storage
 from salt_common.transforms import matrix_to_quaternion
 from salt_common.typestore import make_header, make_point_labels, make_pointcloud2, msg_class, pose_msg
+from salt_sim.camera import CameraFrame, MountedCamera, image_topic, info_topic
 from salt_sim.sensors import MountedLidar
 from salt_sim.simulate import START_NS, Frame
 
@@ -25,6 +31,8 @@ POINT_LABELS = "salt_msgs/msg/PointLabels"
 POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 IMU = "sensor_msgs/msg/Imu"
+IMAGE = "sensor_msgs/msg/Image"
+CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 BASE_FRAME = "base_link"
 WORLD_FRAME = "world"
 
@@ -47,16 +55,35 @@ def _vector3(values: np.ndarray):
     return msg_class("geometry_msgs/msg/Vector3")(x=float(values[0]), y=float(values[1]), z=float(values[2]))
 
 
-def tf_static_msg(rig: list[MountedLidar], stamp_ns: int):
+def tf_static_msg(rig: list[MountedLidar], stamp_ns: int, cameras: list[MountedCamera] = ()):
     transforms = []
-    for sensor in rig:
+    for sensor in [*rig, *cameras]:
         qx, qy, qz, qw = matrix_to_quaternion(sensor.extrinsic[:3, :3])
+        child = sensor.frame_id if isinstance(sensor, MountedCamera) else sensor.name
         transforms.append(msg_class("geometry_msgs/msg/TransformStamped")(
-            header=make_header(stamp_ns, BASE_FRAME), child_frame_id=sensor.name,
+            header=make_header(stamp_ns, BASE_FRAME), child_frame_id=child,
             transform=msg_class("geometry_msgs/msg/Transform")(
                 translation=_vector3(sensor.extrinsic[:3, 3]),
                 rotation=msg_class("geometry_msgs/msg/Quaternion")(x=qx, y=qy, z=qz, w=qw))))
     return msg_class(TF_MESSAGE)(transforms=transforms)
+
+
+def image_msg(frame: CameraFrame):
+    height, width, _ = frame.image.shape
+    return msg_class(IMAGE)(header=make_header(frame.stamp_ns, frame.frame_id), height=height, width=width,
+                            encoding="rgb8", is_bigendian=0, step=3 * width,
+                            data=np.ascontiguousarray(frame.image).reshape(-1))
+
+
+def camera_info_msg(camera: MountedCamera, stamp_ns: int):
+    """CameraInfo of the unrectified image: K, plumb_bob D, R = identity, P = [K | 0]."""
+    model = camera.model
+    projection = np.hstack([model.K, np.zeros((3, 1))])
+    roi = msg_class("sensor_msgs/msg/RegionOfInterest")(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False)
+    return msg_class(CAMERA_INFO)(
+        header=make_header(stamp_ns, camera.frame_id), height=model.height, width=model.width,
+        distortion_model="plumb_bob", d=model.D.copy(), k=model.K.reshape(-1).copy(),
+        r=np.eye(3).reshape(-1), p=projection.reshape(-1), binning_x=0, binning_y=0, roi=roi)
 
 
 def imu_msg(stamp_ns: int, orientation: np.ndarray, angular_velocity: np.ndarray, linear_acceleration: np.ndarray):
@@ -89,15 +116,19 @@ def merged_scan(frame: Frame) -> tuple[np.ndarray, np.ndarray]:
 
 def write_outputs(frames: Iterable[Frame], rig: list[MountedLidar], out: str | Path | None,
                   storage: str | None = None, kitti_dir: str | Path | None = None, compression: str = "zstd",
-                  progress=None, first_stamp_ns: int = START_NS) -> dict:
-    """Write every frame to the bag (and the SemanticKITTI folder); returns a summary."""
+                  progress=None, first_stamp_ns: int = START_NS, cameras: list[MountedCamera] = ()) -> dict:
+    """Write every frame to the bag (and the SemanticKITTI folder); returns a summary.
+    ``cameras``: the mounted cameras whose images the frames carry (their extrinsics go on /tf_static)."""
     summary = {"frames": 0, "points": {s.name: 0 for s in rig}, "imu": 0}
+    if cameras:
+        summary["images"] = {c.name: 0 for c in cameras}
+    by_name = {c.name: c for c in cameras}
     poses, stamps = [], []
     writer = open_bag_writer(out, storage, compression) if out is not None else None
     try:
         if writer is not None:
             writer.__enter__()
-            writer.write("/tf_static", TF_MESSAGE, first_stamp_ns, tf_static_msg(rig, first_stamp_ns))
+            writer.write("/tf_static", TF_MESSAGE, first_stamp_ns, tf_static_msg(rig, first_stamp_ns, cameras))
         for frame in frames:
             if writer is not None:
                 pose = msg_class(POSE_STAMPED)(header=make_header(frame.stamp_ns, WORLD_FRAME),
@@ -109,6 +140,10 @@ def write_outputs(frames: Iterable[Frame], rig: list[MountedLidar], out: str | P
                     labels = make_point_labels(sensor.labels, sensor.stamp_ns, sensor.name, frame.index,
                                                cloud_topic(sensor.name), "semantic_kitti")
                     writer.write(label_topic(sensor.name), POINT_LABELS, sensor.stamp_ns, labels)
+                for image in frame.cameras:
+                    writer.write(image_topic(image.name), IMAGE, image.stamp_ns, image_msg(image))
+                    writer.write(info_topic(image.name), CAMERA_INFO, image.stamp_ns,
+                                 camera_info_msg(by_name[image.name], image.stamp_ns))
                 for sample in frame.imu:
                     writer.write("/imu", IMU, sample.stamp_ns, imu_msg(sample.stamp_ns, sample.orientation,
                                                                        sample.angular_velocity,
@@ -123,6 +158,8 @@ def write_outputs(frames: Iterable[Frame], rig: list[MountedLidar], out: str | P
             summary["imu"] += len(frame.imu)
             for sensor in frame.sensors:
                 summary["points"][sensor.name] += len(sensor.points)
+            for image in frame.cameras:
+                summary["images"][image.name] += 1
             if progress is not None:
                 progress(frame)
     finally:

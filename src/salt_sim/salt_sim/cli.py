@@ -2,6 +2,7 @@
 
 Example: salt sim --scenario urban --lidar hdl64 --frames 100 --seed 0 --out bags/urban64.mcap
          salt sim --scenario urban_real --lidar hdl64 --frames 20 --seed 7 --out /tmp/urban_real.mcap
+         salt sim --scenario urban --lidar hdl64 --frames 10 --camera front --out /tmp/urban_camera.mcap
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from salt_sim.camera import CAMERA_CHOICES, DEFAULT_SIZE, parse_size
 from salt_sim.scenarios import SCENARIOS
 from salt_sim.sensors import MODELS, RIG_NAMES
 
@@ -21,6 +23,13 @@ def _lidar_choice(value: str) -> str:
     if value in RIG_NAMES or (names and all(n in MODELS for n in names) and len(set(names)) == len(names)):
         return value
     raise argparse.ArgumentTypeError(f"{value!r}: choose from {', '.join(RIG_NAMES)} (or a comma list of models)")
+
+
+def _size(value: str) -> tuple[int, int]:
+    try:
+        return parse_size(value)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(f"{value!r}: give WIDTHxHEIGHT, e.g. 640x360 ({error})") from None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,6 +52,13 @@ def build_parser() -> argparse.ArgumentParser:
                              "points); e.g. 0.5 for smaller bags (default 1.0)")
     parser.add_argument("--start-frame", type=int, default=0,
                         help="skip this many 10 Hz frames of the scenario's story (ego stop/turn timing)")
+    parser.add_argument("--camera", choices=CAMERA_CHOICES, default="none",
+                        help="a simulated camera: front (forward-looking pinhole with plumb_bob distortion, "
+                             "one rgb8 image per frame at the frame stamp, on /camera/front/image_raw with "
+                             "/camera/front/camera_info and its extrinsic on /tf_static), front-night (the "
+                             "same at night: almost black, heavy noise); default none")
+    parser.add_argument("--camera-size", type=_size, default=DEFAULT_SIZE, metavar="WxH",
+                        help=f"camera image size (default {DEFAULT_SIZE[0]}x{DEFAULT_SIZE[1]})")
     parser.add_argument("--no-imu", action="store_true", help="do not write /imu")
     parser.add_argument("--no-motion-distortion", action="store_true",
                         help="cast the whole sweep from the pose at the frame stamp")
@@ -84,11 +100,13 @@ def main(argv: list[str] | None = None) -> int:
         args.out.parent.mkdir(parents=True, exist_ok=True)
 
     from salt_sim.bag_output import write_outputs
-    from salt_sim.simulate import FRAME_NS, START_NS, SimConfig, rig_for, simulate_config
+    from salt_sim.simulate import FRAME_NS, START_NS, SimConfig, cameras_for, rig_for, simulate_config
 
     config = SimConfig(args.scenario, args.lidar, args.frames, args.seed, args.density, not args.no_imu,
-                       not args.no_motion_distortion, start_frame=args.start_frame)
+                       not args.no_motion_distortion, start_frame=args.start_frame, camera=args.camera,
+                       camera_size=args.camera_size)
     rig = rig_for(config)
+    cameras = cameras_for(config)
     start = time.perf_counter()
 
     def progress(frame) -> None:
@@ -97,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"salt sim: frame {frame.index + 1}/{args.frames} ({rate:.1f} frames/s)", file=sys.stderr)
 
     summary = write_outputs(simulate_config(config, max(1, args.workers)), rig, args.out, args.storage, args.kitti_dir,
-                            args.compression, progress, START_NS + args.start_frame * FRAME_NS)
+                            args.compression, progress, START_NS + args.start_frame * FRAME_NS, cameras)
     if not args.quiet:
         per_frame = ", ".join(f"{name}: {count / summary['frames']:.0f}" for name, count in summary["points"].items())
         where = [str(p) for p in (args.out, args.kitti_dir) if p is not None]
@@ -105,7 +123,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.out is not None and args.out.is_file():
             size = f" ({args.out.stat().st_size / 1e6:.1f} MB)"
         print(f"salt sim: wrote {summary['frames']} frames to {' and '.join(where)}{size}; "
-              f"points/frame {per_frame}; imu {summary['imu']}")
+              f"points/frame {per_frame}; imu {summary['imu']}"
+              + "".join(f"; camera {name}: {count} images" for name, count in summary.get("images", {}).items()))
     return 0
 
 

@@ -9,11 +9,12 @@ time with ``time`` relative to the frame stamp, which is the start of the sweep.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from salt_sim import materials
+from salt_sim.camera import DEFAULT_SIZE, CameraFrame, MountedCamera, make_cameras, render
 from salt_sim.raycast import cast_rays
 from salt_sim.scenarios import build_scene
 from salt_sim.scene import Scene
@@ -64,6 +65,7 @@ class Frame:
     pose: np.ndarray              # 4x4 base_link in world at stamp_ns
     sensors: list[SensorFrame]
     imu: list[ImuSample]
+    cameras: list[CameraFrame] = field(default_factory=list)
 
 
 @dataclass
@@ -77,6 +79,8 @@ class SimConfig:
     motion_distortion: bool = True
     sectors: int = 10
     start_frame: int = 0
+    camera: str = "none"                        # salt_sim.camera.CAMERA_CHOICES
+    camera_size: tuple[int, int] = DEFAULT_SIZE  # width, height
 
 
 def _quantize(values: np.ndarray, step: float) -> np.ndarray:
@@ -182,11 +186,12 @@ def _imu_samples(scene: Scene, frame_index: int, rng: np.random.Generator) -> li
 
 
 def simulate(scenario: str, lidar: str, frames: int, seed: int = 0, *, density: float = 1.0, imu: bool = True,
-             motion_distortion: bool = True, sectors: int = 10, start_frame: int = 0, workers: int = 1
-             ) -> Iterator[Frame]:
+             motion_distortion: bool = True, sectors: int = 10, start_frame: int = 0, workers: int = 1,
+             camera: str = "none", camera_size: tuple[int, int] = DEFAULT_SIZE) -> Iterator[Frame]:
     """Frames of a procedurally generated sequence; the same arguments give the same data
     (whatever ``workers``: frames are independent, each seeded by (seed, frame, sensor))."""
-    config = SimConfig(scenario, lidar, frames, seed, density, imu, motion_distortion, sectors, start_frame)
+    config = SimConfig(scenario, lidar, frames, seed, density, imu, motion_distortion, sectors, start_frame,
+                       camera, tuple(camera_size))
     yield from simulate_config(config, workers)
 
 
@@ -195,9 +200,23 @@ def _check(config: SimConfig) -> None:
         raise ValueError("frames and start_frame must be >= 0")
     if not 0.0 < config.density <= 4.0:
         raise ValueError("density must be in (0, 4]")
+    make_cameras(config.camera, 1.0, config.camera_size)  # ValueError for an unknown setting
 
 
-def _make_frame(scene: Scene, rig: list[MountedLidar], config: SimConfig, index: int) -> Frame:
+def _render_cameras(scene: Scene, cameras: list[MountedCamera], config: SimConfig, timeline: int) -> list[CameraFrame]:
+    """Images at the frame stamp (global shutter), each with its own seed: the LiDAR is untouched."""
+    t_frame = round(timeline * FRAME_PERIOD_S, 9)
+    base_pose = scene.ego_pose(t_frame)
+    frames = []
+    for camera_index, camera in enumerate(cameras):
+        rng = np.random.default_rng([int(config.seed), timeline, 1000 + camera_index, 23])
+        prims = scene.primitives_at(t_frame, base_pose[:3, 3], RIG_REACH_M)
+        frames.append(render(scene, camera, base_pose, prims, START_NS + timeline * FRAME_NS, rng))
+    return frames
+
+
+def _make_frame(scene: Scene, rig: list[MountedLidar], config: SimConfig, index: int,
+                cameras: list[MountedCamera] | None = None) -> Frame:
     # ``timeline`` counts frames from the start of the scenario's story (ego and objects
     # start moving at timeline 0); ``index`` counts frames of this output.
     timeline = config.start_frame + index
@@ -216,7 +235,8 @@ def _make_frame(scene: Scene, rig: list[MountedLidar], config: SimConfig, index:
         sensors.append(_cast_sensor(scene, sensor, timeline, config, rng))
     imu_rng = np.random.default_rng([int(config.seed), timeline, 99])
     imu = _imu_samples(scene, timeline, imu_rng) if config.imu else []
-    return Frame(index, START_NS + timeline * FRAME_NS, scene.ego_pose(t_frame), sensors, imu)
+    images = _render_cameras(scene, cameras, config, timeline) if cameras else []
+    return Frame(index, START_NS + timeline * FRAME_NS, scene.ego_pose(t_frame), sensors, imu, images)
 
 
 _WORKER: dict = {}
@@ -224,11 +244,12 @@ _WORKER: dict = {}
 
 def _worker_init(config: SimConfig) -> None:
     scene = build_scene(config.scenario, config.seed)
-    _WORKER.update(config=config, scene=scene, rig=make_rig(config.lidar, scene.mount_height))
+    _WORKER.update(config=config, scene=scene, rig=make_rig(config.lidar, scene.mount_height),
+                   cameras=make_cameras(config.camera, scene.mount_height, config.camera_size))
 
 
 def _worker_frame(index: int) -> Frame:
-    return _make_frame(_WORKER["scene"], _WORKER["rig"], _WORKER["config"], index)
+    return _make_frame(_WORKER["scene"], _WORKER["rig"], _WORKER["config"], index, _WORKER["cameras"])
 
 
 def simulate_config(config: SimConfig, workers: int = 1) -> Iterator[Frame]:
@@ -242,9 +263,14 @@ def simulate_config(config: SimConfig, workers: int = 1) -> Iterator[Frame]:
         return
     scene = build_scene(config.scenario, config.seed)
     rig = make_rig(config.lidar, scene.mount_height)
+    cameras = make_cameras(config.camera, scene.mount_height, config.camera_size)
     for index in range(config.frames):
-        yield _make_frame(scene, rig, config, index)
+        yield _make_frame(scene, rig, config, index, cameras)
 
 
 def rig_for(config: SimConfig) -> list[MountedLidar]:
     return make_rig(config.lidar, build_scene(config.scenario, config.seed).mount_height)
+
+
+def cameras_for(config: SimConfig) -> list[MountedCamera]:
+    return make_cameras(config.camera, build_scene(config.scenario, config.seed).mount_height, config.camera_size)
