@@ -13,6 +13,7 @@
   <exec_depend>salt_alignment</exec_depend>
   <exec_depend>salt_ground</exec_depend>
   <exec_depend>salt_segmentation</exec_depend>
+  <exec_depend>salt_camera</exec_depend>
   <exec_depend>salt_eval</exec_depend>
   <exec_depend>salt_sim</exec_depend>
   <exec_depend>salt_ui</exec_depend>

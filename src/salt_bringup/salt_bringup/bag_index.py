@@ -69,7 +69,7 @@ def summarise_bag(path: str | Path) -> BagSummary:
     if "/tf_static" in topics:
         for _, _, _, msg in read_messages(path, ["/tf_static"]):
             summary.notes += [f"/tf_static: {refused}" for refused in summary.tf_tree.add_message(msg)]
-    summary.cloud_frames = _first_frame_ids(path, lidar_topics)
+    summary.cloud_frames = first_frame_ids(path, lidar_topics)
     if summary.tf_tree:
         summary.base_frame = default_base_frame(summary.tf_tree, list(summary.cloud_frames.values()))
         if summary.base_frame != DEFAULT_BASE_FRAME:
@@ -79,7 +79,7 @@ def summarise_bag(path: str | Path) -> BagSummary:
     return summary
 
 
-def _first_frame_ids(path: str | Path, topics: list[str]) -> dict[str, str]:
+def first_frame_ids(path: str | Path, topics: list[str]) -> dict[str, str]:
     """topic -> header.frame_id of its first message (drivers keep one frame id per topic)."""
     frames: dict[str, str] = {}
     if not topics:

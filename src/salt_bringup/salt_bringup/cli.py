@@ -50,6 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "live: every frame labelled at once from a world voxel map that the heavy pass refines in a "
                        "process of its own (one process like --composed; --rate paces the replay, e.g. 1 = the "
                        "recorded 10 Hz)")
+    label.add_argument("--cameras", default="auto", help="camera mode: auto (default: every camera of the bag, an "
+                       "Image or CompressedImage topic with its CameraInfo and a /tf_static transform), none, or "
+                       "image topics separated by commas")
     label.add_argument("--force", action="store_true", help=FORCE_HELP)
     label.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: a free one, "
                        "whatever ROS_DOMAIN_ID says: the replay needs no other node, and its own domain keeps "

@@ -27,6 +27,7 @@ from salt_aggregation.superframe import Superframe, SuperframeBuilder, Superfram
 from salt_aggregation.sync import FrameSynchroniser, PendingFrame
 from salt_alignment.pictures import save_keyframe_picture
 from salt_alignment.pseudo_camera import PseudoCameraConfig, PseudoCameraStage
+from salt_bringup.composed_cameras import CameraWriter, camera_stage, record_cameras
 from salt_bringup.composed_threads import BackHalf
 from salt_bringup.composed_writer import ComposedWriter, StageClock
 from salt_bringup.exit_status import ExitStatus
@@ -114,8 +115,10 @@ class ComposedGraph:
         # the run folder, or (out None: ``label_frames``) the labels kept in memory
         self.writer = ComposedWriter(out, writer, odometry) if out is not None else LabelCollector()
         self.frames_in = 0
+        self.cameras = camera_stage(params)  # None without a camera (--cameras none, or the bag has none)
+        writer_of_labels = self.writer if self.cameras is None else CameraWriter(self.writer, self.cameras, self.clock)
         self.back = BackHalf(SegmentationStage(pipeline_config(segmentation), segmentation["fill_unlabelled_voxels"]),
-                             self.writer, self.clock)
+                             writer_of_labels, self.clock)
         self.ready: deque[PendingFrame] = deque()  # synchronised, waiting for the IMU samples up to their stamp
         self.ground_ids: dict[int, np.ndarray] = {}  # until segmented
         self.pictures = 0
@@ -141,6 +144,11 @@ class ComposedGraph:
         self.ready.extend(self.sync.add(topic, stamp_ns, msg, now_s=0.0))  # no wall time: nothing stalls
         self._run_ready(final=False)
 
+    def push_camera(self, topic: str, msg: Any) -> None:
+        """An image or CameraInfo of a chosen camera (kept for the frames whose labels are still to come)."""
+        self.writer.count_input(topic)
+        self.cameras.push(topic, msg)
+
     def push_imu(self, msg: Any) -> None:
         self.writer.count_input(self.imu_topic)
         if self.odometry.gyro is not None:
@@ -158,6 +166,9 @@ class ComposedGraph:
         for superframe in self.clock.timed("superframe", self.superframes.flush):
             self._render(superframe)
         self.back.finish(self.frames_in)
+        if self.cameras is not None:
+            report = {**self.cameras.summary(), "cameras_of_frame": self.cameras.cameras_of_frame}
+            record_cameras(getattr(self.writer, "run_dir", None), report)
 
     def _imu_complete(self, frame: PendingFrame) -> bool:
         """The odometry node holds a frame until an IMU sample at or after its stamp arrived (replays then
@@ -300,7 +311,8 @@ def replay(graph: ComposedGraph, params: dict, total: int, rate: float = 0.0) ->
 
     store = get_typestore()
     lidar = set(graph.sync.topics)
-    topics = [*lidar, *([graph.imu_topic] if graph.imu_topic else [])]
+    cameras = set(graph.cameras.topics) if getattr(graph, "cameras", None) is not None else set()
+    topics = [*lidar, *([graph.imu_topic] if graph.imu_topic else []), *sorted(cameras)]
     progress = ProgressBar(total)
     damage = BagDamage()
     graph.start()
@@ -318,6 +330,8 @@ def replay(graph: ComposedGraph, params: dict, total: int, rate: float = 0.0) ->
                 graph.writer.keep_raw(topic, msg, raw)
                 graph.push_cloud(topic, int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec),
                                  msg, arrival_s=due)
+            elif topic in cameras:
+                graph.push_camera(topic, msg)
             elif msgtype == IMU_TYPE:
                 graph.push_imu(msg)
             progress.update(graph.writer.frames_done)

@@ -90,6 +90,7 @@ def run_label(args: RunOptions) -> int:
         given = user.get(node, {}).get("lidar_topics") or []
         _check_lidar_topics(bag, summary, [given] if isinstance(given, str) else list(given))
     params = resolve_label_params(graph, user, summary, bag, out, args.lidar_topics)
+    graph = _use_cameras(graph, params, summary, args.cameras, live, out)
     if live:
         params["live"] = live_params
     if args.rate is not None:
@@ -121,6 +122,10 @@ def run_label(args: RunOptions) -> int:
             status = _run_composed(params, out, total)
         else:
             status = run_graph(graph, params, out, args, total, lease, with_player=True)
+            if "camera" in params:
+                from salt_bringup.composed_cameras import merge_camera_report
+
+                merge_camera_report(out)
         _record_bag_problems(out, summary)
         status = _check_something_labelled(out, status, "salt label")
     finally:
@@ -128,6 +133,38 @@ def run_label(args: RunOptions) -> int:
         settle_replaced(out, moved, "salt label")
         lock.release()
     return status
+
+
+def _use_cameras(graph: GraphSpec, params: dict, summary: BagSummary, choice: str, live: bool,
+                 out: Path) -> GraphSpec:
+    """--cameras: the ``camera`` section of the chosen cameras and the graph with the camera node (the salt
+    graph's batch profile; the others label without cameras, as a note says)."""
+    from salt_bringup.camera_setup import camera_section, labels_producer, with_cameras
+    from salt_bringup.camera_topics import find_cameras
+
+    if choice.strip() == "none":
+        return graph
+    if graph.name != "salt" or live:
+        found, _ = find_cameras(summary.topics)
+        if found:
+            why = "--profile live" if live else f"graph '{graph.name}'"
+            summary.notes.append(f"{why} labels without the bag's {len(found)} camera(s): the camera mode is the "
+                                 "salt graph's batch profile's")
+        return graph
+    section, notes = camera_section(choice, summary, params["odometry"]["base_frame"])
+    summary.notes.extend(notes)
+    if not section:
+        return graph
+    from salt_common.topics import LIDAR_ONLY_LABELS
+
+    params["camera"] = {**section, "run_dir": str(out), **params.get("camera", {})}  # the user's knobs win
+    params[labels_producer(graph)]["output_topic"] = LIDAR_ONLY_LABELS
+    graph = with_cameras(graph, section)
+    for node in graph.nodes:  # the wiring facts of the graph with its camera node
+        params.setdefault(node.name, {})["ready_links"] = graph.ready_topics()
+    params["writer"]["stage_end_topics"] = graph.stage_end_topics()
+    params["player"]["ready_nodes"] = [node.name for node in graph.nodes]
+    return graph
 
 
 def _live_params(user: dict, live: bool) -> dict:

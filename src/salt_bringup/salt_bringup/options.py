@@ -33,6 +33,7 @@ class RunOptions:
     indoor: bool = False
     composed: bool = False
     profile: str = "batch"  # "live": salt_bringup.live_profile
+    cameras: str = "auto"  # none | auto | image topics, comma-separated (salt_bringup.camera_topics)
 
     @classmethod
     def from_args(cls, args: argparse.Namespace) -> RunOptions:

@@ -12,6 +12,7 @@ from salt_msgs.msg import PointLabels, Scan, Superframe
 
 __all__ = [
     "CEILING_ID",
+    "FIRST_CAMERA_OBJECT_ID",
     "FIRST_OBJECT_ID",
     "MAX_SEGMENT_ID",
     "NO_VOXEL",
@@ -40,4 +41,5 @@ UNCLUSTERED_GROUND_ID = int(PointLabels.UNCLUSTERED_GROUND_ID)
 OBJECT_ID_BASE = int(PointLabels.OBJECT_ID_BASE)
 UNSEGMENTED_OBJECT_ID = int(PointLabels.UNSEGMENTED_OBJECT_ID)
 FIRST_OBJECT_ID = int(PointLabels.FIRST_OBJECT_ID)
+FIRST_CAMERA_OBJECT_ID = int(PointLabels.FIRST_CAMERA_OBJECT_ID)
 MAX_SEGMENT_ID = int(PointLabels.MAX_SEGMENT_ID)

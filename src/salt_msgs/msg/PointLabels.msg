@@ -7,6 +7,7 @@ uint32 UNCLUSTERED_GROUND_ID=999       # ground points no ground region covers (
 uint32 OBJECT_ID_BASE=1000             # ids below are ground (regions 1..CEILING_ID-1), ids from here objects
 uint32 UNSEGMENTED_OBJECT_ID=1000      # object points no segment covers (fallback)
 uint32 FIRST_OBJECT_ID=1001            # the first id of a real object segment
+uint32 FIRST_CAMERA_OBJECT_ID=2147483648  # the first id the camera mode makes (salt_camera); the LiDAR path's stay below
 uint32 MAX_SEGMENT_ID=4294967294       # the largest id (0xFFFFFFFF stays free as a sentinel)
 
 std_msgs/Header header                 # stamp = source cloud stamp; frame_id = source cloud frame
