@@ -10,7 +10,6 @@
   <!-- ROS packages only; the PyPI dependencies are in pyproject.toml (pinned in requirements.txt). -->
   <exec_depend>salt_common</exec_depend>
   <exec_depend>salt_ground</exec_depend>
-  <exec_depend>rclpy</exec_depend>
   <exec_depend>salt_msgs</exec_depend>
 
   <export>

@@ -14,19 +14,20 @@ from nav_msgs.msg import Path
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, PointCloud2
 
-from salt_aggregation.frame_queue import OVERLOAD_POLICIES, FrameQueue, InFlightWindow
+from salt_aggregation.frame_queue import FrameQueue, InFlightWindow
 from salt_aggregation.imu_prior import GyroIntegrator
-from salt_aggregation.odometry import OdometryConfig
-from salt_aggregation.odometry_stage import OdometryStage, parse_extrinsics
+from salt_aggregation.odometry_stage import OdometryStage, OdometryStageConfig, parse_extrinsics
 from salt_aggregation.sync import FrameSynchroniser, PendingFrame
 from salt_aggregation.tf_extrinsics import TfExtrinsics
 from salt_common import topics as graph_topics
-from salt_common.params import ParamSpec, declare_parameters
+from salt_common.config import param_specs
+from salt_common.params import ParamSpec
 from salt_common.ros_msgs import matrix_to_pose, ns_to_time, stamp_to_ns, to_ros_pointcloud2
 from salt_common.ros_stage import (
     DATA_DEPTH,
     control_qos,
     data_qos,
+    declare_config,
     make_stream_end,
     run_node,
     sensor_qos,
@@ -37,94 +38,37 @@ from salt_common.stream import EndOfStream
 from salt_common.transforms import xyzquat_to_matrix
 from salt_msgs.msg import FrameAck, Scan, SkippedFrame, StreamEnd
 
-PARAMS = [
-    ParamSpec("lidar_topics", ["/lidar/points"], "PointCloud2 topics to merge; the first is the primary "
-              "LiDAR whose clouds define the frames"),
-    ParamSpec("lidar_extrinsics", [0.0], "pose of each LiDAR in the base frame, 7 numbers per topic "
-              "[x_m, y_m, z_m, qx, qy, qz, qw] in lidar_topics order; [0.0] = from tf_static_topic by each "
-              "cloud's frame_id (identity for a frame it lacks)"),
-    ParamSpec("tf_static_topic", "/tf_static", "static transforms (transient local, as tf2 publishes them) giving "
-              "the LiDARs' extrinsics by their clouds' frame_id when lidar_extrinsics is [0.0]; '' = none "
-              "(`salt label` passes the bag's as lidar_extrinsics)"),
-    ParamSpec("tf_wait_s", 3.0, "longest wall time the first frame waits for the static transform of a LiDAR "
-              "frame not yet known (then it is merged with identity, with a warning), s",
-              min_value=0.0, max_value=600.0),
-    ParamSpec("intensity_scales", [0.0], "intensity that maps to 1.0 for each LiDAR, in lidar_topics "
-              "order; 0 = the 99th percentile of its first cloud", min_value=0.0),
-    ParamSpec("base_frame", "base_link", "frame of the merged cloud"),
-    ParamSpec("odom_frame", "odom", "frame the poses are expressed in"),
-    ParamSpec("sync_tolerance_ms", 50.0, "largest stamp difference between clouds of one frame, ms",
-              min_value=0.0, max_value=1000.0),
-    ParamSpec("max_wait_s", 1.0, "wall time a frame waits for a silent LiDAR before it goes on without "
-              "it (the LiDAR is then not waited for until it sends again), s", min_value=0.0, max_value=60.0),
-    ParamSpec("max_pending_frames", 64, "frames held at most while waiting for LiDARs (memory bound)",
-              min_value=1, max_value=10000),
-    ParamSpec("odometry_backend", "kiss_icp", "pose estimator", choices=("kiss_icp", "none")),
-    ParamSpec("max_range_m", 100.0, "KISS-ICP maximum range, m", min_value=1.0, max_value=1000.0),
-    ParamSpec("min_range_m", 0.5, "KISS-ICP minimum range, m", min_value=0.0, max_value=100.0),
-    ParamSpec("voxel_size_m", 1.5, "KISS-ICP map voxel size, m (1.5: faster and as accurate as KISS-ICP's "
-              "max_range_m / 100 on the simulated scenes, BENCHMARKS.md); 0 = max_range_m / 100",
-              min_value=0.0, max_value=10.0),
-    ParamSpec("sensor_reliability", "reliable", "QoS reliability of the LiDAR and IMU subscriptions: 'reliable' "
-              "(nothing lost; matches reliable publishers only) or 'best_effort' (also receives from drivers "
-              "publishing with the sensor-data QoS; large clouds need large socket buffers)",
-              choices=("reliable", "best_effort")),
-    ParamSpec("imu_topic", "", "sensor_msgs/Imu topic whose gyroscope gives the rotation prior of the "
-              "registration; '' = constant-velocity prediction only"),
-    ParamSpec("imu_orientation_in_base", [0.0, 0.0, 0.0, 1.0], "rotation of the IMU frame in the base frame "
-              "[qx, qy, qz, qw] (identity: the IMU measures in the base frame)"),
-    ParamSpec("imu_max_gap_s", 0.05, "longest gap between IMU samples still integrated; a frame whose "
-              "interval is not covered falls back to the constant-velocity prediction, s",
-              min_value=0.001, max_value=1.0),
-    ParamSpec("imu_wait_s", 0.5, "longest wall time a frame waits for IMU samples still in flight (`salt label` "
-              "replays use 10), s",
-              min_value=0.0, max_value=10.0),
-    ParamSpec("deskew_cloud", True, "publish the merged cloud moved to mid-sweep with the estimated motion "
-              "(needs per-point 'time'); the pose then fits every point"),
-    ParamSpec("overload_policy", "drop_oldest", "what happens when frames come faster than the graph takes them: "
-              "drop_oldest = at most max_queued_frames wait here and the oldest beyond that are dropped, each "
-              "logged and listed in run.json (live input); block = nothing is dropped here, the input is expected "
-              "to wait (the lockstep player; `salt label` sets it): live input cannot wait, so with block the "
-              "overflow is lost uncounted in DDS's keep-last queue", choices=OVERLOAD_POLICIES),
-    ParamSpec("max_queued_frames", 8, "frames waiting here for the merge and KISS-ICP at most (drop_oldest drops "
-              "the oldest beyond it; block stops taking clouds from DDS while more wait)",
-              min_value=1, max_value=10000),
-    ParamSpec("in_flight_frames", 24, "drop_oldest: frames published but not yet acknowledged by the writer "
-              "(/salt/ack) at most, so no stage further down ever queues more; larger than the stages' windows "
-              "summed (else frames wait for acknowledgements that need more frames); 0 = no limit",
-              min_value=0, max_value=10000),
-    ParamSpec("in_flight_timeout_s", 30.0, "drop_oldest: with in_flight_frames reached and no acknowledgement "
-              "for this long, one frame goes out anyway (acknowledgements may be lost before DDS matched), s",
-              min_value=0.1, max_value=3600.0),
+# The stage's parameters come from OdometryStageConfig's knobs; these two are the node's own.
+NODE_PARAMS = [
     ParamSpec("input_end_topic", graph_topics.end_of(graph_topics.PLAYER), "StreamEnd topic of the input"),
     ParamSpec("end_timeout_s", 30.0, "after the end of stream, how long to wait for clouds still in "
               "flight before flushing", min_value=0.0, max_value=3600.0),
 ]
+PARAMS = param_specs(OdometryStageConfig) + NODE_PARAMS
 
 
 class OdometryNode(Node):
     def __init__(self, **kwargs: Any) -> None:  # kwargs: rclpy Node's (context, parameter_overrides)
         super().__init__("odometry", **kwargs)
-        self.params = declare_parameters(self, PARAMS)
-        topics = list(self.params["lidar_topics"])
+        self.params, self.config = declare_config(self, OdometryStageConfig, PARAMS)
+        config = self.config
+        topics = list(self.config.lidar_topics)
         self.topics = topics
-        self.extrinsics = parse_extrinsics(topics, list(self.params["lidar_extrinsics"]))
+        self.extrinsics = parse_extrinsics(topics, list(self.config.lidar_extrinsics))
         # Live: extrinsics by each cloud's frame_id through the static TF tree, unless given.
-        self.tf = TfExtrinsics(topics, self.params["base_frame"], self.extrinsics, self.params["tf_wait_s"],
-                               self.params["tf_static_topic"])
-        self.tf_live = not self.extrinsics and bool(self.params["tf_static_topic"])
-        self.sync = FrameSynchroniser(topics, int(self.params["sync_tolerance_ms"] * 1e6),
-                                      self.params["max_wait_s"], self.params["max_pending_frames"])
+        self.tf = TfExtrinsics(topics, self.config.base_frame, self.extrinsics, self.config.tf_wait_s,
+                               self.config.tf_static_topic)
+        self.tf_live = not self.extrinsics and bool(self.config.tf_static_topic)
+        self.sync = FrameSynchroniser(topics, int(self.config.sync_tolerance_ms * 1e6),
+                                      self.config.max_wait_s, self.config.max_pending_frames)
         self.gyro: GyroIntegrator | None = None
         self.imu_wait_started: float | None = None
         self.imu_stalled = False
-        if self.params["imu_topic"]:
+        if self.config.imu_topic:
             self._subscribe_imu()
         # the merge, IMU prior, KISS-ICP and deskewing: the pure core (the composed runner calls it too)
-        self.stage = OdometryStage(topics, self.extrinsics, OdometryConfig(
-            backend=self.params["odometry_backend"], max_range_m=self.params["max_range_m"],
-            min_range_m=self.params["min_range_m"], voxel_size_m=self.params["voxel_size_m"]),
-            list(self.params["intensity_scales"]), self.params["deskew_cloud"], self.gyro)
+        self.stage = OdometryStage(topics, self.extrinsics, config.odometry(), list(config.intensity_scales),
+                                   config.deskew_cloud, self.gyro)
         self.end = EndOfStream()
         self.stage_ms: list[float] = []
         # the recent track (RViz needs no more); turned into a Path message only while someone listens
@@ -142,7 +86,7 @@ class OdometryNode(Node):
         self.path_pub = self.create_publisher(Path, graph_topics.PATH, data_qos(4))
         for topic in self.topics:
             self.create_subscription(PointCloud2, topic, lambda msg, t=topic: self.on_cloud(t, msg),
-                                     sensor_qos(self.params["sensor_reliability"]))
+                                     sensor_qos(self.config.sensor_reliability))
         self.create_subscription(StreamEnd, self.params["input_end_topic"], self.on_end, control_qos())
         if self.tf_live:
             self._subscribe_tf_static()
@@ -150,14 +94,14 @@ class OdometryNode(Node):
         self.create_timer(0.1, self.poll_sync)
 
     def _subscribe_imu(self) -> None:
-        quaternion = list(self.params["imu_orientation_in_base"])
+        quaternion = list(self.config.imu_orientation_in_base)
         if len(quaternion) != 4:
             raise ValueError("parameter 'odometry.imu_orientation_in_base': expected 4 numbers "
                              f"[qx, qy, qz, qw], got {len(quaternion)}")
-        self.gyro = GyroIntegrator(self.params["imu_max_gap_s"],
+        self.gyro = GyroIntegrator(self.config.imu_max_gap_s,
                                    imu_to_base=xyzquat_to_matrix([0.0, 0.0, 0.0, *quaternion])[:3, :3])
-        self.create_subscription(Imu, self.params["imu_topic"], self.on_imu,
-                                 sensor_qos(self.params["sensor_reliability"], burst=True))
+        self.create_subscription(Imu, self.config.imu_topic, self.on_imu,
+                                 sensor_qos(self.config.sensor_reliability, burst=True))
 
     def _subscribe_tf_static(self) -> None:
         try:  # built by scripts/setup.sh (the ROS wheels lack it)
@@ -168,14 +112,14 @@ class OdometryNode(Node):
                                       f"{self.params['tf_static_topic']} is not read; give "
                                       "odometry.lidar_extrinsics")
             return
-        self.create_subscription(TFMessage, self.params["tf_static_topic"], self.on_tf_static, tf_static_qos())
+        self.create_subscription(TFMessage, self.config.tf_static_topic, self.on_tf_static, tf_static_qos())
 
     def _set_up_overload_policy(self) -> None:
-        self.ready_frames = FrameQueue(self.params["overload_policy"], self.params["max_queued_frames"])
+        self.ready_frames = FrameQueue(self.config.overload_policy, self.config.max_queued_frames)
         self.skipped: list[SkippedFrame] = []  # dropped frames, told to the writer with the next Scan
-        drop_oldest = self.params["overload_policy"] == "drop_oldest"
-        self.window = InFlightWindow(self.params["in_flight_frames"] if drop_oldest else 0,
-                                     self.params["in_flight_timeout_s"])
+        drop_oldest = self.config.overload_policy == "drop_oldest"
+        self.window = InFlightWindow(self.config.in_flight_frames if drop_oldest else 0,
+                                     self.config.in_flight_timeout_s)
         self.ack_sub = None
         if self.window.max_frames:
             self.ack_sub = self.create_subscription(FrameAck, graph_topics.ACK, self.on_ack, data_qos())
@@ -185,8 +129,8 @@ class OdometryNode(Node):
         self.process_timer.cancel()
 
     def _log_policy(self) -> None:
-        limit = self.params["max_queued_frames"]
-        if self.params["overload_policy"] == "drop_oldest":
+        limit = self.config.max_queued_frames
+        if self.config.overload_policy == "drop_oldest":
             window = f"{self.window.max_frames} frames" if self.window.max_frames else "no limit"
             self.get_logger().info(f"overload_policy drop_oldest: at most {limit} frames wait here (the oldest "
                                    f"beyond are dropped, logged and listed in run.json); in flight to the writer: "
@@ -294,7 +238,7 @@ class OdometryNode(Node):
             return False
         now = time.monotonic()
         self.imu_wait_started = self.imu_wait_started or now
-        if now - self.imu_wait_started < self.params["imu_wait_s"]:
+        if now - self.imu_wait_started < self.config.imu_wait_s:
             return True
         self.imu_stalled = True
         self.get_logger().warning(
@@ -344,11 +288,11 @@ class OdometryNode(Node):
         out = self.stage.push(frame)
         scan = Scan()
         scan.header.stamp = ns_to_time(out.stamp_ns)
-        scan.header.frame_id = self.params["base_frame"]
+        scan.header.frame_id = self.config.base_frame
         scan.frame_index = out.frame_index
         scan.cloud = to_ros_pointcloud2(out.points, scan.header)
         scan.pose = matrix_to_pose(out.pose)
-        scan.odom_frame_id = self.params["odom_frame"]
+        scan.odom_frame_id = self.config.odom_frame
         scan.pose_valid = out.pose_valid
         scan.source_topics = out.source_topics
         scan.source_stamps = [ns_to_time(stamp) for stamp in out.source_stamps_ns]
@@ -379,7 +323,7 @@ class OdometryNode(Node):
         # a Path of up to 2,000 poses costs ~10 ms a frame to convert: only for a listener (RViz)
         if self.path_pub.get_subscription_count():
             path = Path()
-            path.header.frame_id = self.params["odom_frame"]
+            path.header.frame_id = self.config.odom_frame
             path.header.stamp = scan.header.stamp
             path.poses = list(self.track)
             self.path_pub.publish(path)

@@ -13,16 +13,93 @@ from typing import Any
 
 import numpy as np
 
+from salt_aggregation.frame_queue import OVERLOAD_POLICIES
 from salt_aggregation.imu_prior import GyroIntegrator
 from salt_aggregation.merge import IntensityNormaliser, SourceCloud, merge_clouds
 from salt_aggregation.odometry import Odometry, OdometryConfig
 from salt_aggregation.stamps import StampCheck
 from salt_aggregation.sync import PendingFrame
+from salt_common.config import check_knobs, knob
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array
 
-__all__ = ["OdometryFrame", "OdometryStage", "parse_extrinsics"]
+__all__ = ["OdometryFrame", "OdometryStage", "OdometryStageConfig", "parse_extrinsics"]
 
 EMPTY_CLOUD_DTYPE = np.dtype([("x", np.float32), ("y", np.float32), ("z", np.float32)])
+
+
+@dataclass
+class OdometryStageConfig:
+    """The odometry's parameters (the ``odometry`` node declares every knob, flat, under the names users'
+    files have always used): the LiDARs and their extrinsics, the frame synchronisation, KISS-ICP, the IMU
+    prior, the deskewing and the overload policy."""
+
+    lidar_topics: list[str] = knob(["/lidar/points"], "PointCloud2 topics to merge; the first is the primary "
+                                   "LiDAR whose clouds define the frames")
+    lidar_extrinsics: list[float] = knob([0.0], "pose of each LiDAR in the base frame, 7 numbers per topic "
+                                         "[x_m, y_m, z_m, qx, qy, qz, qw] in lidar_topics order; [0.0] = from "
+                                         "tf_static_topic by each cloud's frame_id (identity for a frame it lacks)")
+    tf_static_topic: str = knob("/tf_static", "static transforms (transient local, as tf2 publishes them) giving "
+                                "the LiDARs' extrinsics by their clouds' frame_id when lidar_extrinsics is [0.0]; "
+                                "'' = none (`salt label` passes the bag's as lidar_extrinsics)")
+    tf_wait_s: float = knob(3.0, "longest wall time the first frame waits for the static transform of a LiDAR "
+                            "frame not yet known (then it is merged with identity, with a warning), s",
+                            min_value=0.0, max_value=600.0)
+    intensity_scales: list[float] = knob([0.0], "intensity that maps to 1.0 for each LiDAR, in lidar_topics "
+                                         "order; 0 = the 99th percentile of its first cloud", min_value=0.0)
+    base_frame: str = knob("base_link", "frame of the merged cloud")
+    odom_frame: str = knob("odom", "frame the poses are expressed in")
+    sync_tolerance_ms: float = knob(50.0, "largest stamp difference between clouds of one frame, ms",
+                                    min_value=0.0, max_value=1000.0)
+    max_wait_s: float = knob(1.0, "wall time a frame waits for a silent LiDAR before it goes on without it (the "
+                             "LiDAR is then not waited for until it sends again), s", min_value=0.0, max_value=60.0)
+    max_pending_frames: int = knob(64, "frames held at most while waiting for LiDARs (memory bound)",
+                                   min_value=1, max_value=10000)
+    odometry_backend: str = knob("kiss_icp", "pose estimator", choices=("kiss_icp", "none"))
+    max_range_m: float = knob(100.0, "KISS-ICP maximum range, m", min_value=1.0, max_value=1000.0)
+    min_range_m: float = knob(0.5, "KISS-ICP minimum range, m", min_value=0.0, max_value=100.0)
+    voxel_size_m: float = knob(1.5, "KISS-ICP map voxel size, m (1.5: faster and as accurate as KISS-ICP's "
+                               "max_range_m / 100 on the simulated scenes, BENCHMARKS.md); 0 = max_range_m / 100",
+                               min_value=0.0, max_value=10.0)
+    sensor_reliability: str = knob("reliable", "QoS reliability of the LiDAR and IMU subscriptions: 'reliable' "
+                                   "(nothing lost; matches reliable publishers only) or 'best_effort' (also receives "
+                                   "from drivers publishing with the sensor-data QoS; large clouds need large socket "
+                                   "buffers)", choices=("reliable", "best_effort"))
+    imu_topic: str = knob("", "sensor_msgs/Imu topic whose gyroscope gives the rotation prior of the "
+                          "registration; '' = constant-velocity prediction only")
+    imu_orientation_in_base: list[float] = knob([0.0, 0.0, 0.0, 1.0], "rotation of the IMU frame in the base "
+                                                "frame [qx, qy, qz, qw] (identity: the IMU measures in the base "
+                                                "frame)")
+    imu_max_gap_s: float = knob(0.05, "longest gap between IMU samples still integrated; a frame whose interval "
+                                "is not covered falls back to the constant-velocity prediction, s",
+                                min_value=0.001, max_value=1.0)
+    imu_wait_s: float = knob(0.5, "longest wall time a frame waits for IMU samples still in flight (`salt label` "
+                             "replays use 10), s", min_value=0.0, max_value=10.0)
+    deskew_cloud: bool = knob(True, "publish the merged cloud moved to mid-sweep with the estimated motion (needs "
+                              "per-point 'time'); the pose then fits every point")
+    overload_policy: str = knob(
+        "drop_oldest", "what happens when frames come faster than the graph takes them: drop_oldest = at most "
+        "max_queued_frames wait here and the oldest beyond that are dropped, each logged and listed in run.json "
+        "(live input); block = nothing is dropped here, the input is expected to wait (the lockstep player; "
+        "`salt label` sets it): live input cannot wait, so with block the overflow is lost uncounted in DDS's "
+        "keep-last queue", choices=OVERLOAD_POLICIES)
+    max_queued_frames: int = knob(8, "frames waiting here for the merge and KISS-ICP at most (drop_oldest drops "
+                                  "the oldest beyond it; block stops taking clouds from DDS while more wait)",
+                                  min_value=1, max_value=10000)
+    in_flight_frames: int = knob(24, "drop_oldest: frames published but not yet acknowledged by the writer "
+                                 "(/salt/ack) at most, so no stage further down ever queues more; larger than the "
+                                 "stages' windows summed (else frames wait for acknowledgements that need more "
+                                 "frames); 0 = no limit", min_value=0, max_value=10000)
+    in_flight_timeout_s: float = knob(30.0, "drop_oldest: with in_flight_frames reached and no acknowledgement "
+                                      "for this long, one frame goes out anyway (acknowledgements may be lost "
+                                      "before DDS matched), s", min_value=0.1, max_value=3600.0)
+
+    def validate(self) -> None:
+        check_knobs(self)
+
+    def odometry(self) -> OdometryConfig:
+        """KISS-ICP's part."""
+        return OdometryConfig(backend=self.odometry_backend, max_range_m=self.max_range_m,
+                              min_range_m=self.min_range_m, voxel_size_m=self.voxel_size_m)
 
 
 @dataclass

@@ -7,36 +7,20 @@ import importlib
 import sys
 import threading
 import time
+from typing import Any
 
 from rclpy.node import Node
 from std_msgs.msg import String
 
 from salt_bringup.bag_index import REPLAYED_TYPES, summarise_bag
+from salt_bringup.player_config import PlayerConfig
 from salt_common import topics as graph_topics
 from salt_common.bag import BagDamage, read_messages
-from salt_common.params import ParamSpec, declare_parameters
-from salt_common.ros_stage import burst_qos, control_qos, data_qos, make_stream_end, run_node
+from salt_common.config import param_specs
+from salt_common.ros_stage import burst_qos, control_qos, data_qos, declare_config, make_stream_end, run_node
 from salt_msgs.msg import FrameAck, StreamEnd
 
-PARAMS = [
-    ParamSpec("bag_path", "", "rosbag2 to replay: an .mcap or .db3 file or a bag folder"),
-    ParamSpec("lidar_topics", [""], "LiDAR topics; the first one counts the frames ([''] = all "
-              "PointCloud2 topics of the bag, sorted)"),
-    ParamSpec("rate", 1.0, "replay speed, 1.0 = recorded speed, 0 = as fast as possible",
-              min_value=0.0, max_value=1000.0),
-    ParamSpec("lockstep", True, "wait for the writer's acknowledgement so no frame is ever dropped"),
-    ParamSpec("window_frames", 8, "lockstep: frames in flight at most (larger than the stages' "
-              "windows summed, else the graph deadlocks)", min_value=1, max_value=10000),
-    ParamSpec("ready_nodes", [""], "nodes that must report on /salt/ready (every link of theirs matched) "
-              "before replaying"),
-    ParamSpec("matched_topics", [""], "other replayed topics that must have a subscriber before replaying "
-              "(e.g. the IMU the odometry uses: its first samples must not be lost)"),
-    ParamSpec("ready_timeout_s", 60.0, "longest wait for the graph to come up, s", min_value=0.0,
-              max_value=3600.0),
-    ParamSpec("ack_timeout_s", 300.0, "lockstep: longest wait for one acknowledgement, s",
-              min_value=1.0, max_value=86400.0),
-    ParamSpec("start_delay_s", 0.5, "settling time after the graph is up, s", min_value=0.0, max_value=60.0),
-]
+PARAMS = param_specs(PlayerConfig)  # every parameter is a knob of PlayerConfig
 
 
 def message_class(msgtype: str) -> type:
@@ -45,19 +29,19 @@ def message_class(msgtype: str) -> type:
 
 
 class PlayerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("player")
-        self.params = declare_parameters(self, PARAMS)
-        if not self.params["bag_path"]:
+    def __init__(self, **node_kwargs: Any) -> None:  # rclpy Node's (context, parameter_overrides)
+        super().__init__("player", **node_kwargs)
+        self.params, self.config = declare_config(self, PlayerConfig, PARAMS)
+        if not self.config.bag_path:
             raise ValueError("parameter 'player.bag_path' is empty: give the bag to replay")
-        self.summary = summarise_bag(self.params["bag_path"])
-        lidar = [t for t in self.params["lidar_topics"] if t] or self.summary.lidar_topics
+        self.summary = summarise_bag(self.config.bag_path)
+        lidar = [t for t in self.config.lidar_topics if t] or self.summary.lidar_topics
         if not lidar:
-            raise ValueError(f"bag {self.params['bag_path']} has no PointCloud2 (LiDAR) topic; "
+            raise ValueError(f"bag {self.config.bag_path} has no PointCloud2 (LiDAR) topic; "
                              f"its topics: {sorted(self.summary.topics)}")
         missing = [t for t in lidar if t not in self.summary.topics]
         if missing:
-            raise ValueError(f"parameter 'player.lidar_topics': {missing} not in bag {self.params['bag_path']}")
+            raise ValueError(f"parameter 'player.lidar_topics': {missing} not in bag {self.config.bag_path}")
         self.lidar_topics = lidar
         for note in self.summary.notes:
             self.get_logger().info(note)
@@ -95,28 +79,28 @@ class PlayerNode(Node):
     def _wait_for_graph(self) -> None:
         """Until every node's links are matched, and the player's own: each LiDAR publisher
         with a subscriber, and (lockstep) the acknowledgements with a publisher."""
-        deadline = time.monotonic() + self.params["ready_timeout_s"]
-        wanted_nodes = {n for n in self.params["ready_nodes"] if n}
+        deadline = time.monotonic() + self.config.ready_timeout_s
+        wanted_nodes = {n for n in self.config.ready_nodes if n}
         while True:
             missing = sorted(wanted_nodes - self.ready_nodes)
-            needed = [*self.lidar_topics, *(t for t in self.params["matched_topics"] if t in self.publishers_by_topic)]
+            needed = [*self.lidar_topics, *(t for t in self.config.matched_topics if t in self.publishers_by_topic)]
             unmatched = [t for t in needed if self.publishers_by_topic[t].get_subscription_count() < 1]
-            if self.params["lockstep"] and self.ack_sub.get_publisher_count() < 1:
+            if self.config.lockstep and self.ack_sub.get_publisher_count() < 1:
                 unmatched.append(graph_topics.ACK)
             if not missing and not unmatched:
                 break
             if time.monotonic() > deadline:
-                raise TimeoutError(f"graph not up after {self.params['ready_timeout_s']} s: nodes not ready "
+                raise TimeoutError(f"graph not up after {self.config.ready_timeout_s} s: nodes not ready "
                                    f"{missing}, topics of the player not matched {unmatched}")
             time.sleep(0.05)
-        time.sleep(self.params["start_delay_s"])
+        time.sleep(self.config.start_delay_s)
 
     def _replay_guarded(self) -> None:
         try:
             self._replay()
         except Exception as error:
             self.failed = f"{type(error).__name__}: {error}"
-            self.get_logger().error(f"replay of {self.params['bag_path']} failed: {self.failed}")
+            self.get_logger().error(f"replay of {self.config.bag_path} failed: {self.failed}")
             self.end_pub.publish(make_stream_end(self, self.sent, self.sent.get(self.lidar_topics[0], 0),
                                                  "error"))
         finally:
@@ -125,13 +109,13 @@ class PlayerNode(Node):
     def _replay(self) -> None:
         self._wait_for_graph()
         primary = self.lidar_topics[0]
-        rate, lockstep, window = self.params["rate"], self.params["lockstep"], self.params["window_frames"]
-        self.get_logger().info(f"replaying {self.frames_total} frames of {self.params['bag_path']} "
+        rate, lockstep, window = self.config.rate, self.config.lockstep, self.config.window_frames
+        self.get_logger().info(f"replaying {self.frames_total} frames of {self.config.bag_path} "
                                f"({'lockstep' if lockstep else f'rate {rate}'})")
         first_stamp, wall_start = None, time.monotonic()
         topics = list(self.publishers_by_topic)
         damage = BagDamage()
-        for topic, msgtype, stamp_ns, raw in read_messages(self.params["bag_path"], topics, raw=True, damage=damage):
+        for topic, msgtype, stamp_ns, raw in read_messages(self.config.bag_path, topics, raw=True, damage=damage):
             if msgtype not in REPLAYED_TYPES:
                 continue
             if rate > 0:
@@ -146,7 +130,7 @@ class PlayerNode(Node):
         for topic, sent in self.sent.items():
             listed = self.summary.counts.get(topic, sent)
             if sent != listed:
-                damage.append(f"{self.params['bag_path']}: its index lists {listed} messages on '{topic}', "
+                damage.append(f"{self.config.bag_path}: its index lists {listed} messages on '{topic}', "
                               f"{sent} could be read")
         for problem in damage:
             self.get_logger().error(f"{problem} (replayed the {self.sent.get(primary, 0)} frames before it)")
@@ -160,7 +144,7 @@ class PlayerNode(Node):
 
     def _wait_for_window(self, frames_needed: int) -> None:
         """Block until at least ``frames_needed`` frames have been acknowledged."""
-        timeout = self.params["ack_timeout_s"]
+        timeout = self.config.ack_timeout_s
         with self.ack_event:
             last_progress, last_done = time.monotonic(), self.frames_done
             while self.frames_done < frames_needed:

@@ -1,6 +1,7 @@
-"""Output writing of a labeling run (pure core, no ROS): SemanticKITTI sequences (several past 65,535
-segment ids, see SemanticKittiWriter), their repair after a killed writer, and the
-per-LiDAR split of merged labels."""
+"""Output writing of a labeling run (pure core, no ROS): the writer's parameters (WriterConfig), SemanticKITTI
+sequences (several past 65,535 segment ids, see SemanticKittiWriter), their repair after a killed writer, the
+per-LiDAR split of merged labels, and the run's ledger (RunLedger: run.json's account of the frames written,
+skipped and lost)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,34 @@ from pathlib import Path
 import numpy as np
 
 from salt_common import semantic_kitti as kitti
+from salt_common import topics as graph_topics
+from salt_common.config import check_knobs, knob
+
+
+@dataclass
+class WriterConfig:
+    """The writer's parameters (the ``writer`` node declares every knob under these names)."""
+
+    out_dir: str = knob("", "run folder to write into")
+    source_bag: str = knob("", "the replayed bag (recorded in run.json; empty for live runs)")
+    labels_topic: str = knob(graph_topics.LABELS, "segment ids aligned with the merged /salt/scan cloud")
+    write_mcap: bool = knob(True, "write RUN/labels.mcap")
+    mcap_compression: str = knob("none", "RUN/labels.mcap chunk compression: 'none' (fastest) or 'zstd' (about "
+                                 "half the size on the demo bag; a 1,000-frame full-resolution run writes ~4.7 GB "
+                                 "uncompressed)", choices=("none", "zstd"))
+    write_kitti: bool = knob(True, "write RUN/semantic_kitti/sequences/00 (and 01, 02, ... past 65,535 segment ids)")
+    lidar_topics: list[str] = knob([""], "LiDAR topics whose live /salt/labels/<lidar> publishers start with the "
+                                   "node, so a listener that subscribes before the first frame gets it (`salt label` "
+                                   "/ `salt live` fill it); another LiDAR's publisher starts at its first frame")
+    stage_end_topics: list[str] = knob([""], "StreamEnd topics of the stages, for the timing table")
+    end_timeout_s: float = knob(120.0, "after the end of stream, how long to wait for frames in flight, s",
+                                min_value=0.0, max_value=86400.0)
+    odometry_node: str = knob("odometry", "node whose lidar_topics / lidar_extrinsics (the transforms it merged "
+                              "with) give labels.mcap's /tf_static, base frame -> each LiDAR's frame; empty: no "
+                              "/tf_static")
+
+    def validate(self) -> None:
+        check_knobs(self)
 
 
 def split_labels(labels: np.ndarray, lidar_id: np.ndarray, point_index: np.ndarray,
@@ -216,3 +245,99 @@ def repair_run(run_dir: Path) -> list[dict]:
 
 def write_run_summary(path: Path, summary: dict) -> None:
     kitti.atomic_write_text(path, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+
+
+@dataclass
+class RunLedger:
+    """run.json's account of a run, kept as the writer goes (pure core): the frames written, the frames of
+    the stream that were not (dropped by the odometry's overload policy, told with the next Scan, or lost
+    further down: no scan or no labels by the end of stream, gaps in the frame indices) and every problem
+    named on the way."""
+
+    frames_done: int = 0
+    written: set[int] = field(default_factory=set)
+    frame_report: list[dict] = field(default_factory=list)
+    skipped_frames: list[dict] = field(default_factory=list)
+    frames_dropped_upstream: int = 0  # the odometry's count (its StreamEnd)
+    problems: list[str] = field(default_factory=list)
+    stage_times: dict[str, float] = field(default_factory=dict)  # node -> median ms per frame
+    player_counts: dict[str, int] = field(default_factory=dict)
+    clouds_lost: dict[str, int] = field(default_factory=dict)  # per LiDAR topic: sent by the player, never received
+
+    def skipped_before(self, before_frame: int, stamp_ns: int, topics: list[str], stage: str, reason: str) -> None:
+        """A frame dropped upstream, told with the Scan of ``before_frame``."""
+        self.skipped_frames.append({"frame": None, "stamp_ns": int(stamp_ns), "topics": list(topics), "stage": stage,
+                                    "reason": reason, "before_frame": int(before_frame)})
+
+    def scan_stream_ended(self, dropped: int, lost: dict[str, int]) -> None:
+        """The odometry's end of stream: frames it dropped, clouds the player sent that never reached it."""
+        self.frames_dropped_upstream = dropped
+        self.clouds_lost = {topic: n for topic, n in lost.items() if n > 0}
+        for topic, n in self.clouds_lost.items():
+            self.problems.append(f"{n} clouds of '{topic}' that the player sent never reached the odometry (lost "
+                                 "between the processes: without lockstep the replay outran the graph; replay "
+                                 "with lockstep, the default, or a lower --rate)")
+
+    def labels_stream_ended(self, sender: str, failed: int) -> None:
+        if failed:
+            self.problems.append(f"node '{sender}': processing failed on {failed} frames; their labels are "
+                                 f"fallbacks (ground clusters, objects 0); see logs/{sender}.log")
+
+    def frame_written(self, index: int, points: int, segments: int, clouds: dict[str, int],
+                      warnings: list[str]) -> None:
+        self.frames_done += 1
+        self.written.add(index)
+        self.problems.extend(warnings)
+        self.frame_report.append({"frame": index, "points": int(points), "segments": int(segments),
+                                  "clouds": {t: int(n) for t, n in clouds.items()}, "warnings": warnings})
+
+    def end_of_stream(self, expected: int, incomplete: list[tuple[int, str]]) -> None:
+        """The stream ended with ``expected`` frames; ``incomplete``: (frame, what never arrived: 'scan' or
+        'labels') of the frames held. Those and the gaps in the frame indices are listed as skipped."""
+        for index, what in incomplete:
+            self.problems.append(f"frame {index}: no {what} arrived before the end of stream; not written")
+            self.skip(index, f"no {what} arrived before the end of stream")
+        # A gap in the frame indices: neither the scan nor the labels of a frame ever arrived.
+        for index in sorted(set(range(expected)) - self.written - {index for index, _ in incomplete}):
+            self.problems.append(f"frame {index}: neither its scan nor its labels arrived (lost between the "
+                                 "stages); not written")
+            self.skip(index, "neither its scan nor its labels arrived (lost between the stages)")
+        if self.frames_done != expected:
+            self.problems.append(f"{self.frames_done} frames written, {expected} frames in the stream")
+
+    def skip(self, index: int, reason: str) -> None:
+        self.skipped_frames.append({"frame": index, "stamp_ns": None, "topics": [], "stage": "writer",
+                                    "reason": reason})
+
+    def account_for_drops(self) -> int:
+        """Frames the odometry dropped (its StreamEnd count, or the notices seen when it never came);
+        a drop whose notice was lost with its Scan is still listed."""
+        told = sum(1 for entry in self.skipped_frames if entry["stage"] == "odometry")
+        for _ in range(self.frames_dropped_upstream - told):
+            self.skipped_frames.append({"frame": None, "stamp_ns": None, "topics": [], "stage": "odometry",
+                                        "reason": "dropped by the odometry's overload policy; its details were "
+                                                  "lost with the Scan that carried them"})
+        dropped = max(self.frames_dropped_upstream, told)
+        if self.skipped_frames:
+            stages: dict[str, int] = {}
+            for entry in self.skipped_frames:
+                stages[entry["stage"]] = stages.get(entry["stage"], 0) + 1
+            self.problems.append(f"{len(self.skipped_frames)} frames not labelled, listed in skipped_frames ("
+                                 + ", ".join(f"{n} by {stage}" for stage, n in sorted(stages.items())) + ")")
+        return dropped
+
+    def summary(self, frames_in: int, dropped: int, interrupted: bool) -> dict:
+        """run.json's account (``dropped``: from ``account_for_drops``, called once before); the writer adds
+        what it wrote (the bag, the sequences, /tf_static, its wall time)."""
+        return {
+            "complete": not interrupted and self.frames_done == frames_in and not self.clouds_lost,
+            "frames_in": frames_in,  # frames the odometry formed: published + dropped by its overload policy
+            "frames_out": self.frames_done,
+            "frames_dropped": dropped,
+            "clouds_lost": self.clouds_lost,  # sent, never received by the odometry: frames_in does not count them
+            "skipped_frames": self.skipped_frames,
+            "player_messages": self.player_counts,
+            "stage_ms_median": self.stage_times,
+            "problems": self.problems,
+            "frames": self.frame_report,
+        }

@@ -7,21 +7,24 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import PointCloud2
 
-from salt_bringup.writer_core import SemanticKittiWriter, split_labels, write_run_summary
+from salt_bringup.writer_core import RunLedger, SemanticKittiWriter, WriterConfig, split_labels, write_run_summary
 from salt_common import topics as graph_topics
 from salt_common.bag import BagWriter
-from salt_common.params import ParamSpec, declare_parameters
+from salt_common.config import param_specs
+from salt_common.frame_join import FrameJoin, JoinedFrame, JoinInput
 from salt_common.pointcloud import PointCloudError, pointcloud2_to_array, structured
 from salt_common.ros_msgs import as_u32, stamp_to_ns, to_ros_pointcloud2, u32_array
 from salt_common.ros_stage import (
     control_qos,
     data_qos,
+    declare_config,
     end_topic,
     make_stream_end,
     run_node,
@@ -32,24 +35,7 @@ from salt_common.transforms import pose_msg_to_matrix, xyzquat_to_matrix
 from salt_common.typestore import TF_MESSAGE, tf_message
 from salt_msgs.msg import FrameAck, PointLabels, Scan, StreamEnd
 
-PARAMS = [
-    ParamSpec("out_dir", "", "run folder to write into"),
-    ParamSpec("source_bag", "", "the replayed bag (recorded in run.json; empty for live runs)"),
-    ParamSpec("labels_topic", graph_topics.LABELS, "segment ids aligned with the merged /salt/scan cloud"),
-    ParamSpec("write_mcap", True, "write RUN/labels.mcap"),
-    ParamSpec("mcap_compression", "none", "RUN/labels.mcap chunk compression: 'none' (fastest) or 'zstd' (about "
-              "half the size on the demo bag; a 1,000-frame full-resolution run writes ~4.7 GB uncompressed)",
-              choices=("none", "zstd")),
-    ParamSpec("write_kitti", True, "write RUN/semantic_kitti/sequences/00 (and 01, 02, ... past 65,535 segment ids)"),
-    ParamSpec("lidar_topics", [""], "LiDAR topics whose live /salt/labels/<lidar> publishers start with the node, "
-              "so a listener that subscribes before the first frame gets it (`salt label` / `salt live` fill it); "
-              "another LiDAR's publisher starts at its first frame"),
-    ParamSpec("stage_end_topics", [""], "StreamEnd topics of the stages, for the timing table"),
-    ParamSpec("end_timeout_s", 120.0, "after the end of stream, how long to wait for frames in flight, s",
-              min_value=0.0, max_value=86400.0),
-    ParamSpec("odometry_node", "odometry", "node whose lidar_topics / lidar_extrinsics (the transforms it merged "
-              "with) give labels.mcap's /tf_static, base frame -> each LiDAR's frame; empty: no /tf_static"),
-]
+PARAMS = param_specs(WriterConfig)  # every parameter is a knob of WriterConfig
 
 
 IDENTITY = np.eye(4)
@@ -68,15 +54,15 @@ def lidar_name(topic: str) -> str:
 
 
 class WriterNode(Node):
-    def __init__(self) -> None:
-        super().__init__("writer")
-        self.params = declare_parameters(self, PARAMS)
-        if not self.params["out_dir"]:
+    def __init__(self, **node_kwargs: Any) -> None:  # rclpy Node's (context, parameter_overrides)
+        super().__init__("writer", **node_kwargs)
+        self.params, self.config = declare_config(self, WriterConfig, PARAMS)
+        if not self.config.out_dir:
             raise ValueError("parameter 'writer.out_dir' is empty")
-        self.run_dir = Path(self.params["out_dir"])
+        self.run_dir = Path(self.config.out_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self.labels_topic = self.params["labels_topic"]
-        self.kitti = SemanticKittiWriter(self.run_dir) if self.params["write_kitti"] else None
+        self.labels_topic = self.config.labels_topic
+        self.kitti = SemanticKittiWriter(self.run_dir) if self.config.write_kitti else None
         # Opened at the first frame: a run stopped during start-up leaves no half-written MCAP.
         self.bag: BagWriter | None = None
         # labels.mcap's TF, so the labelled cloud overlays the raw clouds in Foxglove: the odometry's
@@ -87,19 +73,9 @@ class WriterNode(Node):
         self.first_stamp_ns: int | None = None
         self._param_client = None
         self._param_future = None
-        self.scans: dict[int, Scan] = {}
-        self.labels: dict[int, PointLabels] = {}
-        self.frames_done = 0
-        self.written: set[int] = set()
-        self.frame_report: list[dict] = []
-        # Frames in the stream that were not written: dropped by the odometry's overload policy (told
-        # in the next Scan's skipped_before) or lost further down (gaps in the frame indices); run.json lists them.
-        self.skipped_frames: list[dict] = []
-        self.frames_dropped_upstream = 0
-        self.problems: list[str] = []
-        self.stage_times: dict[str, float] = {}
-        self.player_counts: dict[str, int] = {}
-        self.clouds_lost: dict[str, int] = {}  # per LiDAR topic: sent by the player, never received upstream
+        # scans and labels joined by frame index, each frame written as soon as both are in
+        self.join = FrameJoin([JoinInput(graph_topics.SCAN), JoinInput(self.labels_topic)], ordered=False)
+        self.ledger = RunLedger()  # what run.json says: frames written, skipped, problems
         self.end = EndOfStream(required=(graph_topics.SCAN, self.labels_topic))
         self.finished = False  # finish() has begun (it runs once)
         self.summary_written = False  # ... and run.json is on disk: what a launcher in this process waits for
@@ -109,7 +85,7 @@ class WriterNode(Node):
     def _connect(self) -> None:
         """Publishers and subscriptions; the question to the odometry about the extrinsics it merged with."""
         self.label_pubs: dict[str, object] = {}
-        for topic in [t for t in self.params["lidar_topics"] if t]:
+        for topic in [t for t in self.config.lidar_topics if t]:
             self._label_publisher(f"{graph_topics.LIDAR_LABELS_PREFIX}{lidar_name(topic)}")
         self.ack_pub = self.create_publisher(FrameAck, graph_topics.ACK, data_qos())
         self.cloud_pub = self.create_publisher(PointCloud2, graph_topics.LABELED_CLOUD, data_qos(8))
@@ -119,13 +95,13 @@ class WriterNode(Node):
         self.create_subscription(StreamEnd, graph_topics.end_of(graph_topics.SCAN), self.on_scan_end, control_qos())
         self.create_subscription(StreamEnd, end_topic(self.labels_topic), self.on_labels_end, control_qos())
         self.create_subscription(StreamEnd, graph_topics.end_of(graph_topics.PLAYER), self.on_player_end, control_qos())
-        for topic in [t for t in self.params["stage_end_topics"] if t]:
+        for topic in [t for t in self.config.stage_end_topics if t]:
             self.create_subscription(StreamEnd, topic, self.on_stage_end, control_qos())
         self.create_timer(0.2, self.check_end)
-        if self.params["odometry_node"] and self.params["write_mcap"]:
+        if self.config.odometry_node and self.config.write_mcap:
             from rclpy.parameter_client import AsyncParameterClient
 
-            self._param_client = AsyncParameterClient(self, self.params["odometry_node"])
+            self._param_client = AsyncParameterClient(self, self.config.odometry_node)
             self._param_names = ["lidar_topics", "lidar_extrinsics", "tf_static_topic"]
             self._extrinsics_timer = self.create_timer(0.5, self._ask_extrinsics)
 
@@ -133,40 +109,30 @@ class WriterNode(Node):
     def on_scan(self, scan: Scan) -> None:
         self.end.count(graph_topics.SCAN)
         for skipped in scan.skipped_before:
-            self.skipped_frames.append({"frame": None, "stamp_ns": int(skipped.stamp_ns),
-                                        "topics": list(skipped.topics), "stage": skipped.stage,
-                                        "reason": skipped.reason, "before_frame": int(scan.frame_index)})
-        self.scans[scan.frame_index] = scan
-        self._try_write(scan.frame_index)
+            self.ledger.skipped_before(scan.frame_index, skipped.stamp_ns, skipped.topics, skipped.stage,
+                                       skipped.reason)
+        self._write(self.join.add(graph_topics.SCAN, scan))
 
     def on_labels(self, labels: PointLabels) -> None:
         self.end.count(self.labels_topic)
-        self.labels[labels.frame_index] = labels
-        self._try_write(labels.frame_index)
+        self._write(self.join.add(self.labels_topic, labels))
 
     def on_scan_end(self, msg: StreamEnd) -> None:
         self.end.announce({graph_topics.SCAN: int(msg.frames_sent)})
         counts = stream_end_counts(msg)
-        self.frames_dropped_upstream = counts.get(StreamEnd.DROPPED_FRAMES, 0)
-        self.clouds_lost = {topic[len(StreamEnd.LOST_PREFIX):]: n for topic, n in counts.items()
-                            if topic.startswith(StreamEnd.LOST_PREFIX) and n > 0}
-        for topic, n in self.clouds_lost.items():
-            self.problems.append(f"{n} clouds of '{topic}' that the player sent never reached the odometry (lost "
-                                 "between the processes: without lockstep the replay outran the graph; replay "
-                                 "with lockstep, the default, or a lower --rate)")
+        self.ledger.scan_stream_ended(counts.get(StreamEnd.DROPPED_FRAMES, 0), {
+            topic[len(StreamEnd.LOST_PREFIX):]: n for topic, n in counts.items()
+            if topic.startswith(StreamEnd.LOST_PREFIX)})
 
     def on_labels_end(self, msg: StreamEnd) -> None:
         self.end.announce({self.labels_topic: int(msg.frames_sent)})
-        failed = stream_end_counts(msg).get(StreamEnd.FAILED_FRAMES, 0)
-        if failed:
-            self.problems.append(f"node '{msg.sender}': processing failed on {failed} frames; their labels are "
-                                 f"fallbacks (ground clusters, objects 0); see logs/{msg.sender}.log")
+        self.ledger.labels_stream_ended(msg.sender, stream_end_counts(msg).get(StreamEnd.FAILED_FRAMES, 0))
 
     def on_player_end(self, msg: StreamEnd) -> None:
-        self.player_counts = stream_end_counts(msg)
+        self.ledger.player_counts = stream_end_counts(msg)
 
     def on_stage_end(self, msg: StreamEnd) -> None:
-        self.stage_times[msg.sender] = float(msg.stage_ms_median)
+        self.ledger.stage_times[msg.sender] = float(msg.stage_ms_median)
 
     def _ask_extrinsics(self) -> None:
         """Ask the odometry node for its lidar_topics / lidar_extrinsics (retried until it answers)."""
@@ -225,8 +191,8 @@ class WriterNode(Node):
         return self.label_pubs[label_topic]
 
     def _bag(self) -> BagWriter | None:
-        if self.bag is None and self.params["write_mcap"]:
-            self.bag = BagWriter(self.run_dir / "labels.mcap", compression=self.params["mcap_compression"]).__enter__()
+        if self.bag is None and self.config.write_mcap:
+            self.bag = BagWriter(self.run_dir / "labels.mcap", compression=self.config.mcap_compression).__enter__()
         return self.bag
 
     def _write_tf(self, scan: Scan, pose: np.ndarray, stamp_ns: int) -> None:
@@ -255,9 +221,9 @@ class WriterNode(Node):
                       tf_message([(parent, child, self.first_stamp_ns, matrix)
                                   for child, (parent, matrix) in sorted(self.tf_static.items())]))
 
-    def _try_write(self, index: int) -> None:
-        if index in self.scans and index in self.labels:
-            self._write_frame(self.scans.pop(index), self.labels.pop(index))
+    def _write(self, frames: list[JoinedFrame]) -> None:
+        for frame in frames:
+            self._write_frame(frame.one(graph_topics.SCAN), frame.one(self.labels_topic))
 
     def _write_frame(self, scan: Scan, labels_msg: PointLabels) -> None:
         index = scan.frame_index
@@ -280,14 +246,8 @@ class WriterNode(Node):
         if self.kitti:
             xyzi = np.stack([points["x"], points["y"], points["z"], points["intensity"]], axis=1)
             self.kitti.write_frame(index, xyzi, labels, pose, stamp_ns / 1e9)
-        self.frames_done += 1
-        self.written.add(index)
-        self.problems.extend(problems)
-        self.frame_report.append({"frame": index, "points": int(len(points)),
-                                  "segments": int(len(np.unique(labels[labels > 0]))),
-                                  "clouds": {t: int(n) for t, n in zip(scan.source_topics,
-                                                                        scan.source_point_counts, strict=True)},
-                                  "warnings": problems})
+        self.ledger.frame_written(index, len(points), len(np.unique(labels[labels > 0])),
+                                  dict(zip(scan.source_topics, scan.source_point_counts, strict=True)), problems)
         self._acknowledge(scan)
 
     def _frame_points_and_labels(self, scan: Scan, labels_msg: PointLabels) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -339,66 +299,27 @@ class WriterNode(Node):
         self.ack_pub.publish(ack)
 
     def check_end(self) -> None:
-        if self.finished or not self.end.ready(self.params["end_timeout_s"]):
+        if self.finished or not self.end.ready(self.config.end_timeout_s):
             return
         expected = self.end.expected[graph_topics.SCAN] if self.end.expected else 0
-        missing_frames = sorted(set(self.scans) | set(self.labels))
-        for index in missing_frames:
-            what = "labels" if index in self.scans else "scan"
-            self.problems.append(f"frame {index}: no {what} arrived before the end of stream; not written")
-            self._skip(index, f"no {what} arrived before the end of stream")
-        # A gap in the frame indices: neither the scan nor the labels of a frame ever arrived.
-        for index in sorted(set(range(expected)) - self.written - set(missing_frames)):
-            self.problems.append(f"frame {index}: neither its scan nor its labels arrived (lost between the "
-                                 "stages); not written")
-            self._skip(index, "neither its scan nor its labels arrived (lost between the stages)")
-        if self.frames_done != expected:
-            self.problems.append(f"{self.frames_done} frames written, {expected} frames in the stream")
+        held = self.join.flush()  # frames whose scan or labels never came
+        self.ledger.end_of_stream(expected, [(frame.index, "scan" if frame.one(graph_topics.SCAN) is None else "labels")
+                                             for frame in held])
         self.finish(expected)
-
-    def _skip(self, index: int, reason: str) -> None:
-        self.skipped_frames.append({"frame": index, "stamp_ns": None, "topics": [], "stage": "writer",
-                                    "reason": reason})
-
-    def _account_for_drops(self) -> int:
-        """Frames the odometry dropped (its StreamEnd count, or the notices seen when it never came);
-        a drop whose notice was lost with its Scan is still listed."""
-        told = sum(1 for entry in self.skipped_frames if entry["stage"] == "odometry")
-        for _ in range(self.frames_dropped_upstream - told):
-            self.skipped_frames.append({"frame": None, "stamp_ns": None, "topics": [], "stage": "odometry",
-                                        "reason": "dropped by the odometry's overload policy; its details were "
-                                                  "lost with the Scan that carried them"})
-        dropped = max(self.frames_dropped_upstream, told)
-        if self.skipped_frames:
-            stages = {}
-            for entry in self.skipped_frames:
-                stages[entry["stage"]] = stages.get(entry["stage"], 0) + 1
-            self.problems.append(f"{len(self.skipped_frames)} frames not labelled, listed in skipped_frames ("
-                                 + ", ".join(f"{n} by {stage}" for stage, n in sorted(stages.items())) + ")")
-        return dropped
 
     def finish(self, frames_expected: int, interrupted: bool = False) -> None:
         self.finished = True
-        dropped = self._account_for_drops()
+        dropped = self.ledger.account_for_drops()
         frames_in = frames_expected + dropped
         if self.kitti:
             self.kitti.finish()
-            self.problems.extend(self.kitti.problems)
+            self.ledger.problems.extend(self.kitti.problems)
         if self._bag():  # opened now when no frame came: an empty, valid labels.mcap
             self.bag.close()
         summary = {
-            "complete": not interrupted and self.frames_done == frames_in and not self.clouds_lost,
-            "bag": self.params["source_bag"] or None,
-            "frames_in": frames_in,  # frames the odometry formed: published + dropped by its overload policy
-            "frames_out": self.frames_done,
-            "frames_dropped": dropped,
-            "clouds_lost": self.clouds_lost,  # sent, never received by the odometry: frames_in does not count them
-            "skipped_frames": self.skipped_frames,
-            "player_messages": self.player_counts,
-            "stage_ms_median": self.stage_times,
+            **self.ledger.summary(frames_in, dropped, interrupted),
+            "bag": self.config.source_bag or None,
             "wall_s": round(time.monotonic() - self.started, 3),
-            "problems": self.problems,
-            "frames": self.frame_report,
             # sequences/00, 01, ...: a new one whenever 65,535 instance ids are used (writer_core)
             "semantic_kitti_sequences": self.kitti.sequences() if self.kitti else [],
             "tf_static": {child: parent for child, (parent, _) in sorted(self.tf_static.items())},
@@ -408,15 +329,19 @@ class WriterNode(Node):
         if not interrupted:
             self.end_pub.publish(make_stream_end(self, {"frames": self.frames_done}, self.frames_done,
                                                  "complete" if self.ok else "incomplete"))
+        skipped = len(self.ledger.skipped_frames)
         self.get_logger().info(f"wrote {self.frames_done}/{frames_in} frames to {self.run_dir}"
-                               + (f" ({len(self.skipped_frames)} skipped, listed in run.json)"
-                                  if self.skipped_frames else ""))
+                               + (f" ({skipped} skipped, listed in run.json)" if skipped else ""))
+
+    @property
+    def frames_done(self) -> int:
+        return self.ledger.frames_done
 
     def destroy_node(self) -> None:
         """Stopped before the end of stream (Ctrl-C, a dead stage): close what was written, so
         every label already on disk stays valid, the MCAP is readable and run.json says so."""
         if not self.finished:
-            self.problems.append(f"run stopped before the end of stream after {self.frames_done} frames")
+            self.ledger.problems.append(f"run stopped before the end of stream after {self.frames_done} frames")
             self.finish((self.end.expected or {}).get(graph_topics.SCAN, self.frames_done), interrupted=True)
         super().destroy_node()
 

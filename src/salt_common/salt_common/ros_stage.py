@@ -13,7 +13,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from salt_common import topics as graph_topics
 from salt_common.params import refuse_unknown_parameters
 from salt_common.stream import EndOfStream
-from salt_msgs.msg import StreamEnd
+from salt_msgs.msg import PointLabels, StreamEnd
 
 DATA_DEPTH = 64
 
@@ -77,6 +77,31 @@ def make_stream_end(node: Any, counts: dict[str, int], frames_sent: int, reason:
     if stage_ms:
         msg.stage_ms_median = median_ms(stage_ms)
     return msg
+
+
+def declare_config(node: Any, config_type: type, specs: Sequence[Any]) -> tuple[dict[str, Any], Any]:
+    """Declare ``specs`` (the knobs of ``config_type``, and any of the node's own) on ``node``: the values by
+    name and the config built from them, validated (a bad knob is named, as "<node> parameters: ...")."""
+    from salt_common.config import config_from_params, validated
+    from salt_common.params import declare_parameters
+
+    values = declare_parameters(node, list(specs))
+    return values, validated(config_from_params(config_type, values), f"{node.get_name()} parameters")
+
+
+def point_labels(header: Any, frame_index: int, source_topic: str, labels: Any,
+                 encoding: str = "segment_id") -> PointLabels:
+    """salt_msgs/PointLabels of a frame's points (``labels``: uint32 array) aligned with ``source_topic``'s cloud."""
+    from salt_common.ros_msgs import u32_array
+
+    out = PointLabels()
+    out.header = header
+    out.frame_index = int(frame_index)
+    out.source_topic = source_topic
+    out.source_stamp = header.stamp
+    out.encoding = encoding
+    out.labels = u32_array(labels)
+    return out
 
 
 def median_ms(stage_ms: Sequence[float]) -> float:
@@ -148,9 +173,6 @@ class StageEnd:
         self.pub.publish(make_stream_end(self.node, counts, frames, "end_of_stream", report.stage_ms))
         logger.info(report.summary)
         return True
-
-
-
 
 
 class ReadinessReporter:
@@ -302,7 +324,7 @@ class StageNode(Node):
 
         super().__init__(name, **node_kwargs)
         self.params = declare_parameters(self, list(specs))
-        self.input_topic = self.params["input_topic"]
+        self.input_topic = self.params.get("input_topic")  # a JoinStageNode names its inputs itself
         self.output_topic = self.params["output_topic"]
         self.published = 0
         self.stage_ms: list[float] = []
@@ -332,22 +354,35 @@ class StageNode(Node):
         return None
 
     def _on_message(self, msg: Any) -> None:
+        self.end.count(self.input_topic)
+        self._run(msg)
+
+    def _run(self, item: Any) -> None:
+        """``process(item)``, its outputs published and the whole timed (None: nothing to time)."""
         import time
 
-        self.end.count(self.input_topic)
         started = time.perf_counter()
-        outputs = self.process(msg)
+        outputs = self.process(item)
         if outputs is None:
             return
         self._publish(outputs)
         self.stage_ms.append((time.perf_counter() - started) * 1e3)
 
+    def send(self, out: Any) -> None:
+        """Publish one output (counted, seen by ``published_hook``)."""
+        self.pub.publish(out)
+        self.published += 1
+        self.published_hook(out)
+
     def _publish(self, outputs: list[Any]) -> None:
         for out in outputs:
-            self.pub.publish(out)
-            self.published += 1
-            self.published_hook(out)
+            self.send(out)
+
+    def extra_counts(self) -> dict[str, int] | None:
+        """More named counts for the StreamEnd (e.g. StreamEnd.FAILED_FRAMES)."""
+        return None
 
     def finish(self) -> StageReport:
         self._publish(self.flush())
-        return StageReport(self.published, self.summary(), self.stage_ms, frames=self.frames_done())
+        return StageReport(self.published, self.summary(), self.stage_ms, frames=self.frames_done(),
+                           extra_counts=self.extra_counts())

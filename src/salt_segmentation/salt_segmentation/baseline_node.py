@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import sys
-import time
+from typing import Any
 
 import numpy as np
-from rclpy.node import Node
 
 from salt_common import topics as graph_topics
-from salt_common.params import ParamSpec, declare_parameters
+from salt_common.join_stage import JoinedFrame, JoinInput, JoinStageNode
+from salt_common.params import ParamSpec
 from salt_common.pointcloud import PointCloudError, field_as, pointcloud2_to_array, xyz_of
-from salt_common.ros_msgs import as_u32, u32_array
-from salt_common.ros_stage import StageEnd, StageReport, data_qos, median_ms, run_node
+from salt_common.ros_msgs import as_u32
+from salt_common.ros_stage import median_ms, point_labels, run_node
 from salt_ground.ground_split import GroundSplitConfig, estimate_sensor_height
 from salt_msgs.msg import PointLabels, Scan
 from salt_segmentation.baseline import BaselineConfig, label_scan, label_scan_with_ground
@@ -37,49 +37,35 @@ PARAMS = [
 ]
 
 
-class BaselineLabelerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("baseline_labeler")
-        self.params = declare_parameters(self, PARAMS)
+class BaselineLabelerNode(JoinStageNode):
+    output_type = PointLabels
+    ordered = False  # each frame is labelled on its own, as soon as its inputs are in
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__("baseline_labeler", PARAMS, **node_kwargs)
         self.config = BaselineConfig(
             voxel_size_m=self.params["voxel_size_m"], min_cluster_points=self.params["min_cluster_points"],
             ground=GroundSplitConfig(sensor_height_m=self.params["sensor_height_m"],
                                      max_range_m=self.params["max_range_m"]))
-        self.input_topic = self.params["input_topic"]
-        self.output_topic = self.params["output_topic"]
         self.use_ground_stages = self.params["ground_source"] == "ground_stages"
-        self.pending_scans: dict[int, Scan] = {}
         self.height_estimated = False
-        self.pending_ground: dict[int, PointLabels] = {}
-        ground_topic = self.params["ground_labels_topic"]
-        self.frames_out = 0
-        self.stage_ms: list[float] = []
-        self.pub = self.create_publisher(PointLabels, self.output_topic, data_qos())
-        self.create_subscription(Scan, self.input_topic, self.on_scan, data_qos())
+        self.ground_topic = self.params["ground_labels_topic"]
+        inputs = [JoinInput(self.input_topic, Scan)]
         if self.use_ground_stages:
-            self.create_subscription(PointLabels, ground_topic, self.on_ground, data_qos())
-        inputs = [self.input_topic, ground_topic] if self.use_ground_stages else [self.input_topic]
-        self.end = StageEnd(self, inputs, self.output_topic, self.params["end_timeout_s"], self.finish)
+            inputs.append(JoinInput(self.ground_topic, PointLabels))
+        self.connect_inputs(inputs)
 
-    def on_scan(self, scan: Scan) -> None:
-        self.end.count(self.input_topic)
-        if not self.use_ground_stages:
-            self.label(scan, None)
-            return
-        self.pending_scans[scan.frame_index] = scan
-        self._join(scan.frame_index)
+    def process(self, frame: JoinedFrame) -> list[PointLabels]:
+        return [self.label(frame.one(self.input_topic), frame.one(self.ground_topic))]
 
-    def on_ground(self, ground: PointLabels) -> None:
-        self.end.count(self.params["ground_labels_topic"])
-        self.pending_ground[ground.frame_index] = ground
-        self._join(ground.frame_index)
+    def incomplete(self, frame: JoinedFrame) -> tuple[list[PointLabels], str]:
+        scan = frame.one(self.input_topic)
+        if scan is None:
+            return [], "no scan to label"
+        # Never lose a frame: without its ground labels it gets the self-contained baseline.
+        return [self.label(scan, None)], "labelled with the Patchwork++ baseline instead"
 
-    def _join(self, index: int) -> None:
-        if index in self.pending_scans and index in self.pending_ground:
-            self.label(self.pending_scans.pop(index), self.pending_ground.pop(index))
-
-    def label(self, scan: Scan, ground: PointLabels | None) -> None:
-        started = time.perf_counter()
+    def label(self, scan: Scan, ground: PointLabels | None) -> PointLabels:
         try:
             points = pointcloud2_to_array(scan.cloud, self.input_topic)
             xyz = xyz_of(points, self.input_topic)
@@ -94,32 +80,16 @@ class BaselineLabelerNode(Node):
                 ground_mask = field_as(points, "ground", np.uint8, self.input_topic) > 0
                 ground_ids = as_u32(ground.labels)
                 if len(ground_ids) != len(xyz):
-                    raise PointCloudError(self.params["ground_labels_topic"], "labels",
+                    raise PointCloudError(self.ground_topic, "labels",
                                           f"{len(ground_ids)} ground labels for {len(xyz)} points")
                 labels = label_scan_with_ground(xyz, ground_mask, ground_ids, self.config)
         except PointCloudError as error:
             self.get_logger().error(f"frame {scan.frame_index}: {error}; all points unlabelled")
             labels = np.zeros(int(scan.cloud.width) * int(scan.cloud.height), np.uint32)
-        out = PointLabels()
-        out.header = scan.header
-        out.frame_index = scan.frame_index
-        out.source_topic = self.input_topic
-        out.source_stamp = scan.header.stamp
-        out.encoding = "segment_id"
-        out.labels = u32_array(labels)
-        self.pub.publish(out)
-        self.frames_out += 1
-        self.stage_ms.append((time.perf_counter() - started) * 1e3)
+        return point_labels(scan.header, scan.frame_index, self.input_topic, labels)
 
-    def finish(self) -> StageReport:
-        for index in sorted(self.pending_scans):
-            # Never lose a frame: without its ground labels it gets the self-contained baseline.
-            self.get_logger().error(f"frame {index}: no ground labels arrived; labelled with the "
-                                    "Patchwork++ baseline instead")
-            self.label(self.pending_scans.pop(index), None)
-        self.pending_ground.clear()
-        summary = f"end of stream after {self.frames_out} frames; median {median_ms(self.stage_ms):.1f} ms/frame"
-        return StageReport(self.frames_out, summary, self.stage_ms)
+    def summary(self) -> str:
+        return f"end of stream after {self.published} frames; median {median_ms(self.stage_ms):.1f} ms/frame"
 
 
 def main(argv: list[str] | None = None) -> int:
