@@ -74,6 +74,12 @@ class CameraModel:
             raise ValueError(f"image size {self.width}x{self.height} must be positive")
         self._normalised_bounds: tuple[float, float, float, float] | None = None
 
+    def same_as(self, other: CameraModel) -> bool:
+        """The same intrinsics (size, K, D, model, R, P)."""
+        return (self.width, self.height, self.distortion_model) == (other.width, other.height, other.distortion_model) \
+            and all(np.array_equal(a, b) for a, b in ((self.K, other.K), (self.D, other.D), (self.R, other.R),
+                                                      (self.P, other.P)))
+
     # ---- construction ----
     @classmethod
     def from_camera_info(cls, msg: Any) -> CameraModel:

@@ -36,7 +36,19 @@ class CameraFeed:
 
     image_topic: str
     info_topic: str
-    model: CameraModel | None = None
+    models: list = field(default_factory=list)  # (stamp_ns, CameraModel) of each CameraInfo that changed it
+
+    @property
+    def model(self) -> CameraModel | None:
+        return self.models[-1][1] if self.models else None
+
+    def model_at(self, stamp: int) -> CameraModel | None:
+        """The CameraInfo in force at ``stamp`` (the last one at or before it; the first before any)."""
+        chosen = self.models[0][1] if self.models else None
+        for since, model in self.models:
+            if since <= stamp:
+                chosen = model
+        return chosen
     frame_id: str = ""
     images: deque = field(default_factory=deque)  # (stamp_ns, message), in arrival order
     frames_used: int = 0
@@ -141,12 +153,14 @@ class CameraStage:
 
     def push_info(self, topic: str, msg: Any) -> None:
         feed = self.by_info[topic]
-        if feed.model is not None:
-            return
         try:
-            feed.model = CameraModel.from_camera_info(msg)
+            model = CameraModel.from_camera_info(msg)
         except (ValueError, TypeError) as error:
             self._say_once(f"camera info '{topic}' (frame '{msg.header.frame_id}'): {error}")
+            return
+        with self._lock:  # a driver repeats one CameraInfo with every image: only a change is kept
+            if feed.model is None or not model.same_as(feed.model):
+                feed.models.append((stamp_ns(msg), model))
 
     def push_image(self, topic: str, msg: Any) -> None:
         feed = self.feeds[topic]
@@ -180,17 +194,18 @@ class CameraStage:
             self._say_once(f"{where}: no transform from the base frame to its frame '{feed.frame_id}' on "
                            "/tf_static: its frames keep the LiDAR labels")
             return None
+        model = feed.model_at(images[index][0])
         try:
             rgb = decode_image(images[index][1])
         except ImageDecodeError as error:
             self.problems.append(f"{where}, frame {frame_index}: {error}")
             return None
-        if rgb.shape[:2] != (feed.model.height, feed.model.width):
-            self._say_once(f"{where}: images of {rgb.shape[1]}x{rgb.shape[0]} but its CameraInfo says "
-                           f"{feed.model.width}x{feed.model.height}: its frames keep the LiDAR labels")
+        if rgb.shape[:2] != (model.height, model.width):
+            self.problems.append(f"{where}, frame {frame_index}: image of {rgb.shape[1]}x{rgb.shape[0]} but its "
+                                 f"CameraInfo says {model.width}x{model.height}; the frame keeps its LiDAR labels")
             return None
         feed.frames_used += 1
-        return CameraView(rgb, feed.model, np.asarray(transform, dtype=np.float64))
+        return CameraView(rgb, model, np.asarray(transform, dtype=np.float64))
 
     def refine(self, frame_index: int, frame_stamp_ns: int, xyz_base: np.ndarray, pose: np.ndarray,
                labels: np.ndarray) -> np.ndarray:
