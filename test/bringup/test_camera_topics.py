@@ -48,3 +48,16 @@ def test_a_named_topic_that_is_no_camera_is_refused_by_name(topic, why):
 
 def test_a_bag_without_cameras():
     assert find_cameras({"/lidar/points": "sensor_msgs/msg/PointCloud2"}) == ([], [])
+
+
+def test_live_cameras_name_their_info_and_type():
+    from salt_bringup.camera_setup import live_camera_section
+
+    section = live_camera_section("/cam/front/image_raw, /cam/left/image_color/compressed", "/base_link")
+    assert section["info_topics"] == ["/cam/front/camera_info", "/cam/left/camera_info"]
+    assert section["image_types"] == ["sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage"]
+    assert section["camera_extrinsics"] == [0.0] and section["base_frame"] == "base_link"  # from /tf_static
+    assert live_camera_section("none", "base_link") == {}
+    for bad in ("auto", "cam/image_raw", ","):
+        with pytest.raises(ValueError, match="give the robot's image topics"):
+            live_camera_section(bad, "base_link")

@@ -120,14 +120,9 @@ class OdometryFrame:
 
 def parse_extrinsics(topics: list[str], flat: list[float]) -> dict[str, np.ndarray]:
     """``lidar_extrinsics`` (7 numbers [x, y, z, qx, qy, qz, qw] per topic; [0.0] or empty: none) by topic."""
-    from salt_common.transforms import xyzquat_to_matrix
+    from salt_common.transforms import transforms_by_key
 
-    if flat == [0.0] or not flat:
-        return {}
-    if len(flat) != 7 * len(topics):
-        raise ValueError(f"parameter 'odometry.lidar_extrinsics': expected 7 numbers per topic "
-                         f"({7 * len(topics)} for {len(topics)} topics), got {len(flat)}")
-    return {t: xyzquat_to_matrix(flat[7 * i: 7 * i + 7]) for i, t in enumerate(topics)}
+    return transforms_by_key(topics, flat, "odometry.lidar_extrinsics")
 
 
 class OdometryStage:

@@ -12,7 +12,7 @@ from salt_bringup.params_file import extrinsics_param
 from salt_common import topics as graph_topics
 from salt_common.tf_tree import normalise_frame
 
-__all__ = ["CAMERA_NODE", "camera_section", "labels_producer", "with_cameras"]
+__all__ = ["CAMERA_NODE", "camera_section", "labels_producer", "live_camera_section", "with_cameras"]
 
 CAMERA_NODE = "camera"
 
@@ -40,6 +40,27 @@ def camera_section(choice: str, summary: BagSummary, base_frame: str) -> tuple[d
     return {"image_topics": topics, "image_types": [camera.image_type for camera in kept],
             "info_topics": [camera.info_topic for camera in kept],
             "camera_extrinsics": extrinsics_param(extrinsics, topics), "base_frame": base}, notes
+
+
+def live_camera_section(choice: str, base_frame: str) -> dict:
+    """`salt live --cameras TOPIC,...`: the ``camera`` parameters of a robot's image topics (no bag to read:
+    CameraInfo at ``<namespace>/camera_info``, ``.../compressed`` a CompressedImage, transforms from the
+    robot's /tf_static)."""
+    choice = choice.strip()
+    if choice == "none":
+        return {}
+    topics = [topic.strip() for topic in choice.split(",") if topic.strip()]
+    if choice == "auto" or not topics or not all(topic.startswith("/") for topic in topics):
+        raise ValueError(f"salt live --cameras '{choice}': give the robot's image topics (absolute names, "
+                         "separated by commas), or none")
+    types, infos = [], []
+    for topic in topics:
+        compressed = topic.endswith("/compressed")
+        image = topic.rsplit("/", 1)[0] if compressed else topic
+        types.append("sensor_msgs/msg/CompressedImage" if compressed else "sensor_msgs/msg/Image")
+        infos.append(image.rsplit("/", 1)[0] + "/camera_info")
+    return {"image_topics": topics, "image_types": types, "info_topics": infos, "camera_extrinsics": [0.0],
+            "base_frame": normalise_frame(base_frame)}
 
 
 def with_cameras(graph: GraphSpec, section: dict) -> GraphSpec:

@@ -50,13 +50,12 @@ def build_parser() -> argparse.ArgumentParser:
                        "live: every frame labelled at once from a world voxel map that the heavy pass refines in a "
                        "process of its own (one process like --composed; --rate paces the replay, e.g. 1 = the "
                        "recorded 10 Hz)")
-    label.add_argument("--cameras", default="auto", help="camera mode: auto (default: every camera of the bag, an "
-                       "Image or CompressedImage topic with its CameraInfo and a /tf_static transform), none, or "
-                       "image topics separated by commas")
-    label.add_argument("--force", action="store_true", help=FORCE_HELP)
-    label.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: a free one, "
-                       "whatever ROS_DOMAIN_ID says: the replay needs no other node, and its own domain keeps "
-                       "it apart from a robot's topics and from other runs)")
+    _camera_and_run_options(label, "auto", "camera mode: auto (default: every camera of the bag, an Image or "
+                            "CompressedImage topic with its CameraInfo and a /tf_static transform), none, or image "
+                            "topics separated by commas",
+                            "ROS_DOMAIN_ID of the graph (default: a free one, whatever ROS_DOMAIN_ID says: the replay "
+                            "needs no other node, and its own domain keeps it apart from a robot's topics and from "
+                            "other runs)")
     live = sub.add_parser("live", help="run the graph on live topics until Ctrl-C")
     live.add_argument("--out", type=Path, required=True, help="run folder for the outputs")
     _graph_options(live)
@@ -65,12 +64,20 @@ def build_parser() -> argparse.ArgumentParser:
                       "it (none dropped; latency in run.json); batch (the default with another --graph or with "
                       "--remote, --group, --single-process, --no-fork, --static-peers): the graph of node "
                       "processes, every frame through the heavy chain (frames dropped when it falls behind)")
-    live.add_argument("--force", action="store_true", help=FORCE_HELP)
-    live.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the robot's topics (default: "
-                      "$ROS_DOMAIN_ID when set, else a free one)")
+    _camera_and_run_options(live, "none", "camera mode (--profile batch): the robot's image topics separated by "
+                            "commas (each with its CameraInfo at <namespace>/camera_info, a .../compressed topic as "
+                            "CompressedImage; transforms from /tf_static), or none (default)",
+                            "ROS_DOMAIN_ID of the robot's topics (default: $ROS_DOMAIN_ID when set, else a free one)")
     for name, (_, help_text) in SUBCOMMANDS.items():
         sub.add_parser(name, help=help_text, add_help=False)
     return parser
+
+
+def _camera_and_run_options(parser: argparse.ArgumentParser, cameras_default: str, cameras_help: str,
+                            domain_help: str) -> None:
+    parser.add_argument("--cameras", default=cameras_default, help=cameras_help)
+    parser.add_argument("--force", action="store_true", help=FORCE_HELP)
+    parser.add_argument("--domain-id", type=int, help=domain_help)
 
 
 def _graph_options(parser: argparse.ArgumentParser) -> None:

@@ -122,10 +122,7 @@ def run_label(args: RunOptions) -> int:
             status = _run_composed(params, out, total)
         else:
             status = run_graph(graph, params, out, args, total, lease, with_player=True)
-            if "camera" in params:
-                from salt_bringup.composed_cameras import merge_camera_report
-
-                merge_camera_report(out)
+            _merge_camera_report(params, out)
         _record_bag_problems(out, summary)
         status = _check_something_labelled(out, status, "salt label")
     finally:
@@ -139,7 +136,7 @@ def _use_cameras(graph: GraphSpec, params: dict, summary: BagSummary, choice: st
                  out: Path) -> GraphSpec:
     """--cameras: the ``camera`` section of the chosen cameras and the graph with the camera node (the salt
     graph's batch profile; the others label without cameras, as a note says)."""
-    from salt_bringup.camera_setup import camera_section, labels_producer, with_cameras
+    from salt_bringup.camera_setup import camera_section
     from salt_bringup.camera_topics import find_cameras
 
     if choice.strip() == "none":
@@ -153,18 +150,43 @@ def _use_cameras(graph: GraphSpec, params: dict, summary: BagSummary, choice: st
         return graph
     section, notes = camera_section(choice, summary, params["odometry"]["base_frame"])
     summary.notes.extend(notes)
+    return _install_cameras(graph, params, section, out)
+
+
+def _live_cameras(graph: GraphSpec, params: dict, choice: str, live: bool, out: Path) -> GraphSpec:
+    """`salt live --cameras TOPIC,...` (the batch profile of the salt graph)."""
+    from salt_bringup.camera_setup import live_camera_section
+
+    section = live_camera_section(choice, params.get("odometry", {}).get("base_frame", "base_link"))
+    if section and (live or graph.name != "salt"):
+        raise ValueError(f"--cameras: {'--profile live' if live else f'graph {graph.name!r}'} labels without "
+                         "cameras; the camera mode is the salt graph's batch profile (--profile batch)")
+    return _install_cameras(graph, params, section, out)
+
+
+def _install_cameras(graph: GraphSpec, params: dict, section: dict, out: Path) -> GraphSpec:
+    """The ``camera`` section into the parameters (the user's knobs win over the facts) and the camera node
+    into the graph, between the LiDAR path's labels and the writer."""
     if not section:
         return graph
+    from salt_bringup.camera_setup import labels_producer, with_cameras
     from salt_common.topics import LIDAR_ONLY_LABELS
 
-    params["camera"] = {**section, "run_dir": str(out), **params.get("camera", {})}  # the user's knobs win
+    params["camera"] = {**section, "run_dir": str(out), **params.get("camera", {})}
     params[labels_producer(graph)]["output_topic"] = LIDAR_ONLY_LABELS
     graph = with_cameras(graph, section)
     for node in graph.nodes:  # the wiring facts of the graph with its camera node
         params.setdefault(node.name, {})["ready_links"] = graph.ready_topics()
     params["writer"]["stage_end_topics"] = graph.stage_end_topics()
-    params["player"]["ready_nodes"] = [node.name for node in graph.nodes]
+    params.setdefault("player", {})["ready_nodes"] = [node.name for node in graph.nodes]
     return graph
+
+
+def _merge_camera_report(params: dict, out: Path) -> None:
+    if "camera" in params:
+        from salt_bringup.composed_cameras import merge_camera_report
+
+        merge_camera_report(out)
 
 
 def _live_params(user: dict, live: bool) -> dict:
@@ -229,6 +251,7 @@ def run_live(args: RunOptions) -> int:
     if not params.get("odometry", {}).get("lidar_topics"):
         raise ValueError("salt live: give odometry.lidar_topics in --params")
     params["writer"].setdefault("lidar_topics", params["odometry"]["lidar_topics"])
+    graph = _live_cameras(graph, params, args.cameras, live, out)
     _check_graph_options(graph, args, with_player=False)
     for note in live_parameter_notes(params, user):  # what a bag would have told `salt label`
         print(f"salt live: {note}", file=sys.stderr)
@@ -244,6 +267,7 @@ def run_live(args: RunOptions) -> int:
             status = _run_live_profile(params, out, lease, detect_qos)
         else:
             status = run_graph(graph, params, out, args, 0, lease, with_player=False, detect_qos=detect_qos)
+            _merge_camera_report(params, out)
         return _check_something_labelled(out, status, "salt live")
     finally:
         lease.release()

@@ -18,6 +18,9 @@ __all__ = ["main"]
 
 TYPES = {"sensor_msgs/msg/PointCloud2": ("sensor_msgs.msg", "PointCloud2"),
          "sensor_msgs/msg/Imu": ("sensor_msgs.msg", "Imu"),
+         "sensor_msgs/msg/Image": ("sensor_msgs.msg", "Image"),
+         "sensor_msgs/msg/CompressedImage": ("sensor_msgs.msg", "CompressedImage"),
+         "sensor_msgs/msg/CameraInfo": ("sensor_msgs.msg", "CameraInfo"),
          "tf2_msgs/msg/TFMessage": ("tf2_msgs.msg", "TFMessage")}  # /tf_static: transient local, published once
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from salt_common import topics as graph_topics
 from salt_common.config import config_from_params, param_specs
 from salt_common.params import ParamSpec
-from salt_common.transforms import xyzquat_to_matrix
+from salt_common.transforms import transforms_by_key
 
 from .camera_stage import CameraFeed, CameraStage
 from .frame_refine import CameraStageConfig
@@ -53,13 +53,7 @@ def camera_topics(values: dict[str, Any]) -> list[tuple[str, str, str]]:
 def camera_extrinsics(values: dict[str, Any]) -> dict[str, np.ndarray]:
     """image topic -> T_base_camera (4x4) from ``camera_extrinsics`` ({}: none given)."""
     images = [t for t in values["image_topics"] if t]
-    flat = list(values["camera_extrinsics"])
-    if flat == [0.0] or not flat:
-        return {}
-    if len(flat) != 7 * len(images):
-        raise ValueError(f"parameter 'camera.camera_extrinsics': expected 7 numbers per camera "
-                         f"({7 * len(images)} for {len(images)}), got {len(flat)}")
-    return {topic: xyzquat_to_matrix(flat[7 * i: 7 * i + 7]) for i, topic in enumerate(images)}
+    return transforms_by_key(images, list(values["camera_extrinsics"]), "camera.camera_extrinsics", "camera")
 
 
 def camera_stage_from_values(values: dict[str, Any], live_transforms: Any = None) -> CameraStage | None:

@@ -40,3 +40,13 @@ def xyzquat_to_matrix(values: list[float]) -> np.ndarray:
     if len(values) != 7:
         raise ValueError(f"expected 7 numbers [x, y, z, qx, qy, qz, qw], got {len(values)}")
     return pose_to_matrix(tuple(values[:3]), tuple(values[3:]))
+
+
+def transforms_by_key(keys: list[str], flat: list[float], parameter: str, per: str = "topic") -> dict[str, np.ndarray]:
+    """An extrinsics parameter (7 numbers [x, y, z, qx, qy, qz, qw] per key; [0.0] or empty: none) by key."""
+    if flat == [0.0] or not flat:
+        return {}
+    if len(flat) != 7 * len(keys):
+        raise ValueError(f"parameter '{parameter}': expected 7 numbers per {per} ({7 * len(keys)} for {len(keys)} "
+                         f"{per}s), got {len(flat)}")
+    return {key: xyzquat_to_matrix(flat[7 * i: 7 * i + 7]) for i, key in enumerate(keys)}
