@@ -2,7 +2,7 @@
 
     PYTHONPATH=src/salt_common:src/salt_alignment .venv/bin/python benchmarks/bench_render.py
 
-A synthetic ~100k-voxel street superframe (salt_alignment.synthetic) rendered at 640x480 by the
+A synthetic ~100k-voxel street superframe (test/alignment/alignment_synthetic.py) rendered at 640x480 by the
 default rig's cameras, with the compiled (numba, default) and the numpy reference backends. Hole
 fraction: empty pixels inside the morphological closing (7x7) of the filled mask, i.e. gaps within
 surfaces, not the open background. Columns: renders/s from the median and the best wall-clock run,
@@ -27,7 +27,9 @@ for pkg in ("salt_common", "salt_alignment"):
 
 from salt_alignment.render import hole_fraction, render_points, render_voxels  # noqa: E402
 from salt_alignment.rig import PseudoCameraRig, ground_frame  # noqa: E402
-from salt_alignment.synthetic import make_street_scene  # noqa: E402
+
+sys.path.insert(0, str(ROOT / "test" / "alignment"))  # the synthetic street: a test fixture
+from alignment_synthetic import make_street_scene  # noqa: E402
 
 
 def timed(fn, repeats: int) -> tuple[list[float], list[float], object]:

@@ -1,6 +1,7 @@
 """t / alpha optimisation (Eq. t, Eq. r) and the frequency texture distance."""
 
 import numpy as np
+from alignment_synthetic import make_street_scene
 
 from salt_alignment.optimise import (
     BatchEvaluator,
@@ -11,7 +12,6 @@ from salt_alignment.optimise import (
     optimise_batch,
 )
 from salt_alignment.rig import PseudoCameraRig, ground_frame, pitch_range
-from salt_alignment.synthetic import make_street_scene
 from salt_alignment.texture_distance import (
     FrequencyStatisticsDistance,
     frequency_features,

@@ -1,6 +1,7 @@
 """Pseudo-colour (Eq. hsi): HSI conversion, depth edges, batch statistics keep colours stable."""
 
 import numpy as np
+from alignment_synthetic import make_street_scene
 
 from salt_alignment.pseudo_colour import (
     ColourStatistics,
@@ -12,7 +13,6 @@ from salt_alignment.pseudo_colour import (
 )
 from salt_alignment.render import render_voxels
 from salt_alignment.rig import PseudoCameraRig, ground_frame
-from salt_alignment.synthetic import make_street_scene
 
 
 def test_hsi_primaries_and_grey() -> None:

@@ -253,8 +253,9 @@ def test_numba_backend_matches_numpy_with_equal_distances() -> None:
 
 
 def test_numba_backend_matches_numpy_on_the_benchmark_superframe() -> None:
+    from alignment_synthetic import make_street_scene
+
     from salt_alignment.rig import PseudoCameraRig, ground_frame
-    from salt_alignment.synthetic import make_street_scene
 
     scene = make_street_scene(voxel_size=0.2)
     colours = (np.repeat(scene.intensity[:, None], 3, axis=1) * 255).astype(np.uint8)

@@ -18,7 +18,10 @@ for _pkg in ("salt_alignment", "salt_segmentation"):
 
 from salt_alignment.render import render_voxels  # noqa: E402
 from salt_alignment.rig import PseudoCameraRig, RigGeometry, ground_frame  # noqa: E402
-from salt_alignment.synthetic import make_street_scene  # noqa: E402
+
+sys.path.insert(0, str(_ROOT / "test" / "alignment"))  # the synthetic street: a test fixture
+from alignment_synthetic import make_street_scene  # noqa: E402
+
 from salt_segmentation.label_space import IdAllocator  # noqa: E402
 from salt_segmentation.prompts import (  # noqa: E402
     CameraView,

@@ -3,8 +3,9 @@
 Modules: ``render`` (voxel hull renderer and point splat), ``pseudo_colour`` (Eq. hsi with batch
 statistics), ``rig`` (co-visible pseudo-camera rig, BEV / origin-view ablations), ``optimise``
 (Eq. t / Eq. r greedy batched search), ``texture_distance`` (frequency statistics and the texture
-distance h), ``metric_net`` + ``metric_cli`` (deep fast clustering metric network, ``salt train-metric``),
-``synthetic`` (synthetic superframes for tests and benchmarks)."""
+distance h), ``metric_net`` + ``metric_cli`` (deep fast clustering metric network, ``salt train-metric``).
+The synthetic street superframes of the tests and benchmarks are a test fixture:
+``test/alignment/alignment_synthetic.py``."""
 
 from salt_common.lazy import lazy_exports
 
