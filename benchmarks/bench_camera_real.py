@@ -74,9 +74,12 @@ def score(gt: np.ndarray, labels: np.ndarray) -> dict:
 
 
 def camera_pass(points: np.ndarray, labels: np.ndarray, image_path: Path, calib: Path, config: CameraStageConfig,
-                repeat: int):
+                repeat: int, grey: bool = False):
+    """``grey``: the control, a uniform grey image of the same size (what the refinement does without colour)."""
     model, T = CameraModel.from_kitti_calib(calib)
     image = cv2.imread(str(image_path), cv2.IMREAD_COLOR)
+    if grey:
+        image = np.full_like(image, 128)
     view = CameraView(image=image, model=model, T_cam_from_lidar=T, bgr=True)
     label_with_cameras(points[:, :3], labels, [view], config=config)  # warm-up (numba load, caches)
     runs = [label_with_cameras(points[:, :3], labels, [view], config=config) for _ in range(max(1, repeat))]
@@ -141,7 +144,8 @@ def main() -> None:
     work = args.work or Path(tempfile.mkdtemp(prefix="salt-bench-camera-"))
     work.mkdir(parents=True, exist_ok=True)
     variants = {"camera": CameraStageConfig(),  # the defaults
-                "camera+merge": CameraStageConfig(refine=RefineConfig(merge_objects=True))}
+                "camera+merge": CameraStageConfig(refine=RefineConfig(merge_objects=True)),
+                "grey control": CameraStageConfig()}  # a uniform image: what the colour adds is camera - this
     results: dict = {}
 
     points, labels, run = label_lidar_only(RELLIS / "velodyne" / "000000.bin", "rellis3d-offroad", work, args.force)
@@ -152,7 +156,7 @@ def main() -> None:
     results["rellis3d-offroad"] = {"lidar_only": before, "lidar_only_ms_per_frame": lidar_ms}
     for name, config in variants.items():
         camera, ms = camera_pass(points, labels, RELLIS / "image_2" / "000000.png", RELLIS / "calib" / "000000.txt",
-                                 config, args.repeat)
+                                 config, args.repeat, grey=name == "grey control")
         after = score(gt, camera.labels)
         rows.append((name, after, ms["total"], camera))
         results["rellis3d-offroad"][name] = {"scores": after, "ms": ms, "stats": vars(camera.stats),
@@ -186,7 +190,7 @@ def main() -> None:
         line = []
         for variant, config in variants.items():
             camera, ms = camera_pass(points, labels, KITTI_OBJECT / "image_2" / f"{name}.png", calib, config,
-                                     args.repeat)
+                                     args.repeat, grey=variant == "grey control")
             per_variant[variant] = box_consistency(points, camera.labels, boxes)
             results[f"kitti-object-{name}"][variant] = {"ms": ms, "stats": vars(camera.stats)}
             line.append(f"{variant} {ms['total']:.1f} ms wall, {ms['cpu_total']:.1f} ms CPU "

@@ -99,3 +99,16 @@ def test_stable_ids_reuse_an_earlier_id_once_per_frame():
     # two pieces on the voxels of one earlier id: only the first takes it
     split = ids.assign(world[:10], np.r_[np.full(5, 1), np.full(5, 2)].astype(np.uint32), np.array([1, 2]))
     assert len(np.unique(split)) == 2 and first[0] in split
+
+
+def test_a_dark_image_is_not_used_and_said():
+    cameras = stage()
+    cameras.push("/cam/camera_info", camera_info())
+    dark = image(0)
+    dark.data = (np.frombuffer(dark.data, np.uint8) // 20).tobytes()  # night: mean luma ~4
+    cameras.push("/cam/image_raw", dark)
+    xyz = scene()
+    labels = np.full(len(xyz), UNSEGMENTED_OBJECT_ID, np.uint32)
+    np.testing.assert_array_equal(cameras.refine(0, 0, xyz, np.eye(4), labels), labels)
+    assert cameras.dark_frames == 1 and cameras.cameras_of_frame == {0: []}
+    assert any("darker than camera.min_brightness" in problem for problem in cameras.problems)

@@ -72,7 +72,7 @@ def record_cameras(run_dir: Path | None, report: dict | None) -> None:
     path = Path(run_dir) / "run.json"
     summary = json.loads(path.read_text())
     by_frame = {int(index): used for index, used in report.get("cameras_of_frame", {}).items()}
-    summary.update({key: report[key] for key in ("cameras", "camera_ms_median") if key in report})
+    summary.update({key: report[key] for key in ("cameras", "camera_ms_median", "dark_frames") if key in report})
     summary["problems"] = [*summary.get("problems", []), *(f"camera: {p}" for p in report.get("problems", []))]
     for frame in summary.get("frames") or []:
         frame["cameras"] = by_frame.get(frame.get("frame"), [])

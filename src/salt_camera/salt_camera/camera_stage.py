@@ -133,15 +133,18 @@ class CameraStage:
         self._said: set[str] = set()
         self.cameras_of_frame: dict[int, list[str]] = {}
         self.ms: list[float] = []
+        self.dark_frames = 0  # frames whose image was too dark to use
         self._lock = threading.Lock()  # images come in on one thread, frames are refined on another
 
     @property
     def topics(self) -> list[str]:
         return [*self.feeds, *self.by_info]
 
-    def _say_once(self, problem: str) -> None:
-        if problem not in self._said:
-            self._said.add(problem)
+    def _say_once(self, problem: str, key: str | None = None) -> None:
+        """``problem`` once (per ``key``, default the text itself)."""
+        key = problem if key is None else key
+        if key not in self._said:
+            self._said.add(key)
             self.problems.append(problem)
 
     def push(self, topic: str, msg: Any) -> None:
@@ -204,6 +207,13 @@ class CameraStage:
             self.problems.append(f"{where}, frame {frame_index}: image of {rgb.shape[1]}x{rgb.shape[0]} but its "
                                  f"CameraInfo says {model.width}x{model.height}; the frame keeps its LiDAR labels")
             return None
+        brightness = float(rgb[::8, ::8].mean())
+        if brightness < self.config.min_brightness:
+            self.dark_frames += 1
+            self._say_once(f"{where}: images darker than camera.min_brightness {self.config.min_brightness:g} "
+                           f"(mean {brightness:.1f} of 255 at frame {frame_index}, e.g. at night) are not used: "
+                           "those frames keep their LiDAR labels (run.json: dark_frames)", key=f"{where} dark")
+            return None
         feed.frames_used += 1
         return CameraView(rgb, model, np.asarray(transform, dtype=np.float64))
 
@@ -230,4 +240,5 @@ class CameraStage:
         return {"cameras": [{"image_topic": feed.image_topic, "info_topic": feed.info_topic,
                              "frame_id": feed.frame_id, "frames_used": feed.frames_used}
                             for feed in self.feeds.values()],
-                "camera_ms_median": round(float(np.median(self.ms)), 1) if self.ms else None}
+                "camera_ms_median": round(float(np.median(self.ms)), 1) if self.ms else None,
+                "dark_frames": self.dark_frames}

@@ -44,6 +44,9 @@ class CameraStageConfig:
     splat_px: int = knob(8, "radius over which a point hides the points behind it (px; 0: no occlusion test)",
                          min_value=0, max_value=256)
     crop_to_points: bool = knob(True, "segment only the image part the visible points cover (not the sky)")
+    min_brightness: float = knob(20.0, "an image darker than this (mean luma of 0..255; a night image) is not used: "
+                                 "its colours carry no border, the frame keeps its LiDAR labels", min_value=0.0,
+                                 max_value=255.0)
     # the stream (salt_camera.camera_stage)
     stamp_tolerance_ms: float = knob(60.0, "an image serves the LiDAR frame nearest its stamp within this (ms)",
                                      min_value=0.0, max_value=10_000.0)
