@@ -62,9 +62,7 @@ def main(argv: list[str] | None = None) -> int:
                              lambda _: heard.__setitem__("clouds", heard["clouds"] + 1), keep_all)
     clouds = [t for t, m in types.items() if m == "sensor_msgs/msg/PointCloud2"]
     deadline = time.monotonic() + args.wait_s
-    # every topic's subscriber is there before the first message (/tf_static is transient local: it waits for none)
-    awaited = [t for t, m in types.items() if not m.startswith("tf2_msgs")]
-    while any(publishers[t].get_subscription_count() < 1 for t in awaited) and time.monotonic() < deadline:
+    while any(publishers[t].get_subscription_count() < 1 for t in clouds) and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)
     first_ns, last_ns = messages[0][2], messages[-1][2]
     period_ns = max(last_ns - first_ns, 0) + 100_000_000  # a loop lasts the bag and one frame
