@@ -5,7 +5,7 @@ rig; or a real labelled scan of ../shared/data/real-labelled/), in one run:
 
 * batch: `salt label` (the paper's profile, the multi-process graph), as fast as it goes;
 * live: `salt label --profile live` as fast as it goes (frames/s), and paced at the recorded 10 Hz
-  (`--rate 1`: every cloud arrives at its due time; latency from then to its labels out; a profile that
+  (`--rate 1`: every cloud arrives at its due time; latency from then to its labels written; a profile that
   cannot keep up shows it as a growing latency, never as dropped frames);
 
 then `salt eval` on each: PQ, LSTQ, points to fix, clicks.
@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -86,28 +85,18 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=11)
     parser.add_argument("--work", type=Path, help="folder for bags and runs (default: a temp dir)")
     parser.add_argument("--no-batch", action="store_true", help="the live profile only")
-    parser.add_argument("--variants", nargs="+", default=["live", "live_10hz"], choices=["live", "live_10hz"],
-                        help="the live runs: as fast as it goes, and paced at the recorded 10 Hz")
-    parser.add_argument("--params", type=Path, help="a --params file for the live runs (e.g. a live: section)")
-    parser.add_argument("--tag", default="", help="suffix of the run folders (runs of two versions side by side)")
-    parser.add_argument("--discard-runs", action="store_true", help="remove each run folder once evaluated (a "
-                        "100-frame dense run writes ~0.8 GB)")
     parser.add_argument("--json", type=Path, help="also write every result here")
     args = parser.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="salt-live-"))
     results: dict[str, dict[str, dict]] = {}
     for drive in args.drives:
         bag, label_args, eval_args = drive_bag(work, drive, args.frames, args.seed)
-        live = ["--profile", "live", *(["--params", str(args.params)] if args.params else [])]
-        variants = {name: options for name, options in {"live": live, "live_10hz": [*live, "--rate", "1"]}.items()
-                    if name in args.variants}
+        variants = {"live": ["--profile", "live"], "live_10hz": ["--profile", "live", "--rate", "1"]}
         if not args.no_batch:
             variants = {"batch": [], **variants}
         for name, options in variants.items():
-            result = run(bag, work / f"{drive}_{name}{args.tag}", [*options, *label_args], eval_args)
+            result = run(bag, work / f"{drive}_{name}", [*options, *label_args], eval_args)
             results.setdefault(drive, {})[name] = result
-            if args.discard_runs:
-                shutil.rmtree(work / f"{drive}_{name}{args.tag}", ignore_errors=True)
             stages = ", ".join(f"{k} {v:.0f}" for k, v in sorted(result["stage_ms"].items()))
             print(f"{line(drive, name, result)}\n          stage ms/frame (median): {stages}", flush=True)
     if args.json:

@@ -3,8 +3,6 @@ frame; in-process and in its own process alike."""
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from salt_aggregation.superframe import SuperframeConfig
@@ -78,22 +76,3 @@ def test_heavy_worker_runs_the_pass_in_its_own_process() -> None:
         worker.process.kill()
     assert worker.errors == []
     check(results, offset)
-
-
-def test_heavy_worker_starts_without_waiting_and_can_be_abandoned() -> None:
-    """``wait=False``: the frames go on while the process imports (busy until then); ``abandon`` ends it at once."""
-    worker = HeavyWorker(configs(), wait=False)
-    try:
-        assert worker.busy and not worker.ready
-        deadline = time.monotonic() + 240
-        while not worker.ready and time.monotonic() < deadline:
-            assert worker.poll() == []
-            time.sleep(0.05)
-        assert worker.ready and not worker.busy
-        worker.submit(window(1, np.zeros(3)))
-        started = time.monotonic()
-        worker.abandon()  # the window in flight is not waited for
-        assert not worker.process.is_alive() and time.monotonic() - started < 10
-        assert worker.poll() == [] and worker.errors == []
-    finally:
-        worker.process.kill()

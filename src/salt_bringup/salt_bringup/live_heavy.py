@@ -112,26 +112,20 @@ def _worker_main(connection: Connection, configs: HeavyConfigs) -> None:
 
 class HeavyWorker:
     """``HeavyPass`` in a spawned process, one window at a time: ``submit`` when not ``busy``, ``poll`` for
-    results (never blocks), ``close`` (or ``abandon``) at the end. On 2 cores the per-frame path keeps one and
-    this the other.
+    results (never blocks), ``close`` at the end. On 2 cores the per-frame path keeps one and this the other."""
 
-    ``wait=False``: the constructor returns at once and the worker counts as busy until its process has
-    started (its imports take seconds); ``poll`` notices when it is ready."""
-
-    def __init__(self, configs: HeavyConfigs, start_timeout_s: float = 300.0, wait: bool = True) -> None:
+    def __init__(self, configs: HeavyConfigs, start_timeout_s: float = 300.0) -> None:
         context = multiprocessing.get_context("spawn")  # no fork of a process with threads
         self._connection, child = context.Pipe()
         self.process = context.Process(target=_worker_main, args=(child, configs), name="salt-live-heavy",
                                        daemon=True)
         self.process.start()
         child.close()
+        if not self._connection.poll(start_timeout_s) or self._connection.recv() != "ready":
+            raise RuntimeError("the live profile's heavy-pass process did not start")
+        self.busy = False
         self.errors: list[str] = []
         self.windows = 0
-        self.ready = False
-        self.lost = False
-        self.busy = True  # until the process says it is ready
-        if wait and not (self._connection.poll(start_timeout_s) and self._receive() == [] and self.ready):
-            raise RuntimeError("the live profile's heavy-pass process did not start")
 
     def submit(self, window: HeavyWindow) -> None:
         if self.busy:
@@ -141,21 +135,13 @@ class HeavyWorker:
         self.windows += 1
 
     def poll(self) -> list[HeavyResult]:
-        if not self.busy or self.lost:
+        if not self.busy or not self._connection.poll():
             return []
-        try:
-            return self._receive() if self._connection.poll() else []
-        except (EOFError, OSError) as error:  # the process died: no more refinements, the frames go on
-            self.lost = True
-            self.errors.append(f"heavy-pass process lost: {type(error).__name__}: {error}")
-            return []
+        return self._receive()
 
     def _receive(self) -> list[HeavyResult]:
         reply = self._connection.recv()
         self.busy = False
-        if reply == "ready" and not self.ready:
-            self.ready = True
-            return []
         if isinstance(reply, str):
             self.errors.append(reply)
             return []
@@ -177,16 +163,3 @@ class HeavyWorker:
         if self.process.is_alive():
             self.process.kill()
         return out
-
-    def abandon(self, timeout_s: float = 10.0) -> None:
-        """End the process now, not waiting for the window in flight nor the pass's tail (when what they would
-        give labels no frame any more)."""
-        self.lost = self.busy = True  # nothing more is taken or given
-        if self.process.is_alive():
-            self.process.terminate()
-            self.process.join(timeout_s)
-            if self.process.is_alive():
-                self.process.kill()
-                self.process.join(timeout_s)
-        with contextlib.suppress(OSError):
-            self._connection.close()
