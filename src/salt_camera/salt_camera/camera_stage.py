@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from salt_common.transforms import transform_points
 from salt_common.wire import FIRST_CAMERA_OBJECT_ID, OBJECT_ID_BASE
 
 from .camera_model import CameraModel
@@ -232,7 +233,7 @@ class CameraStage:
         refined = np.asarray(result.labels, dtype=np.uint32)
         made = np.setdiff1d(np.unique(refined[refined >= OBJECT_ID_BASE]), np.unique(labels))
         xyz = np.asarray(xyz_base, dtype=np.float64)
-        world = xyz @ pose[:3, :3].T + pose[:3, 3]
+        world = transform_points(np.asarray(pose, dtype=np.float64), xyz)
         return self.stable.assign(world, refined, made)
 
     def summary(self) -> dict:
