@@ -5,7 +5,7 @@ rig; or a real labelled scan of ../shared/data/real-labelled/), in one run:
 
 * batch: `salt label` (the paper's profile, the multi-process graph), as fast as it goes;
 * live: `salt label --profile live` as fast as it goes (frames/s), and paced at the recorded 10 Hz
-  (`--rate 1`: every cloud arrives at its due time; latency from then to its labels written; a profile that
+  (`--rate 1`: every cloud arrives at its due time; latency from then to its labels out; a profile that
   cannot keep up shows it as a growing latency, never as dropped frames);
 
 then `salt eval` on each: PQ, LSTQ, points to fix, clicks.
@@ -13,12 +13,15 @@ then `salt eval` on each: PQ, LSTQ, points to fix, clicks.
     .venv/bin/python benchmarks/bench_live.py                       # the three simulated drives, 100 frames
     .venv/bin/python benchmarks/bench_live.py --drives urban --frames 40
     .venv/bin/python benchmarks/bench_live.py --drives kitti-scan rellis3d-offroad
+    .venv/bin/python benchmarks/bench_live.py --drives urban --no-batch --variants live --rounds 2 \
+        --params a.yaml b.yaml                                      # two live settings, alternating
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -72,7 +75,7 @@ def line(drive: str, name: str, result: dict) -> str:
     lstq = f"{s['LSTQ']:5.1f}" if s.get("LSTQ") is not None else "    -"
     timing = (f"latency p50 {latency['p50']:6.0f} p95 {latency['p95']:6.0f} max {latency['max']:6.0f} ms"
               if latency else "latency -")
-    return (f"{drive:9s} {name:14s} frames {result['frames_out']:4d}/{result['frames_in']:4d} "
+    return (f"{drive:9s} {name:18s} frames {result['frames_out']:4d}/{result['frames_in']:4d} "
             f"{result['frames_out'] / max(result['wall_s'], 1e-9):5.2f} fr/s | {timing} | PQ {s['PQ']:5.1f} "
             f"LSTQ {lstq} to fix {s['points_to_fix']:4.1f} % clicks {s['clicks']:5d}"
             + (f" | heavy windows {result['heavy'][0]}, landed {result['heavy'][1]}" if result["heavy"][0] else ""))
@@ -85,20 +88,36 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=11)
     parser.add_argument("--work", type=Path, help="folder for bags and runs (default: a temp dir)")
     parser.add_argument("--no-batch", action="store_true", help="the live profile only")
+    parser.add_argument("--variants", nargs="+", default=["live", "live_10hz"], choices=["live", "live_10hz"],
+                        help="the live runs: as fast as it goes, and paced at the recorded 10 Hz")
+    parser.add_argument("--params", type=Path, nargs="+", help="--params files for the live runs (e.g. a live: "
+                        "section); several: each is a variant of its own (named by its file), side by side")
+    parser.add_argument("--rounds", type=int, default=1, help="run the variants this many times, alternating "
+                        "(timings side by side on a shared machine)")
+    parser.add_argument("--tag", default="", help="suffix of the run folders (runs of two versions side by side)")
+    parser.add_argument("--discard-runs", action="store_true", help="remove each run folder once evaluated (a "
+                        "100-frame dense run writes ~0.8 GB)")
     parser.add_argument("--json", type=Path, help="also write every result here")
     args = parser.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="salt-live-"))
     results: dict[str, dict[str, dict]] = {}
     for drive in args.drives:
         bag, label_args, eval_args = drive_bag(work, drive, args.frames, args.seed)
-        variants = {"live": ["--profile", "live"], "live_10hz": ["--profile", "live", "--rate", "1"]}
-        if not args.no_batch:
-            variants = {"batch": [], **variants}
-        for name, options in variants.items():
-            result = run(bag, work / f"{drive}_{name}", [*options, *label_args], eval_args)
-            results.setdefault(drive, {})[name] = result
-            stages = ", ".join(f"{k} {v:.0f}" for k, v in sorted(result["stage_ms"].items()))
-            print(f"{line(drive, name, result)}\n          stage ms/frame (median): {stages}", flush=True)
+        variants: dict[str, list[str]] = {} if args.no_batch else {"batch": []}
+        for params in args.params or [None]:
+            live = ["--profile", "live", *(["--params", str(params)] if params else [])]
+            suffix = f"-{params.stem}" if params and len(args.params) > 1 else ""
+            variants.update({f"{name}{suffix}": options for name, options in
+                             {"live": live, "live_10hz": [*live, "--rate", "1"]}.items() if name in args.variants})
+        for round_index in range(args.rounds):
+            for name, options in variants.items():
+                result = run(bag, work / f"{drive}_{name}{args.tag}", [*options, *label_args], eval_args)
+                key = name if args.rounds == 1 else f"{name} #{round_index + 1}"
+                results.setdefault(drive, {})[key] = result
+                if args.discard_runs:
+                    shutil.rmtree(work / f"{drive}_{name}{args.tag}", ignore_errors=True)
+                stages = ", ".join(f"{k} {v:.0f}" for k, v in sorted(result["stage_ms"].items()))
+                print(f"{line(drive, key, result)}\n          stage ms/frame (median): {stages}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(results, indent=2))
     print(f"bags and runs in {work} (--json: every figure)")

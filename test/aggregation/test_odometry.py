@@ -182,3 +182,36 @@ def test_deskew_to_float64_gives_the_float32_values() -> None:
         double = deskew_points(points, fraction, delta, out_dtype=np.float64)
         assert double.dtype == np.float64
         np.testing.assert_array_equal(double, single.astype(np.float64))
+
+
+def test_first_point_per_cell_keeps_the_first_point_of_each_cell_within_the_range_band() -> None:
+    from salt_aggregation.merge_kernels import first_point_per_cell
+
+    rng = np.random.default_rng(3)
+    points = (rng.random((20000, 3)) * [80.0, 80.0, 10.0] - [40.0, 40.0, 2.0]).astype(np.float32)
+    points[5] = [np.nan, 0.0, 0.0]
+    keep = first_point_per_cell(points, 0.75, 0.5, 30.0)
+    cells = np.floor(points / np.float32(0.75)).astype(np.int64)
+    squared = np.einsum("ij,ij->i", points, points)
+    inside = np.flatnonzero((squared >= 0.25) & (squared <= 900.0))
+    _, first = np.unique(cells[inside], axis=0, return_index=True)
+    np.testing.assert_array_equal(keep, np.sort(inside[first]))
+    assert len(first_point_per_cell(np.zeros((0, 3), np.float32), 0.75, 0.5, 30.0)) == 0
+
+
+def test_prevoxel_thinning_keeps_the_registration_and_kiss_icp_takes_the_knobs() -> None:
+    rng = np.random.default_rng(1)
+    world = _room(rng)
+    config = OdometryConfig(voxel_size_m=1.0, prevoxel_m=0.5, threads=1, convergence=1e-3, max_iterations=50,
+                            points_per_voxel=8)
+    odometry = Odometry(config)
+    step = np.array([0.5, 0.05, 0.0])  # (0.8 m in the first, unpredicted step: either converges off in x)
+    for frame in range(12):
+        local = world - (frame * step + np.array([0.0, 0.0, 1.7]))
+        visible = np.linalg.norm(local, axis=1) < 40.0
+        pose, valid = odometry.register(local[visible] + rng.normal(0, 0.01, (visible.sum(), 3)))
+        assert valid
+    np.testing.assert_allclose(pose[:3, 3], 11 * step, atol=0.15)
+    registration = odometry._pipeline.config.registration
+    assert (registration.max_num_threads, registration.convergence_criterion,
+            registration.max_num_iterations, odometry._pipeline.config.mapping.max_points_per_voxel) == (1, 1e-3, 50, 8)

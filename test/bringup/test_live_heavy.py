@@ -3,6 +3,8 @@ frame; in-process and in its own process alike."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from salt_aggregation.superframe import SuperframeConfig
@@ -76,3 +78,35 @@ def test_heavy_worker_runs_the_pass_in_its_own_process() -> None:
         worker.process.kill()
     assert worker.errors == []
     check(results, offset)
+
+
+def test_heavy_worker_starts_without_waiting_and_can_be_abandoned() -> None:
+    """``wait=False``: the frames go on while the process imports (busy until then); ``abandon`` ends it at once."""
+    worker = HeavyWorker(configs(), wait=False)
+    try:
+        assert worker.busy and not worker.ready
+        deadline = time.monotonic() + 240
+        while not worker.ready and time.monotonic() < deadline:
+            assert worker.poll() == []
+            time.sleep(0.05)
+        assert worker.ready and not worker.busy
+        worker.submit(window(1, np.zeros(3)))
+        started = time.monotonic()
+        worker.abandon()  # the window in flight is not waited for
+        assert not worker.process.is_alive() and time.monotonic() - started < 10
+        assert worker.poll() == [] and worker.errors == []
+    finally:
+        worker.process.kill()
+
+
+def test_the_heavy_process_runs_only_on_cpu_time_the_per_frame_path_leaves() -> None:
+    import subprocess
+    import sys
+
+    probe = ("import os, numba, torch; from salt_bringup.live_heavy import run_when_idle; policy = run_when_idle(); "
+             "idle = os.sched_getscheduler(0) == os.SCHED_IDLE or os.getpriority(os.PRIO_PROCESS, 0) == 19; "
+             "print(policy, idle, numba.get_num_threads(), torch.get_num_threads())")
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=300, check=True)
+    policy, idle, numba_threads, torch_threads = out.stdout.split()[-4:]
+    assert policy in ("idle", "19") and idle == "True"
+    assert (numba_threads, torch_threads) == ("1", "1")

@@ -68,3 +68,36 @@ def shift_into(xyz: np.ndarray, offset: np.ndarray, translation: np.ndarray, out
         out[i, 0] = xyz[i, 0] + o * translation[0]
         out[i, 1] = xyz[i, 1] + o * translation[1]
         out[i, 2] = xyz[i, 2] + o * translation[2]
+
+
+@njit(cache=True, nogil=True)
+def first_point_per_cell(xyz: np.ndarray, cell_m: float, min_range_m: float, max_range_m: float) -> np.ndarray:
+    """Indices (ascending) of the first point of each occupied cube of side ``cell_m`` among the points whose
+    range is within [min_range_m, max_range_m]: KISS-ICP's range filter and voxel down-sampling, in one pass
+    over an open-addressing table of the cells (21 bits a side: +-1,000 km at 1 m)."""
+    n = xyz.shape[0]
+    if n == 0:
+        return np.zeros(0, np.int64)
+    size, bits = 1, 0
+    while size < 2 * n:
+        size, bits = size * 2, bits + 1
+    shift = np.uint64(64 - bits)
+    keys = np.full(size, -1, np.int64)
+    keep = np.zeros(n, np.bool_)
+    low, high = min_range_m * min_range_m, max_range_m * max_range_m
+    inverse = 1.0 / cell_m
+    offset = 1 << 20
+    for i in range(n):
+        x, y, z = xyz[i, 0], xyz[i, 1], xyz[i, 2]
+        squared = x * x + y * y + z * z
+        if not (low <= squared <= high):  # also drops NaN
+            continue
+        key = (((np.int64(np.floor(x * inverse)) + offset) << 42) | ((np.int64(np.floor(y * inverse)) + offset) << 21)
+               | (np.int64(np.floor(z * inverse)) + offset))
+        slot = np.int64((np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)) >> shift)  # Fibonacci hashing: high bits
+        while keys[slot] != -1 and keys[slot] != key:
+            slot = (slot + 1) & (size - 1)
+        if keys[slot] == -1:
+            keys[slot] = key
+            keep[i] = True
+    return np.flatnonzero(keep)

@@ -15,6 +15,13 @@ class OdometryConfig:
     voxel_size_m: float = 1.5  # 0 = KISS-ICP's own choice (max range / 100)
     min_points: int = 100
     deskew: bool = True  # motion compensation from per-point times (used when the cloud has them)
+    threads: int = 0  # KISS-ICP's preprocessing and registration threads (0: one per core, its default)
+    convergence: float = 1e-4  # KISS-ICP's registration stops when an update is below this (its default)
+    max_iterations: int = 500  # ... or after this many iterations (its default)
+    points_per_voxel: int = 20  # points KISS-ICP's local map keeps per voxel (its default)
+    # > 0: the cloud thinned to one point per cell of this size (m) before KISS-ICP copies it (the live
+    # profile: KISS-ICP keeps one point per voxel_size / 2 cell anyway, copying 127k points costs more)
+    prevoxel_m: float = 0.0
 
 
 class Odometry:
@@ -44,6 +51,10 @@ class Odometry:
         kiss_config.data.deskew = False
         kiss_config.mapping.voxel_size = (self.config.voxel_size_m if self.config.voxel_size_m > 0
                                           else self.config.max_range_m / 100.0)
+        kiss_config.registration.max_num_threads = self.config.threads
+        kiss_config.registration.convergence_criterion = self.config.convergence
+        kiss_config.registration.max_num_iterations = self.config.max_iterations
+        kiss_config.mapping.max_points_per_voxel = self.config.points_per_voxel
         self._deskew = deskew
         return KissICP(config=kiss_config)
 
@@ -74,6 +85,14 @@ class Odometry:
             # KISS-ICP's correction zero instead of dividing by a zero span.
             stamps = np.full(len(xyz), 0.5)
             stamps[0], stamps[-1] = 0.0, 1.0
+        full_stamps = stamps
+        if self.config.prevoxel_m > 0:
+            from salt_aggregation.merge_kernels import first_point_per_cell
+
+            keep = first_point_per_cell(np.ascontiguousarray(xyz, dtype=np.float32).reshape(-1, 3),
+                                        self.config.prevoxel_m, self.config.min_range_m, self.config.max_range_m)
+            if len(keep) >= self.config.min_points:
+                xyz, stamps = xyz[keep], stamps[keep]
         if rotation_prior is not None and self.frames_registered:
             prediction = np.array(self._pipeline.last_delta, dtype=np.float64)
             prediction[:3, :3] = rotation_prior
@@ -86,7 +105,7 @@ class Odometry:
         self._pipeline.register_frame(points, stamps)
         self._last_pose = np.asarray(self._pipeline.last_pose, dtype=np.float64).copy()
         self.frames_registered += 1
-        self.last_sweep_fraction = stamps if self._deskew else None
+        self.last_sweep_fraction = full_stamps if self._deskew else None
         return self._last_pose.copy(), True
 
     def deskewed(self, xyz: np.ndarray) -> np.ndarray:

@@ -92,11 +92,30 @@ class HeavyPass:
         return out
 
 
+def run_when_idle() -> str:
+    """This process runs only on CPU time the others leave (SCHED_IDLE; else nice +19), its kernels on one
+    thread each: every frame's labels come first, a refinement can wait. (At nice +5 it still took a quarter
+    of the per-frame path's core: the dense drive's odometry 39 ms alone, 80-96 ms beside it.) Returns the
+    policy set."""
+    import cv2
+    import numba
+    import torch
+
+    numba.set_num_threads(1)
+    torch.set_num_threads(1)
+    cv2.setNumThreads(1)
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        return "idle"
+    except (AttributeError, OSError):  # not Linux, or refused
+        with contextlib.suppress(OSError):
+            os.nice(19)
+        return "nice 19"
+
+
 def _worker_main(connection: Connection, configs: HeavyConfigs) -> None:
-    """The worker process: windows in, results out, until None. It runs below the per-frame path's priority
-    (nice +5): every frame's labels come first, a refinement can wait."""
-    with contextlib.suppress(OSError):
-        os.nice(5)
+    """The worker process: windows in, results out, until None, at the lowest priority (``run_when_idle``)."""
+    run_when_idle()
     heavy = HeavyPass(configs)
     connection.send("ready")
     while True:
@@ -112,20 +131,26 @@ def _worker_main(connection: Connection, configs: HeavyConfigs) -> None:
 
 class HeavyWorker:
     """``HeavyPass`` in a spawned process, one window at a time: ``submit`` when not ``busy``, ``poll`` for
-    results (never blocks), ``close`` at the end. On 2 cores the per-frame path keeps one and this the other."""
+    results (never blocks), ``close`` (or ``abandon``) at the end. On 2 cores the per-frame path keeps one and
+    this the other.
 
-    def __init__(self, configs: HeavyConfigs, start_timeout_s: float = 300.0) -> None:
+    ``wait=False``: the constructor returns at once and the worker counts as busy until its process has
+    started (its imports take seconds); ``poll`` notices when it is ready."""
+
+    def __init__(self, configs: HeavyConfigs, start_timeout_s: float = 300.0, wait: bool = True) -> None:
         context = multiprocessing.get_context("spawn")  # no fork of a process with threads
         self._connection, child = context.Pipe()
         self.process = context.Process(target=_worker_main, args=(child, configs), name="salt-live-heavy",
                                        daemon=True)
         self.process.start()
         child.close()
-        if not self._connection.poll(start_timeout_s) or self._connection.recv() != "ready":
-            raise RuntimeError("the live profile's heavy-pass process did not start")
-        self.busy = False
         self.errors: list[str] = []
         self.windows = 0
+        self.ready = False
+        self.lost = False
+        self.busy = True  # until the process says it is ready
+        if wait and not (self._connection.poll(start_timeout_s) and self._receive() == [] and self.ready):
+            raise RuntimeError("the live profile's heavy-pass process did not start")
 
     def submit(self, window: HeavyWindow) -> None:
         if self.busy:
@@ -135,13 +160,21 @@ class HeavyWorker:
         self.windows += 1
 
     def poll(self) -> list[HeavyResult]:
-        if not self.busy or not self._connection.poll():
+        if not self.busy or self.lost:
             return []
-        return self._receive()
+        try:
+            return self._receive() if self._connection.poll() else []
+        except (EOFError, OSError) as error:  # the process died: no more refinements, the frames go on
+            self.lost = True
+            self.errors.append(f"heavy-pass process lost: {type(error).__name__}: {error}")
+            return []
 
     def _receive(self) -> list[HeavyResult]:
         reply = self._connection.recv()
         self.busy = False
+        if reply == "ready" and not self.ready:
+            self.ready = True
+            return []
         if isinstance(reply, str):
             self.errors.append(reply)
             return []
@@ -163,3 +196,16 @@ class HeavyWorker:
         if self.process.is_alive():
             self.process.kill()
         return out
+
+    def abandon(self, timeout_s: float = 10.0) -> None:
+        """End the process now, not waiting for the window in flight nor the pass's tail (when what they would
+        give labels no frame any more)."""
+        self.lost = self.busy = True  # nothing more is taken or given
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(timeout_s)
+            if self.process.is_alive():
+                self.process.kill()
+                self.process.join(timeout_s)
+        with contextlib.suppress(OSError):
+            self._connection.close()

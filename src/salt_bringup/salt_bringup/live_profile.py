@@ -6,14 +6,18 @@ slow for a 10 Hz LiDAR on two cores. Here, in one process (the composed stages, 
 * per frame, at once: odometry, ground split, ground ids (the region segmentation every
   ``ground_every_frames`` frames, in between the ids the region map holds for the frame's cells), object
   ids from the world voxel map (``salt_segmentation.live_map``: known voxels keep their id, new ones grow
-  from their neighbours or get a provisional id), labels written;
+  from their neighbours or get a provisional id), labels out (``on_labels``, the latency counted there),
+  then written to the run folder on a writer thread of their own (``writer_thread``; in order, every frame);
 * beside it, in a process of its own (``live_heavy``): whenever it is free, the window of the newest
   complete superframe goes to the heavy pass (superframe, pseudo-cameras, promptable segmentation, 4D
   NMS); its voxel labels, when they come back, replace the map's, with the ids the annotator already saw
   kept (aliases).
 
 So a frame's labels never wait for the heavy pass: the latency is the per-frame path's, and a slower
-machine refines less often instead of dropping frames.
+machine refines less often instead of dropping frames. Nor do they wait for its process to start
+(``heavy_wait_start``: the first frames are labelled from the map alone), nor for its last window at the
+end (what it would give labels no frame). KISS-ICP runs here on one thread (the heavy pass has the other
+core; ``odometry_threads``), its convergence criterion a knob (``odometry_convergence``).
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ from salt_aggregation.superframe import SuperframeConfig
 from salt_aggregation.sync import FrameSynchroniser, PendingFrame
 from salt_alignment.pseudo_camera import PseudoCameraConfig
 from salt_bringup.composed import ComposedGraph, node_values, odometry_stage, replay, wire_pose
+from salt_bringup.composed_threads import EndOfFrames, StageThread
 from salt_bringup.composed_writer import ComposedWriter, StageClock
 from salt_bringup.live_heavy import HeavyConfigs, HeavyWindow, HeavyWorker
 from salt_common.config import check_knobs, config_from_params, knob, param_specs
@@ -63,6 +68,23 @@ class LiveProfileConfig:
     optimise_every_windows: int = knob(5, "the pseudo-camera rig search (Eq. t / Eq. r) on every n-th heavy "
                                        "window", min_value=1)
     heavy: bool = knob(True, "run the heavy pass (false: the voxel map's provisional segments only)")
+    heavy_wait_start: bool = knob(False, "the first frame waits for the heavy pass's process to start (its imports: "
+                                  "seconds); false: the frames before it is up are labelled from the map alone")
+    odometry_threads: int = knob(1, "threads of KISS-ICP's preprocessing and registration (0 = one per core; "
+                                 "with the heavy pass on the other core, more threads wait for each other)",
+                                 min_value=0, max_value=64)
+    odometry_convergence: float = knob(1e-4, "KISS-ICP's registration stops when an update is below this (m / rad; "
+                                       "1e-4: KISS-ICP's default, as the batch profile); 1e-3 takes ~10 % off the "
+                                       "odometry on the dense drive, for ~0.3 % more points to fix",
+                                       min_value=1e-6, max_value=0.1)
+    odometry_prevoxel_m: float = knob(0.0, "> 0: each cloud thinned to one point per cell of this size before "
+                                      "KISS-ICP copies it in (it keeps one per odometry.voxel_size_m / 2 anyway); "
+                                      "0: all points, as the batch profile", min_value=0.0, max_value=10.0)
+    odometry_points_per_voxel: int = knob(20, "points KISS-ICP's local map keeps per voxel (20: its default, as the "
+                                          "batch profile; fewer: each registration step searches fewer)",
+                                          min_value=1, max_value=100)
+    writer_thread: bool = knob(True, "write the run folder on a thread of its own: a frame's labels go out "
+                               "(published, latency counted) before its files are written")
     map: LiveMapConfig = field(default_factory=LiveMapConfig)
 
     def validate(self) -> None:
@@ -95,26 +117,56 @@ def live_section(user: dict, live: bool) -> dict:
 class LiveGround:
     """Ground ids of every frame: the region segmentation on every n-th frame, a lookup in between."""
 
+    max_grid_cells = 1 << 22  # the lookup's dense grid of the frame's cells (a wider frame: a sort)
+
     def __init__(self, stage: GroundClusterStage, every: int, unclustered_id: int) -> None:
         self.stage, self.every, self.unclustered_id = stage, every, np.uint32(unclustered_id)
         self.regions = stage.clusterer if isinstance(stage.clusterer, GroundRegions) else None
+        self._has_cells = False  # the region map holds a cell (from then on it always does)
 
     def push(self, frame_index: int, points: np.ndarray, ground: np.ndarray, pose: np.ndarray,
              world: np.ndarray) -> np.ndarray:
         """Segment ids of one split cloud (``world``: its points in the odometry frame)."""
-        if self.regions is None or frame_index % self.every == 0 or self.regions.n_cells == 0:
+        if self.regions is not None and not self._has_cells:
+            self._has_cells = self.regions.n_cells > 0
+        if self.regions is None or frame_index % self.every == 0 or not self._has_cells:
             return self.stage.push(points, ground, pose)
-        world = world[ground == POINT_GROUND]
-        ids = self.regions.ids_of(world)
-        unknown = ids == 0
-        if unknown.any() and not unknown.all():
-            # a cell the map has not seen yet takes the id of the nearest known cell of this frame
-            cells = np.floor(world[~unknown, :2] / self.regions.config.cell_size_m).astype(np.int64)
-            _, first = np.unique((cells[:, 0] << 32) + (cells[:, 1] & 0xFFFFFFFF), return_index=True)
-            _, nearest = cKDTree(world[~unknown, :2][first]).query(world[unknown, :2], k=1)
-            ids[unknown] = ids[~unknown][first[nearest]]
+        ids = self.lookup(world[ground == POINT_GROUND])
         ids[ids == 0] = self.unclustered_id
         return segment_labels(ground, ids)
+
+    def lookup(self, world: np.ndarray) -> np.ndarray:
+        """Region ids of ground points (world frame) from the region map; a cell the map has not seen yet
+        takes the id of the nearest known cell of this frame (cells by their first point); 0 where the frame
+        knows none.
+
+        The frame's cells come from a dense grid over its extent (no sort of the points), the map is asked
+        once per cell, the nearest known cell once per unknown cell."""
+        if len(world) == 0:
+            return np.zeros(0, np.uint32)
+        size = self.regions.config.cell_size_m
+        i, j = (np.floor(world[:, axis] / size).astype(np.int64) for axis in (0, 1))  # contiguous: fast min/max
+        i -= i.min()
+        j -= j.min()
+        rows, width = int(i.max()) + 1, int(j.max()) + 1
+        if rows * width > self.max_grid_cells:  # a frame wider than ~400 m: cells by a sort
+            _, first, point_cell = np.unique((i << 32) + j, return_index=True, return_inverse=True)
+            point_cell = point_cell.reshape(-1)
+        else:
+            key = i * width + j
+            grid = np.full(rows * width, -1, np.int32)
+            grid[key[::-1]] = np.arange(len(key) - 1, -1, -1, dtype=np.int32)  # the last write wins: first point
+            cells = np.flatnonzero(grid >= 0)
+            first = grid[cells]  # the first point of each cell, cells in key order
+            grid[cells] = np.arange(len(cells), dtype=np.int32)
+            point_cell = grid[key]
+        cell_ids = self.regions.ids_of(world[first])
+        known = cell_ids != 0
+        if not known.all() and known.any():
+            tree = cKDTree(world[first[known], :2], balanced_tree=False, compact_nodes=False)  # built per frame
+            _, nearest = tree.query(world[first[~known], :2], k=1)
+            cell_ids[~known] = cell_ids[known][nearest]
+        return cell_ids[point_cell]
 
 
 class LiveGraph(ComposedGraph):
@@ -136,6 +188,10 @@ class LiveGraph(ComposedGraph):
         self.sync = FrameSynchroniser(list(odometry["lidar_topics"]), int(odometry["sync_tolerance_ms"] * 1e6),
                                       odometry["max_wait_s"], odometry["max_pending_frames"])
         self.odometry = odometry_stage(odometry)
+        kiss_icp = self.odometry.odometry.config  # read when its pipeline is made, at the first frame
+        kiss_icp.threads, kiss_icp.convergence = self.config.odometry_threads, self.config.odometry_convergence
+        kiss_icp.prevoxel_m = self.config.odometry_prevoxel_m
+        kiss_icp.points_per_voxel = self.config.odometry_points_per_voxel
         split = node_values(params, "ground_split", "salt_ground.ground_split_node")
         self.split = GroundSplitStage(split_config(split))
         space = LabelSpace()
@@ -154,6 +210,7 @@ class LiveGraph(ComposedGraph):
         self.heavy_applied = 0
         self.heavy_lag_frames: list[int] = []
         self.on_labels: Callable[[Any, np.ndarray], None] | None = None  # e.g. publish them (live_node)
+        self.write_thread: StageThread | None = None  # started by start() (writer_thread)
 
     def _heavy_configs(self, params: dict) -> HeavyConfigs:
         superframe: SuperframeConfig = config_from_params(
@@ -169,9 +226,13 @@ class LiveGraph(ComposedGraph):
 
     def start(self) -> None:
         if self.config.heavy:
-            self.heavy = HeavyWorker(self.heavy_configs)
+            self.heavy = HeavyWorker(self.heavy_configs, wait=self.config.heavy_wait_start)
+        if self.config.writer_thread:
+            self.write_thread = StageThread("writer", self._write_item)
+            self.write_thread.start()
 
     def stop(self) -> None:
+        self._join_writer()  # what was labelled is written
         self._close_heavy()
         self.writer.interrupt(self.odometry.frame_index, self.clock)
         self._add_summary()
@@ -193,15 +254,31 @@ class LiveGraph(ComposedGraph):
         self._run_ready(final=True)
         for warning in self.sync.unmatched:
             print(f"salt label: odometry: {warning}", file=sys.stderr)
+        self._join_writer()
         self._close_heavy()
         self.writer.finish(self.odometry.frame_index, self.clock)
         self._add_summary()
 
     def _close_heavy(self) -> None:
         if self.heavy is not None:
-            self.heavy.close()  # what comes back now labels no frame any more: only the process ends
+            self.heavy.abandon()  # what would come back now labels no frame any more: only the process ends
             for error in self.heavy.errors:
                 self.writer.problems.append(f"live heavy pass: {error}")
+
+    def _join_writer(self) -> None:
+        """The frames handed to the writer thread written (in order); the thread ends."""
+        thread, self.write_thread = self.write_thread, None
+        if thread is None:
+            return
+        try:
+            thread.hand_over(EndOfFrames(self.odometry.frame_index))
+            thread.join()
+        except RuntimeError as error:  # the thread failed: said in run.json, which is still written
+            self.writer.problems.append(str(error))
+
+    def _write_item(self, item: tuple[Any, np.ndarray] | EndOfFrames) -> None:
+        if not isinstance(item, EndOfFrames):
+            self.clock.timed("writer", self.writer.write_frame, *item)
 
     # --- one frame --------------------------------------------------------------------------
     def _run_frame(self, pending: PendingFrame) -> None:
@@ -218,10 +295,13 @@ class LiveGraph(ComposedGraph):
         labels = self.clock.timed("ground_cluster", self.ground.push, frame.frame_index, frame.points, ground,
                                   frame.pose, world)
         labels = self.clock.timed("live_map", self._object_labels, frame, ground, labels, xyz, world)
-        self.clock.timed("writer", self.writer.write_frame, frame, labels)
+        if self.write_thread is None:
+            self.clock.timed("writer", self.writer.write_frame, frame, labels)
         if self.on_labels is not None:
             self.on_labels(frame, labels)
         self.latency_ms.append((time.monotonic() - arrival) * 1e3)
+        if self.write_thread is not None:
+            self.write_thread.hand_over((frame, labels))
         self._feed_heavy()
 
     def _object_labels(self, frame: Any, ground: np.ndarray, labels: np.ndarray, xyz: np.ndarray,
