@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from salt_camera.association import associate, point_segments
+from salt_camera.association import associate, point_segments, point_values
 from salt_camera.camera_model import CameraModel
 from salt_camera.matching import match_image
 
@@ -66,3 +66,15 @@ def test_match_image_nearest_within_tolerance():
     assert match_image(150, stamps, 10) is None
     assert match_image(150, [], 10) is None
     assert match_image(300, np.array([300, 100], dtype=np.int64), 0) == 0
+
+
+def test_point_values_samples_a_colour_image_with_a_fill_for_unseen_points():
+    model = CameraModel(width=320, height=240, K=K)
+    points = np.array([[10.0, 1.0, 0.0], [10.0, -1.0, 0.0], [-10.0, 0.0, 0.0]])  # left half, right half, behind
+    result = associate(points, T_CAM_FROM_LIDAR, model)
+    colours = np.zeros((60, 80, 3), dtype=np.float32)
+    colours[:, 40:] = (50.0, 120.0, 130.0)
+    values = point_values(result, colours, fill=np.nan)
+    assert values.shape == (3, 3) and values.dtype == np.float32
+    np.testing.assert_array_equal(values[:2], [[0.0, 0.0, 0.0], [50.0, 120.0, 130.0]])
+    assert np.isnan(values[2]).all()

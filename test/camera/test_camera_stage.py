@@ -5,8 +5,10 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from salt_camera.camera_model import CameraModel
 from salt_camera.camera_stage import CameraFeed, CameraStage, StableIds
-from salt_camera.frame_refine import CameraStageConfig
+from salt_camera.frame_refine import CameraStageConfig, CameraView, label_with_cameras
+from salt_camera.refine import RefineConfig
 from salt_common.wire import FIRST_CAMERA_OBJECT_ID, UNSEGMENTED_OBJECT_ID
 
 W, H, F = 160, 120, 80.0
@@ -112,3 +114,23 @@ def test_a_dark_image_is_not_used_and_said():
     np.testing.assert_array_equal(cameras.refine(0, 0, xyz, np.eye(4), labels), labels)
     assert cameras.dark_frames == 1 and cameras.cameras_of_frame == {0: []}
     assert any("darker than camera.min_brightness" in problem for problem in cameras.problems)
+
+
+def test_the_frame_passes_the_points_image_colours_to_the_colour_knobs():
+    rng = np.random.default_rng(3)
+    box = rng.uniform((5.8, 0.5, -0.5), (6.2, 1.5, 0.5), (300, 3))  # dark red, left half of the image
+    base = rng.uniform((5.8, 0.5, -0.62), (6.2, 1.5, -0.58), (40, 3))  # ground just under it, red too
+    lawn = rng.uniform((6.0, -2.0, -0.62), (8.0, -0.5, -0.58), (200, 3))  # ground in the green half
+    xyz = np.vstack([box, base, lawn])
+    labels = np.r_[np.full(300, 1005), np.full(240, 7)].astype(np.uint32)
+    model = CameraModel.from_camera_info(camera_info())
+    view = CameraView(np.frombuffer(image(0).data, np.uint8).reshape(H, W, 3), model, CAMERA_FROM_BASE)
+
+    def run(**knobs):
+        config = CameraStageConfig(refine=RefineConfig(refine_ground=False, **knobs))
+        return label_with_cameras(xyz, labels, [view], is_ground=labels < 1000, config=config)
+
+    joined = run(ground_to_objects_m=0.5)
+    assert joined.stats.ground_points_to_objects > 30
+    assert (joined.labels[300:340] == 1005).mean() > 0.75 and (joined.labels[340:] == 7).all()
+    np.testing.assert_array_equal(run().labels, labels)  # off by default

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from salt_camera.image_segments import ImageSegmentConfig, segment_image
+from salt_camera.image_segments import ImageSegmentConfig, image_lab, segment_image, segment_lab
 
 
 def test_two_colour_halves_give_two_regions_at_full_resolution():
@@ -27,3 +27,14 @@ def test_min_region_merges_specks_and_config_is_checked():
     assert len(np.unique(segments)) == 1
     with pytest.raises(ValueError, match="scale"):
         segment_image(image, ImageSegmentConfig(scale=0.0))
+
+
+def test_image_lab_is_what_segment_lab_segments():
+    image = np.zeros((60, 200, 3), dtype=np.uint8)
+    image[:, 100:] = (255, 255, 255)
+    config = ImageSegmentConfig(max_width_px=100, sigma_px=0.0)
+    lab = image_lab(image, config)
+    assert lab.shape == (30, 100, 3) and lab.dtype == np.float32
+    np.testing.assert_allclose(lab[0, 0], (0.0, 128.0, 128.0), atol=0.5)  # black: L 0, neutral a and b
+    np.testing.assert_allclose(lab[0, -1], (100.0, 128.0, 128.0), atol=0.5)  # white: L 100
+    np.testing.assert_array_equal(segment_lab(lab, config, image.shape[:2]), segment_image(image, config))

@@ -106,3 +106,52 @@ def test_ground_subsets_are_image_segment_by_tile():
     assert subsets[0] == subsets[1] != subsets[2]  # same segment, same tile / the next tile
     assert subsets[3] not in (subsets[0], subsets[2])  # another image segment
     assert subsets[4] == -1  # not ground
+
+
+GRASS, PUDDLE, BARK = (45.0, 110.0, 150.0), (65.0, 120.0, 128.0), (35.0, 122.0, 132.0)  # CIE Lab (a, b +128)
+
+
+def test_colour_weighted_ground_vote_follows_the_region_of_the_subsets_colour():
+    rng = np.random.default_rng(11)
+    points = np.c_[rng.uniform(0.1, 1.9, (500, 2)), np.zeros(500)]  # one 2 m tile
+    # image segment 0: grass of region 5; 2: puddle of region 7; 1: a puddle part that the LiDAR regions
+    # split 60 (region 5) / 40 (region 7)
+    segs = np.r_[np.zeros(200), np.full(200, 2), np.ones(100)].astype(np.int32)
+    labels = np.r_[np.full(200, 5), np.full(200, 7), np.full(60, 5), np.full(40, 7)].astype(np.uint32)
+    colour = np.array([GRASS, PUDDLE, PUDDLE])[segs] + rng.normal(0, 1.0, (500, 3))
+    ground = np.ones(500, bool)
+    plain = refine_labels(points, labels, ground, segs, RefineConfig(ground_colour_sigma=0.0), point_colour=colour)
+    assert (plain[400:] == 5).all()  # the majority: the puddle part joins the grass region
+    stats = RefineStats()
+    weighted = refine_labels(points, labels, ground, segs, RefineConfig(ground_colour_sigma=10.0), stats=stats,
+                             point_colour=colour)
+    assert (weighted[400:] == 7).all() and stats.ground_points_moved == 60  # it goes with the puddle's colour
+    np.testing.assert_array_equal(weighted[:400], labels[:400])
+    # without the points' colours the knob does nothing
+    np.testing.assert_array_equal(refine_labels(points, labels, ground, segs, RefineConfig(ground_colour_sigma=10.0)),
+                                  plain)
+
+
+def test_ground_points_at_an_objects_base_of_its_colour_join_it():
+    rng = np.random.default_rng(12)
+    bush = np.c_[rng.normal(5.0, 0.2, (150, 2)), rng.uniform(0.3, 1.2, 150)]
+    base = np.c_[rng.normal(5.0, 0.2, (60, 2)), np.full(60, 0.1)]  # the ground fit took the bush's base
+    lawn = np.c_[rng.uniform(0.0, 10.0, (400, 2)), np.zeros(400)]
+    lawn = lawn[np.linalg.norm(lawn[:, :2] - 5.0, axis=1) > 1.5]
+    points = np.vstack([bush, base, lawn])
+    n_bush, n_base = len(bush), len(base)
+    labels = np.r_[np.full(n_bush, 1005), np.full(n_base + len(lawn), 7)].astype(np.uint32)
+    ground = labels < OBJECT_ID_BASE
+    segs = np.r_[np.full(n_bush + n_base, 3), np.full(len(lawn), 4)].astype(np.int32)
+    colour = np.r_[np.tile(BARK, (n_bush, 1)), np.tile(BARK, (n_base, 1)), np.tile(GRASS, (len(lawn), 1))]
+    colour[n_bush:n_bush + 20] = GRASS  # grass under the bush, in its image segment: stays ground
+    colour += rng.normal(0, 1.0, colour.shape)
+    config = RefineConfig(refine_ground=False, ground_to_objects_m=0.5)
+    stats = RefineStats()
+    out = refine_labels(points, labels, ground, segs, config, stats=stats, point_colour=colour)
+    assert (out[n_bush + 20:n_bush + n_base] == 1005).all()  # the bark-coloured base joins the bush
+    assert (out[n_bush:n_bush + 20] == 7).all() and (out[n_bush + n_base:] == 7).all()
+    assert stats.ground_points_to_objects == n_base - 20
+    # off by default
+    np.testing.assert_array_equal(refine_labels(points, labels, ground, segs, RefineConfig(refine_ground=False),
+                                                point_colour=colour), labels)

@@ -19,7 +19,7 @@ import numpy as np
 
 from .camera_model import CameraModel
 
-__all__ = ["Association", "associate", "point_segments", "visible_bounds"]
+__all__ = ["Association", "associate", "point_segments", "point_values", "visible_bounds"]
 
 
 @dataclass
@@ -97,14 +97,13 @@ def visible_bounds(association: Association, margin_px: int = 16) -> tuple[int, 
             max(0, int(rc[:, 1].min()) - margin_px), min(w, int(rc[:, 1].max()) + 1 + margin_px))
 
 
-def point_segments(association: Association, segment_image: np.ndarray,
-                   bounds: tuple[int, int, int, int] | None = None) -> np.ndarray:
-    """(N,) int32: the image segment of each point (``segment_image`` at its pixel), -1 where the point is
-    not visible. ``segment_image`` may be smaller than the camera image (segmented at a lower
-    resolution): the pixels are scaled to it. ``bounds`` (row0, row1, col0, col1): the part of the image
-    that ``segment_image`` covers (:func:`visible_bounds`; default the whole image); points outside it get -1."""
-    out = np.full(association.visible.shape[0], -1, dtype=np.int32)
-    h, w = segment_image.shape[:2]
+def point_values(association: Association, values: np.ndarray, bounds: tuple[int, int, int, int] | None = None,
+                 fill: float = -1) -> np.ndarray:
+    """``values`` (an (h, w) or (h, w, C) image covering ``bounds`` of the camera image, possibly at a lower
+    resolution) at each point's pixel: (N,) or (N, C) of ``values``' dtype, ``fill`` where the point is not
+    visible or outside ``bounds`` (row0, row1, col0, col1; default the whole image)."""
+    h, w = values.shape[:2]
+    out = np.full((association.visible.shape[0], *values.shape[2:]), fill, dtype=values.dtype)
     full_h, full_w = association.image_hw if association.image_hw[0] > 0 else (h, w)
     r0, r1, c0, c1 = bounds if bounds is not None else (0, full_h, 0, full_w)
     rc = association.pixel_rc.astype(np.int64)
@@ -114,5 +113,14 @@ def point_segments(association: Association, segment_image: np.ndarray,
         return out
     rows = np.minimum((rc[idx, 0] - r0) * h // (r1 - r0), h - 1)
     cols = np.minimum((rc[idx, 1] - c0) * w // (c1 - c0), w - 1)
-    out[idx] = segment_image[rows, cols]
+    out[idx] = values[rows, cols]
     return out
+
+
+def point_segments(association: Association, segment_image: np.ndarray,
+                   bounds: tuple[int, int, int, int] | None = None) -> np.ndarray:
+    """(N,) int32: the image segment of each point (``segment_image`` at its pixel), -1 where the point is
+    not visible. ``segment_image`` may be smaller than the camera image (segmented at a lower
+    resolution): the pixels are scaled to it. ``bounds`` (row0, row1, col0, col1): the part of the image
+    that ``segment_image`` covers (:func:`visible_bounds`; default the whole image); points outside it get -1."""
+    return point_values(association, np.asarray(segment_image).astype(np.int32, copy=False), bounds, fill=-1)

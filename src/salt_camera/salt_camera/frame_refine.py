@@ -15,9 +15,9 @@ import numpy as np
 from salt_common.config import check_knobs, knob
 from salt_common.wire import OBJECT_ID_BASE
 
-from .association import associate, point_segments, visible_bounds
+from .association import associate, point_segments, point_values, visible_bounds
 from .camera_model import CameraModel
-from .image_segments import ImageSegmentConfig, segment_image
+from .image_segments import ImageSegmentConfig, image_lab, segment_lab
 from .refine import RefineConfig, RefineStats, refine_labels
 
 __all__ = ["CameraStageConfig", "CameraStageResult", "CameraView", "label_with_cameras"]
@@ -83,6 +83,9 @@ def label_with_cameras(points: np.ndarray, labels: np.ndarray, views: list[Camer
     n = pts.shape[0]
     point_segment = np.full(n, -1, dtype=np.int32)
     depth = np.full(n, np.inf, dtype=np.float32)
+    # the points' image colours (CIE Lab at the segmenter's resolution) only for the knobs that use them
+    wants_colour = config.refine.ground_colour_sigma > 0 or config.refine.ground_to_objects_m > 0
+    colour = np.full((n, 3), np.nan, dtype=np.float32) if wants_colour else None
     ms = {"associate": 0.0, "segment": 0.0}
     # the segment image at the segmenter's (downsampled) resolution: point_segments scales the pixels
     segments_config = replace(config.segments, output_full_resolution=False)
@@ -95,11 +98,14 @@ def label_with_cameras(points: np.ndarray, labels: np.ndarray, views: list[Camer
         # only the part of the image the points cover is segmented, at the segmenter's resolution
         bounds = visible_bounds(association) if config.crop_to_points else None
         r0, r1, c0, c1 = bounds or (0, view.image.shape[0], 0, view.image.shape[1])
-        image_segments = segment_image(view.image[r0:r1, c0:c1], segments_config, bgr=view.bgr)
+        lab = image_lab(view.image[r0:r1, c0:c1], segments_config, bgr=view.bgr)
+        image_segments = segment_lab(lab, segments_config)
         segs = point_segments(association, image_segments, (r0, r1, c0, c1))
         t2 = time.perf_counter()
         nearer = (segs >= 0) & (np.nan_to_num(association.depth_m, nan=np.inf) < depth)
         point_segment[nearer] = segs[nearer] + offset
+        if colour is not None:
+            colour[nearer] = point_values(association, lab, (r0, r1, c0, c1), fill=np.nan)[nearer]
         depth[nearer] = association.depth_m[nearer]
         offset += int(image_segments.max(initial=-1)) + 1
         ms["associate"] += 1e3 * (t1 - t0)
@@ -107,7 +113,7 @@ def label_with_cameras(points: np.ndarray, labels: np.ndarray, views: list[Camer
     t2 = time.perf_counter()
     stats = RefineStats()
     new = refine_labels(pts, labels, is_ground, point_segment, config.refine,
-                        depth_m=np.where(np.isfinite(depth), depth, np.nan), stats=stats)
+                        depth_m=np.where(np.isfinite(depth), depth, np.nan), stats=stats, point_colour=colour)
     ms["refine"] = 1e3 * (time.perf_counter() - t2)
     ms["total"] = 1e3 * (time.perf_counter() - started)
     ms["cpu_total"] = 1e3 * (time.process_time() - cpu_started)

@@ -19,7 +19,7 @@ import numpy as np
 
 from salt_common.config import check_knobs, knob
 
-__all__ = ["ImageSegmentConfig", "segment_image"]
+__all__ = ["ImageSegmentConfig", "image_lab", "segment_image", "segment_lab"]
 
 
 @dataclass
@@ -154,9 +154,9 @@ def _edges(lab: np.ndarray, connectivity: int = 8) -> tuple[np.ndarray, np.ndarr
     return np.concatenate(src), np.concatenate(dst), np.concatenate(weight)
 
 
-def segment_image(image: np.ndarray, config: ImageSegmentConfig | None = None, bgr: bool = False) -> np.ndarray:
-    """HxW int32 region ids 0..n-1 of an RGB (or, ``bgr=True``, BGR as cv2.imread gives) uint8 image
-    (grey images are accepted too)."""
+def image_lab(image: np.ndarray, config: ImageSegmentConfig | None = None, bgr: bool = False) -> np.ndarray:
+    """(h, w, 3) float32 CIE Lab (L 0..100, a and b offset by +128) of the downsampled, smoothed RGB (or BGR,
+    or grey) uint8 ``image``: what :func:`segment_lab` segments, and the colours the refinement compares."""
     config = config or ImageSegmentConfig()
     config.validate()
     image = np.asarray(image)
@@ -172,8 +172,17 @@ def segment_image(image: np.ndarray, config: ImageSegmentConfig | None = None, b
         small = cv2.GaussianBlur(small, (0, 0), config.sigma_px)
     # 8-bit Lab (a table look-up, fast): L is stored as L * 255 / 100, a and b with +128; back to Lab units
     lab = cv2.cvtColor(np.ascontiguousarray(small), cv2.COLOR_BGR2Lab if bgr else cv2.COLOR_RGB2Lab)
-    lab = lab.astype(np.float32) * np.array([100.0 / 255.0, 1.0, 1.0], dtype=np.float32)
+    return lab.astype(np.float32) * np.array([100.0 / 255.0, 1.0, 1.0], dtype=np.float32)
+
+
+def segment_lab(lab: np.ndarray, config: ImageSegmentConfig | None = None,
+                full_hw: tuple[int, int] | None = None) -> np.ndarray:
+    """HxW int32 region ids 0..n-1 of a Lab image from :func:`image_lab`; with ``output_full_resolution`` and
+    ``full_hw`` (the original image's height, width) scaled back to that size."""
+    config = config or ImageSegmentConfig()
+    config.validate()
     h, w = lab.shape[:2]
+    full_h, full_w = full_hw or (h, w)
     src, dst, weight = _edges(lab, config.connectivity)
     # the edge order on weights quantised to 1/64 Lab unit: a stable sort of uint16 is a radix sort (O(n))
     order = np.argsort(np.minimum(weight * 64.0, 65535.0).astype(np.uint16), kind="stable")
@@ -193,3 +202,10 @@ def segment_image(image: np.ndarray, config: ImageSegmentConfig | None = None, b
         cols = np.minimum(np.arange(full_w) * w // full_w, w - 1)
         labels = labels[rows[:, None], cols[None, :]]
     return labels
+
+
+def segment_image(image: np.ndarray, config: ImageSegmentConfig | None = None, bgr: bool = False) -> np.ndarray:
+    """HxW int32 region ids 0..n-1 of an RGB (or, ``bgr=True``, BGR as cv2.imread gives) uint8 image
+    (grey images are accepted too)."""
+    image = np.asarray(image)
+    return segment_lab(image_lab(image, config, bgr), config, image.shape[:2])

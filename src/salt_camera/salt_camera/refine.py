@@ -24,6 +24,13 @@ segment) is split there (a person in front of a bush that the 3D clustering join
 the image follow the nearest part (3D). Image segments at the same depth (a car's windows, body and
 wheels) never split a segment. Optional (``merge_objects``, off): object segments that one image segment
 covers at one depth and that touch in 3D are merged.
+
+Colour (``point_colour``: the CIE Lab of each seen point's pixel): ``ground_colour_sigma`` weights each
+region's vote in a subset by how close the region's mean colour is to the subset's (on by default);
+``ground_to_objects_m`` (off) lets seen ground points next to an object segment in its image segment join
+it where their colour is that object's rather than their region's. On the real off-road scan (RELLIS-3D)
+neither gains more than 0.05 PQ: its remaining errors within the camera's view (mud ridges labelled
+puddle, a puddle strip labelled terrain, the grass-bush border) do not follow the image's colours.
 """
 
 from __future__ import annotations
@@ -64,6 +71,21 @@ class RefineConfig:
                                         max_value=10_000_000)
     ground_split_max_share: float = knob(0.5, "largest share of its region a split-off part may hold",
                                          min_value=0.01, max_value=1.0)
+    # colour (needs the points' image colours, else it does nothing)
+    ground_colour_sigma: float = knob(10.0, "> 0: a region's vote in a subset is weighted by exp(-d^2 / 2 sigma^2), "
+                                      "d the Lab distance between the subset's and the region's mean colours "
+                                      "(0: a plain majority; 10 vs 0: real off-road scan PQ +0.04, simulated day "
+                                      "drive +0.13)", min_value=0.0, max_value=1000.0)
+    colour_lightness_weight: float = knob(1.0, "weight of Lab's L against a and b in the colour distances "
+                                          "(2 lost 0.3 PQ on the real off-road scan: shading, reflections)",
+                                          min_value=0.0, max_value=10.0)
+    ground_to_objects_m: float = knob(0.0, "> 0: a seen ground point this close (m) to a seen point of an object "
+                                      "segment in its image segment joins that object when its colour is nearer the "
+                                      "object's than its region's (a bush's base the ground fit took; 0: off, "
+                                      "0.2 gained 0.02 PQ on the real off-road scan and moves ground to objects)",
+                                      min_value=0.0, max_value=5.0)
+    ground_to_objects_margin: float = knob(3.0, "... nearer by at least this (Lab distance)", min_value=0.0,
+                                           max_value=100.0)
     # objects
     refine_objects: bool = knob(True, "image segments split object segments and segment the unsegmented points")
     min_new_segment_points: int = knob(20, "an unsegmented image group gets a segment from this many points",
@@ -98,6 +120,7 @@ class RefineStats:
     objects_merged: int = 0
     object_segments_added: int = 0
     unsegmented_points_labelled: int = 0
+    ground_points_to_objects: int = 0
     points_changed: int = 0
 
 
@@ -128,6 +151,15 @@ def _group(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.unique(keys, return_inverse=True, return_counts=True)
 
 
+def _mean_colours(keys: np.ndarray, colour: np.ndarray, n: int, known: np.ndarray | None = None) -> np.ndarray:
+    """(n, 3) mean of ``colour`` (M, 3) per key 0..n-1 of ``keys`` (M,) over the rows ``known`` (default all;
+    the others must hold 0); NaN rows for keys without such points."""
+    count = np.bincount(keys, weights=None if known is None else known.astype(np.float64), minlength=n)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.stack([np.bincount(keys, weights=colour[:, k], minlength=n) for k in range(3)], axis=1) \
+            / count[:, None]
+
+
 def ground_subsets(points: np.ndarray, is_ground: np.ndarray, point_segment: np.ndarray, tile_m: float = 2.0,
                    ) -> np.ndarray:
     """(N,) int64: the superpixel-like subset of each associated ground point (its image segment x its
@@ -147,7 +179,8 @@ def ground_subsets(points: np.ndarray, is_ground: np.ndarray, point_segment: np.
 
 
 def _refine_ground(points: np.ndarray, labels: np.ndarray, out: np.ndarray, is_ground: np.ndarray,
-                   point_segment: np.ndarray, config: RefineConfig, ids: _IdSource, stats: RefineStats) -> None:
+                   point_segment: np.ndarray, config: RefineConfig, ids: _IdSource, stats: RefineStats,
+                   colour: np.ndarray | None = None) -> None:
     region_point = is_ground & (labels > 0) & (labels < OBJECT_ID_BASE) & (labels != CEILING_ID)
     subsets = ground_subsets(points, region_point, point_segment, config.tile_m)
     idx = np.flatnonzero(subsets >= 0)
@@ -159,17 +192,31 @@ def _refine_ground(points: np.ndarray, labels: np.ndarray, out: np.ndarray, is_g
     pair_key = subset * OBJECT_ID_BASE + region
     pairs, pair_inverse, pair_count = _group(pair_key)
     pair_subset, pair_region = pairs // OBJECT_ID_BASE, pairs % OBJECT_ID_BASE
-    votes = np.where(pair_region == UNCLUSTERED_GROUND_ID, 0, pair_count)
+    votes = np.where(pair_region == UNCLUSTERED_GROUND_ID, 0, pair_count).astype(np.float64)
+    total = subset_size.astype(np.float64)
+    if colour is not None and config.ground_colour_sigma > 0:
+        # a region whose colour is far from the subset's counts less: a subset of puddle inside a grass region
+        # can go to the puddle region next to it when that one holds a part of the subset too
+        c = colour[idx].astype(np.float64) * np.array([config.colour_lightness_weight, 1.0, 1.0])
+        known = np.isfinite(c).all(axis=1)  # seen points without a colour do not shift the means
+        c[~known] = 0.0
+        subset_colour = _mean_colours(subset, c, subset_size.size, known)
+        regions, region_of = np.unique(region, return_inverse=True)
+        region_colour = _mean_colours(region_of, c, regions.size, known)
+        d = np.linalg.norm(subset_colour[pair_subset] - region_colour[np.searchsorted(regions, pair_region)], axis=1)
+        weight = np.nan_to_num(np.exp(-0.5 * (d / config.ground_colour_sigma) ** 2), nan=1.0)  # no colour: 1
+        votes *= weight
+        total = np.bincount(pair_subset, weights=pair_count * weight, minlength=subset_size.size)
     order = np.lexsort((-votes, pair_subset))  # per subset, the largest vote first
     first = np.ones(order.size, dtype=bool)
     first[1:] = pair_subset[order][1:] != pair_subset[order][:-1]
     best = order[first]
     winner = np.zeros(subset_size.size, dtype=np.int64)
-    winner_votes = np.zeros(subset_size.size, dtype=np.int64)
+    winner_votes = np.zeros(subset_size.size, dtype=np.float64)
     winner[pair_subset[best]] = pair_region[best]
     winner_votes[pair_subset[best]] = votes[best]
     accept = (subset_size >= config.ground_min_subset_points) & \
-        (winner_votes >= config.ground_min_share * subset_size) & (winner_votes > 0)
+        (winner_votes >= config.ground_min_share * total) & (winner_votes > 0)
     if config.split_ground:
         _split_ground(idx, region, subset, subset_size, pair_inverse, pair_count, pair_subset, pair_region,
                       accept, winner, config, ids, stats)
@@ -340,13 +387,46 @@ def _merge_objects(points: np.ndarray, out: np.ndarray, point_segment: np.ndarra
         out[moved] = roots[np.searchsorted(ids, out[moved])]
 
 
+def _ground_to_objects(points: np.ndarray, out: np.ndarray, is_ground: np.ndarray, point_segment: np.ndarray,
+                       colour: np.ndarray, config: RefineConfig, stats: RefineStats) -> None:
+    """Seen ground points next to (``ground_to_objects_m``) a seen point of an object segment in the same image
+    segment join that object where their colour is nearer the object's mean colour than their ground
+    region's (by ``ground_to_objects_margin``): the base of a bush that the ground fit took."""
+    seen = np.flatnonzero(point_segment >= 0)
+    seen = seen[np.isfinite(colour[seen]).all(axis=1)]
+    ground = seen[is_ground[seen] & (out[seen] > 0) & (out[seen] < OBJECT_ID_BASE)]
+    objects = seen[~is_ground[seen] & (out[seen] > UNSEGMENTED_OBJECT_ID)]
+    if ground.size == 0 or objects.size == 0:
+        return
+    # the image segment as a 4th coordinate far apart: a neighbour must lie in the point's image segment
+    far = 10.0 * (float(np.ptp(points, axis=0).max()) + config.ground_to_objects_m + 1.0)
+    tree = cKDTree(np.c_[points[objects], point_segment[objects] * far])
+    dist, nearest = tree.query(np.c_[points[ground], point_segment[ground] * far], k=1,
+                               distance_upper_bound=config.ground_to_objects_m)
+    found = np.isfinite(dist)
+    if not found.any():
+        return
+    ground, target = ground[found], out[objects[nearest[found]]]
+    scale = np.array([config.colour_lightness_weight, 1.0, 1.0])
+    both = seen[out[seen] > 0]  # the ground regions' and the objects' seen points
+    ids, inverse = np.unique(out[both], return_inverse=True)
+    mean = _mean_colours(inverse, colour[both] * scale, ids.size)
+    c = colour[ground] * scale
+    to_object = np.linalg.norm(c - mean[np.searchsorted(ids, target)], axis=1)
+    to_region = np.linalg.norm(c - mean[np.searchsorted(ids, out[ground])], axis=1)
+    join = to_object + config.ground_to_objects_margin < to_region
+    out[ground[join]] = target[join]
+    stats.ground_points_to_objects += int(join.sum())
+
+
 def refine_labels(points: np.ndarray, labels: np.ndarray, is_ground: np.ndarray, point_segment: np.ndarray,
                   config: RefineConfig | None = None, depth_m: np.ndarray | None = None,
-                  stats: RefineStats | None = None) -> np.ndarray:
+                  stats: RefineStats | None = None, point_colour: np.ndarray | None = None) -> np.ndarray:
     """New labels (N,) uint32 of one scan: ``labels`` (N,) (LiDAR-only presegment ids), ``is_ground`` (N,),
     ``point_segment`` (N,) int32 (image segment per point, -1 where not visible), ``points`` (N, 3) in the
     LiDAR frame. ``depth_m``: the points' depth in the camera (Association.depth_m); default the range.
-    ``stats``: filled with what changed."""
+    ``stats``: filled with what changed. ``point_colour``: (N, 3) CIE Lab of each point's pixel (NaN where not
+    seen; :func:`salt_camera.image_segments.image_lab`), for the colour knobs (without it they do nothing)."""
     config = config or RefineConfig()
     config.validate()
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
@@ -356,13 +436,21 @@ def refine_labels(points: np.ndarray, labels: np.ndarray, is_ground: np.ndarray,
     if not (pts.shape[0] == labels.shape[0] == is_ground.shape[0] == point_segment.shape[0]):
         raise ValueError(f"points {pts.shape}, labels {labels.shape}, is_ground {is_ground.shape} and "
                          f"point_segment {point_segment.shape} must have one row per point")
+    colour = None
+    if point_colour is not None:
+        colour = np.asarray(point_colour).reshape(-1, 3)  # only the seen rows are read (and cast)
+        if colour.shape[0] != pts.shape[0]:
+            raise ValueError(f"point_colour {colour.shape} must have one row per point ({pts.shape[0]})")
     stats = stats if stats is not None else RefineStats()
     out = labels.copy()
     ids = _IdSource(labels)
     if config.refine_ground:
-        _refine_ground(pts, labels, out, is_ground, point_segment, config, ids, stats)
+        _refine_ground(pts, labels, out, is_ground, point_segment, config, ids, stats,
+                       colour if config.ground_colour_sigma > 0 else None)
     if config.refine_objects:
         _refine_objects(pts, labels, out, is_ground, point_segment, depth_m, config, ids, stats)
+    if colour is not None and config.ground_to_objects_m > 0:
+        _ground_to_objects(pts, out, is_ground, point_segment, colour, config, stats)
     if config.merge_objects:
         _merge_objects(pts, out, point_segment, depth_m, config, stats)
     stats.points_changed = int((out != labels).sum())
