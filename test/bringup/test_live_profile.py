@@ -20,7 +20,7 @@ def salt(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
 def test_live_profile_labels_every_frame_and_reports_latency(tmp_path):
     out = tmp_path / "run"
     params = tmp_path / "live.yaml"  # the 20 frames might all be labelled before the heavy pass's process is up
-    params.write_text("live:\n  ros__parameters:\n    heavy_wait_start: true\n")
+    params.write_text("live:\n  ros__parameters:\n    heavy: true\n    heavy_wait_start: true\n")
     result = salt("label", str(BAGS / "urban64.mcap"), "--out", str(out), "--profile", "live", "--params", str(params))
     assert result.returncode == 0, result.stderr[-3000:]
     run = json.loads((out / "run.json").read_text())
@@ -101,9 +101,9 @@ def test_live_ground_lookup_gives_unseen_cells_the_nearest_known_cells_id():
 def test_live_profile_writer_thread_writes_what_the_inline_writer_does(tmp_path):
     """The writer thread (the default) changes when the files are written, not what: every frame, in order."""
     runs = {}
-    for name, writer_thread in (("thread", "true"), ("inline", "false")):
+    for name, threads in (("thread", "true"), ("inline", "false")):
         params = tmp_path / f"{name}.yaml"
-        params.write_text(f"live:\n  ros__parameters:\n    heavy: false\n    writer_thread: {writer_thread}\n")
+        params.write_text(f"live:\n  ros__parameters:\n    heavy: false\n    writer_thread: {threads}\n")
         out = tmp_path / name
         result = salt("label", str(BAGS / "urban64.mcap"), "--out", str(out), "--profile", "live", "--params",
                       str(params))

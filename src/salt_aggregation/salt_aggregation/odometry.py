@@ -23,6 +23,11 @@ class OdometryConfig:
     # profile: KISS-ICP keeps one point per voxel_size / 2 cell anyway, copying 127k points costs more)
     prevoxel_m: float = 0.0
 
+    @property
+    def map_voxel_m(self) -> float:
+        """The voxel size KISS-ICP maps with."""
+        return self.voxel_size_m if self.voxel_size_m > 0 else self.max_range_m / 100.0
+
 
 class Odometry:
     """Frame-to-map registration; returns the base frame's pose in the odometry frame."""
@@ -49,8 +54,7 @@ class Odometry:
         # Deskewing is done here (deskew_points, vectorised) before KISS-ICP sees the cloud: its
         # own per-point SE(3) exponential costs ~10 ms more per 120k-point frame.
         kiss_config.data.deskew = False
-        kiss_config.mapping.voxel_size = (self.config.voxel_size_m if self.config.voxel_size_m > 0
-                                          else self.config.max_range_m / 100.0)
+        kiss_config.mapping.voxel_size = self.config.map_voxel_m
         kiss_config.registration.max_num_threads = self.config.threads
         kiss_config.registration.convergence_criterion = self.config.convergence
         kiss_config.registration.max_num_iterations = self.config.max_iterations

@@ -17,7 +17,9 @@ So a frame's labels never wait for the heavy pass: the latency is the per-frame 
 machine refines less often instead of dropping frames. Nor do they wait for its process to start
 (``heavy_wait_start``: the first frames are labelled from the map alone), nor for its last window at the
 end (what it would give labels no frame). KISS-ICP runs here on one thread (the heavy pass has the other
-core; ``odometry_threads``), its convergence criterion a knob (``odometry_convergence``).
+core; ``odometry_threads``), on each cloud thinned to the cell it keeps one point of anyway, with a looser
+convergence and fewer points per map voxel than the batch profile's (``odometry_*``: ~40 % off the dense
+drive's odometry, the same quality).
 """
 
 from __future__ import annotations
@@ -67,21 +69,23 @@ class LiveProfileConfig:
                                      "(the batch profile: segmentation.fusion.window_frames)", min_value=1)
     optimise_every_windows: int = knob(5, "the pseudo-camera rig search (Eq. t / Eq. r) on every n-th heavy "
                                        "window", min_value=1)
-    heavy: bool = knob(True, "run the heavy pass (false: the voxel map's provisional segments only)")
+    heavy: bool = knob(False, "run the heavy pass beside the per-frame path (false: the voxel map's segments "
+                       "only; on the simulated dense urban, indoor and campus drives those gave higher PQ, LSTQ "
+                       "and fewer points to fix than with the heavy refinements, and 6-18 % more frames/s; a "
+                       "single real scan never gets a heavy window)")
     heavy_wait_start: bool = knob(False, "the first frame waits for the heavy pass's process to start (its imports: "
                                   "seconds); false: the frames before it is up are labelled from the map alone")
     odometry_threads: int = knob(1, "threads of KISS-ICP's preprocessing and registration (0 = one per core; "
-                                 "with the heavy pass on the other core, more threads wait for each other)",
+                                 "the writer thread and the heavy pass, when on, have the other core)",
                                  min_value=0, max_value=64)
-    odometry_convergence: float = knob(1e-4, "KISS-ICP's registration stops when an update is below this (m / rad; "
-                                       "1e-4: KISS-ICP's default, as the batch profile); 1e-3 takes ~10 % off the "
-                                       "odometry on the dense drive, for ~0.3 % more points to fix",
-                                       min_value=1e-6, max_value=0.1)
-    odometry_prevoxel_m: float = knob(0.0, "> 0: each cloud thinned to one point per cell of this size before "
-                                      "KISS-ICP copies it in (it keeps one per odometry.voxel_size_m / 2 anyway); "
-                                      "0: all points, as the batch profile", min_value=0.0, max_value=10.0)
-    odometry_points_per_voxel: int = knob(20, "points KISS-ICP's local map keeps per voxel (20: its default, as the "
-                                          "batch profile; fewer: each registration step searches fewer)",
+    odometry_convergence: float = knob(1e-3, "KISS-ICP's registration stops when an update is below this (m / rad; "
+                                       "the batch profile: KISS-ICP's default 1e-4)", min_value=1e-6, max_value=0.1)
+    odometry_prevoxel_voxels: float = knob(0.5, "> 0: each cloud thinned to its first point per cell of this many "
+                                           "odometry voxels (odometry.voxel_size_m) before KISS-ICP copies it in "
+                                           "(0.5: the cell KISS-ICP keeps one point of anyway); 0: all points, as "
+                                           "the batch profile", min_value=0.0, max_value=10.0)
+    odometry_points_per_voxel: int = knob(5, "points KISS-ICP's local map keeps per voxel (the batch profile: its "
+                                          "default 20; fewer: each registration step searches fewer)",
                                           min_value=1, max_value=100)
     writer_thread: bool = knob(True, "write the run folder on a thread of its own: a frame's labels go out "
                                "(published, latency counted) before its files are written")
@@ -190,7 +194,7 @@ class LiveGraph(ComposedGraph):
         self.odometry = odometry_stage(odometry)
         kiss_icp = self.odometry.odometry.config  # read when its pipeline is made, at the first frame
         kiss_icp.threads, kiss_icp.convergence = self.config.odometry_threads, self.config.odometry_convergence
-        kiss_icp.prevoxel_m = self.config.odometry_prevoxel_m
+        kiss_icp.prevoxel_m = self.config.odometry_prevoxel_voxels * kiss_icp.map_voxel_m
         kiss_icp.points_per_voxel = self.config.odometry_points_per_voxel
         split = node_values(params, "ground_split", "salt_ground.ground_split_node")
         self.split = GroundSplitStage(split_config(split))
@@ -266,14 +270,15 @@ class LiveGraph(ComposedGraph):
                 self.writer.problems.append(f"live heavy pass: {error}")
 
     def _join_writer(self) -> None:
-        """The frames handed to the writer thread written (in order); the thread ends."""
+        """The frames handed to the writer thread written (in order); the thread ends. A writer that failed is
+        said in run.json, which is still written."""
         thread, self.write_thread = self.write_thread, None
         if thread is None:
             return
         try:
             thread.hand_over(EndOfFrames(self.odometry.frame_index))
             thread.join()
-        except RuntimeError as error:  # the thread failed: said in run.json, which is still written
+        except RuntimeError as error:
             self.writer.problems.append(str(error))
 
     def _write_item(self, item: tuple[Any, np.ndarray] | EndOfFrames) -> None:
