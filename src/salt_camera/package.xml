@@ -9,6 +9,7 @@
 
   <!-- ROS packages only; the PyPI dependencies are in pyproject.toml (pinned in requirements.txt). -->
   <exec_depend>salt_common</exec_depend>
+  <exec_depend>salt_segmentation</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>salt_msgs</exec_depend>

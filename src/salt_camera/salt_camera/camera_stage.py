@@ -24,7 +24,7 @@ from salt_common.transforms import transform_points
 from salt_common.wire import FIRST_CAMERA_OBJECT_ID, OBJECT_ID_BASE
 
 from .camera_model import CameraModel
-from .frame_refine import CameraStageConfig, CameraView, label_with_cameras
+from .frame_refine import CameraStageConfig, CameraView, label_with_cameras, make_image_segmenter
 from .image_codec import ImageDecodeError, decode_image
 from .matching import match_image
 
@@ -130,6 +130,7 @@ class CameraStage:
         self.by_info = {feed.info_topic: feed for feed in feeds}
         self.camera_from_base = camera_from_base
         self.stable = StableIds(config.stable_voxel_m, config.stable_min_share)
+        self.segmenter = make_image_segmenter(config)  # SAM2 loads its checkpoint once, here
         self.problems: list[str] = []
         self._said: set[str] = set()
         self.cameras_of_frame: dict[int, list[str]] = {}
@@ -228,7 +229,8 @@ class CameraStage:
         self.cameras_of_frame[frame_index] = list(views)
         if not views:
             return labels
-        result = label_with_cameras(xyz_base, labels, list(views.values()), config=self.config)
+        result = label_with_cameras(xyz_base, labels, list(views.values()), config=self.config,
+                                    segmenter=self.segmenter)
         self.ms.append(result.ms["total"])
         refined = np.asarray(result.labels, dtype=np.uint32)
         made = np.setdiff1d(np.unique(refined[refined >= OBJECT_ID_BASE]), np.unique(labels))

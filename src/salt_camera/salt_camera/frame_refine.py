@@ -9,18 +9,26 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from salt_common.config import check_knobs, knob
 from salt_common.wire import OBJECT_ID_BASE
+from salt_segmentation.sam2_backend import Sam2Config
 
 from .association import associate, point_segments, point_values, visible_bounds
 from .camera_model import CameraModel
 from .image_segments import ImageSegmentConfig, image_lab, segment_lab
+from .prompted_segments import PromptConfig, prompted_image_segments
 from .refine import RefineConfig, RefineStats, refine_labels
 
-__all__ = ["CameraStageConfig", "CameraStageResult", "CameraView", "label_with_cameras"]
+if TYPE_CHECKING:
+    from salt_segmentation.segmenter_base import Segmenter
+
+SEGMENTERS = ("felzenszwalb", "sam2")
+
+__all__ = ["CameraStageConfig", "CameraStageResult", "CameraView", "label_with_cameras", "make_image_segmenter"]
 
 
 @dataclass
@@ -37,7 +45,12 @@ class CameraView:
 class CameraStageConfig:
     """The camera stage's knobs (ROS: ``camera.<name>``)."""
 
+    segmenter: str = knob("felzenszwalb", "the images' segments: 'felzenszwalb' (weights-free, colour edges) or "
+                          "'sam2' (camera.sam2.checkpoint; prompted by the LiDAR segments seen in the image)",
+                          choices=SEGMENTERS)
     segments: ImageSegmentConfig = field(default_factory=ImageSegmentConfig)
+    sam2: Sam2Config = field(default_factory=Sam2Config)
+    prompts: PromptConfig = field(default_factory=PromptConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
     depth_tolerance_m: float = knob(0.5, "a point is visible within this depth of the nearest point of its "
                                     "depth-buffer cell (m; plus 5 % of the depth)", min_value=0.0, max_value=50.0)
@@ -59,6 +72,18 @@ class CameraStageConfig:
 
     def validate(self) -> None:
         check_knobs(self)
+        if self.segmenter == "sam2":
+            self.sam2.validate()
+
+
+def make_image_segmenter(config: CameraStageConfig) -> Segmenter | None:
+    """The promptable segmenter ``config.segmenter`` names (built once: SAM2 loads its checkpoint here, a
+    missing one is a clear error), None for the weights-free default."""
+    if config.segmenter != "sam2":
+        return None
+    from salt_segmentation.sam2_backend import Sam2Segmenter
+
+    return Sam2Segmenter(config.sam2)
 
 
 @dataclass
@@ -71,10 +96,13 @@ class CameraStageResult:
 
 def label_with_cameras(points: np.ndarray, labels: np.ndarray, views: list[CameraView],
                        is_ground: np.ndarray | None = None, config: CameraStageConfig | None = None,
-                       ) -> CameraStageResult:
+                       segmenter: Segmenter | None = None) -> CameraStageResult:
     """Refined labels of one scan (``points`` (N, 3) LiDAR frame, ``labels`` (N,) the LiDAR-only ids;
-    ``is_ground`` default: the ids below OBJECT_ID_BASE)."""
+    ``is_ground`` default: the ids below OBJECT_ID_BASE). ``segmenter``: the promptable one for
+    ``config.segmenter`` 'sam2' (default: built here, :func:`make_image_segmenter`; a stream builds it once)."""
     config = config or CameraStageConfig()
+    if config.segmenter == "sam2" and segmenter is None:
+        segmenter = make_image_segmenter(config)
     started, cpu_started = time.perf_counter(), time.process_time()
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     labels = np.asarray(labels).astype(np.uint32, copy=False)
@@ -98,8 +126,14 @@ def label_with_cameras(points: np.ndarray, labels: np.ndarray, views: list[Camer
         # only the part of the image the points cover is segmented, at the segmenter's resolution
         bounds = visible_bounds(association) if config.crop_to_points else None
         r0, r1, c0, c1 = bounds or (0, view.image.shape[0], 0, view.image.shape[1])
-        lab = image_lab(view.image[r0:r1, c0:c1], segments_config, bgr=view.bgr)
-        image_segments = segment_lab(lab, segments_config)
+        crop = view.image[r0:r1, c0:c1]
+        lab = image_lab(crop, segments_config, bgr=view.bgr) if colour is not None or segmenter is None else None
+        if segmenter is None:
+            image_segments = segment_lab(lab, segments_config)
+        else:
+            rgb = np.ascontiguousarray(crop[..., ::-1] if view.bgr else crop)
+            image_segments = prompted_image_segments(rgb, association, labels, is_ground, (r0, r1, c0, c1),
+                                                     segmenter, config.prompts)
         segs = point_segments(association, image_segments, (r0, r1, c0, c1))
         t2 = time.perf_counter()
         nearer = (segs >= 0) & (np.nan_to_num(association.depth_m, nan=np.inf) < depth)
