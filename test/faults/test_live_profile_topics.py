@@ -60,7 +60,8 @@ def test_live_profile_labels_every_cloud_of_a_10hz_robot_and_publishes_them(tmp_
 
 def test_live_is_the_default_profile_and_warns_about_a_silent_topic(tmp_path):
     """`salt live` (salt graph, no --profile) runs the live profile; a topic nobody publishes is said within
-    seconds, and a run that labelled nothing exits 5."""
+    seconds, and a run that labelled nothing exits 5. Started as a script's background job is (SIGINT
+    ignored, which Python's own Ctrl-C handling then leaves ignored), Ctrl-C still stops it."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(free_domain()))
     params = tmp_path / "live.yaml"
     params.write_text("odometry:\n  ros__parameters:\n    lidar_topics: [/lidar/nobody/points]\n"
@@ -68,7 +69,8 @@ def test_live_is_the_default_profile_and_warns_about_a_silent_topic(tmp_path):
     log = tmp_path / "salt.stderr"
     with open(log, "w") as handle:
         salt = subprocess.Popen([sys.executable, "-m", "salt_bringup.cli", "live", "--out", str(tmp_path / "run"),
-                                 "--params", str(params)], stderr=handle, stdout=subprocess.DEVNULL, env=env)
+                                 "--params", str(params)], stderr=handle, stdout=subprocess.DEVNULL, env=env,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
         wait_for(lambda: "warning: no publisher on '/lidar/nobody/points'" in log.read_text(), 180, "the warning", log)
         salt.send_signal(signal.SIGINT)

@@ -116,7 +116,10 @@ def main(argv: list[str] | None = None) -> int:
     from salt_bringup.label import run_label, run_live
     from salt_bringup.options import RunOptions
 
-    # SIGTERM / SIGHUP (a CI timeout, a closed terminal) stop the graph like Ctrl-C does.
+    # SIGTERM / SIGHUP (a CI timeout, a closed terminal) stop the graph like Ctrl-C does. And Ctrl-C is Ctrl-C
+    # even in a process started with SIGINT ignored (a background job of a script inherits SIG_IGN, and Python
+    # then installs no KeyboardInterrupt handler: `salt live` ran on after SIGINT and never wrote its run).
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     for sig in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, _interrupt)
     try:
