@@ -41,6 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--topics", nargs="+", required=True)
     parser.add_argument("--loops", type=int, default=1)
     parser.add_argument("--wait-s", type=float, default=240.0, help="how long to wait for salt, and for the labels")
+    parser.add_argument("--await", dest="awaited", nargs="+", default=[], help="topics whose subscribers must be "
+                        "there before the first message (default: the clouds'; a short bag of images is lost "
+                        "whole to a camera node that subscribes a moment later)")
     args = parser.parse_args(argv)
     store = get_typestore()
     rclpy.init()
@@ -61,8 +64,12 @@ def main(argv: list[str] | None = None) -> int:
     node.create_subscription(PointCloud2, graph_topics.LABELED_CLOUD,
                              lambda _: heard.__setitem__("clouds", heard["clouds"] + 1), keep_all)
     clouds = [t for t, m in types.items() if m == "sensor_msgs/msg/PointCloud2"]
+    awaited = args.awaited or clouds
+    unknown = sorted(set(awaited) - set(publishers))
+    if unknown:
+        parser.error(f"--await {' '.join(unknown)}: not among the topics published ({', '.join(sorted(publishers))})")
     deadline = time.monotonic() + args.wait_s
-    while any(publishers[t].get_subscription_count() < 1 for t in clouds) and time.monotonic() < deadline:
+    while any(publishers[t].get_subscription_count() < 1 for t in awaited) and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)
     first_ns, last_ns = messages[0][2], messages[-1][2]
     period_ns = max(last_ns - first_ns, 0) + 100_000_000  # a loop lasts the bag and one frame
