@@ -100,3 +100,16 @@ def test_a_random_tiny_sam2_runs_the_real_path_on_cpu() -> None:
     seen = result.point_segment >= 0
     assert seen.sum() > 500 and len(np.unique(result.point_segment[seen])) == 1
     assert result.labels.shape == labels.shape and result.ms["segment"] > 0
+
+
+def test_sam2_on_cuda_without_a_gpu_is_a_clear_error() -> None:
+    import pytest
+    import torch
+
+    from salt_camera.frame_refine import make_image_segmenter
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a CUDA device: the error is for machines without one")
+    with pytest.raises(ValueError, match=r"camera.sam2.device 'cuda': no CUDA device.*device: cpu"):
+        make_image_segmenter(CameraStageConfig(segmenter="sam2", sam2=Sam2Config(allow_random_weights=True)))
+    assert make_image_segmenter(CameraStageConfig()) is None

@@ -81,8 +81,14 @@ def make_image_segmenter(config: CameraStageConfig) -> Segmenter | None:
     missing one is a clear error), None for the weights-free default."""
     if config.segmenter != "sam2":
         return None
+    import torch
+
     from salt_segmentation.sam2_backend import Sam2Segmenter
 
+    devices = config.sam2.device_list or (config.sam2.device,)
+    if any(device.startswith("cuda") for device in devices) and not torch.cuda.is_available():
+        raise ValueError(f"camera.sam2.device {config.sam2.device!r}: no CUDA device on this machine; "
+                         "set camera.sam2.device: cpu (slow) or run the camera node where a GPU is")
     return Sam2Segmenter(config.sam2)
 
 
