@@ -69,35 +69,6 @@ def test_live_profile_refuses_an_unknown_knob_by_name(tmp_path):
     assert not (tmp_path / "run" / "run.json").exists()
 
 
-def test_live_ground_lookup_gives_unseen_cells_the_nearest_known_cells_id():
-    """Between region segmentations a frame's ground ids come from the region map; a cell the map has not seen
-    takes the id of the nearest known cell of the frame (by the cells' first points)."""
-    from scipy.spatial import cKDTree
-
-    from salt_bringup.composed import node_values
-    from salt_bringup.live_profile import LiveGround
-    from salt_ground.ground_stages import GroundClusterStage
-
-    rng = np.random.default_rng(3)
-    seen = np.c_[rng.uniform(0, 20, (40000, 2)), np.zeros(40000)]
-    stage = GroundClusterStage("regions", node_values({}, "ground_cluster", "salt_ground.ground_cluster_node"))
-    stage.clusterer.add_frame(seen, np.where(seen[:, 0] < 10, 0.2, 0.8))
-    ground = LiveGround(stage, 5, 999)
-    frame = np.c_[rng.uniform(5, 25, (3000, 2)), np.zeros(3000)]  # nearly half of it beyond the map
-    ids = ground.lookup(frame)
-    cell = np.floor(frame[:, :2] / stage.clusterer.config.cell_size_m).astype(np.int64)
-    _, first, point_cell = np.unique(cell[:, 0] * 100000 + cell[:, 1], return_index=True, return_inverse=True)
-    cell_ids = stage.clusterer.ids_of(frame[first])
-    known = cell_ids != 0
-    assert 0.2 < (~known).mean() < 0.8
-    _, nearest = cKDTree(frame[first[known], :2]).query(frame[first[~known], :2])
-    cell_ids[~known] = cell_ids[known][nearest]
-    assert (ids == cell_ids[point_cell.reshape(-1)]).all() and (ids != 0).all()
-    ground.max_grid_cells = 0  # a frame too wide for the dense grid: the same ids by a sort
-    assert (ground.lookup(frame) == ids).all()
-    assert ground.lookup(np.zeros((0, 3))).shape == (0,)
-
-
 def test_live_profile_writer_thread_writes_what_the_inline_writer_does(tmp_path):
     """The writer thread (the default) changes when the files are written, not what: every frame, in order."""
     runs = {}

@@ -8,6 +8,7 @@ of either kind (rclpy or rosbags); the IMU's samples go into ``gyro`` as they ar
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -152,7 +153,11 @@ class OdometryStage:
             return self.topics[0]
         return min(frame.clouds, key=lambda topic: frame.clouds[topic][0]) if frame.clouds else self.topics[0]
 
-    def push(self, frame: PendingFrame) -> OdometryFrame:
+    def push(self, frame: PendingFrame,
+             on_merged: Callable[[int, np.ndarray], None] | None = None) -> OdometryFrame:
+        """The frame merged, registered and deskewed. ``on_merged(frame_index, points)``, when given, sees the
+        merged points before the registration (e.g. to start the ground split on them elsewhere meanwhile);
+        the deskew then moves them in place."""
         index = self.frame_index
         self.frame_index += 1
         out = OdometryFrame(index, frame.stamp_ns, np.zeros(0), np.eye(4), False, [])
@@ -162,6 +167,8 @@ class OdometryStage:
         merged = merge_clouds(self._source_clouds(frame, out), self.extrinsics, self.normaliser, index)
         out.warnings.extend(merged.warnings)
         xyz = merged.xyz
+        if on_merged is not None:
+            on_merged(index, merged.points)
         pose, valid = self.odometry.register(xyz, merged.points["time"], self._imu_prior(frame.stamp_ns))
         if valid and self.deskew_cloud and len(xyz):
             moved = self.odometry.deskewed(xyz)

@@ -10,17 +10,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.lib.recfunctions import structured_to_unstructured
 
 from salt_aggregation.odometry_stage import OdometryFrame
 from salt_bringup.writer_core import SemanticKittiWriter, split_labels, write_run_summary
 from salt_common import topics as graph_topics
 from salt_common.bag import BagWriter
-from salt_common.pointcloud import structured
 from salt_common.typestore import TF_MESSAGE, make_point_labels, make_pointcloud2, tf_message
 
 __all__ = ["ComposedWriter", "StageClock"]
 
 IDENTITY = np.eye(4)
+LABELED_DTYPE = np.dtype([("x", np.float32), ("y", np.float32), ("z", np.float32), ("intensity", np.float32),
+                          ("label", np.uint32)])  # the labelled cloud of labels.mcap (packed, as the writer node's)
 
 
 class StageClock:
@@ -83,26 +85,29 @@ class ComposedWriter:
 
     def write_frame(self, frame: OdometryFrame, labels: np.ndarray) -> None:
         index, points, problems = frame.frame_index, frame.points, list(frame.warnings)
+        labels = np.asarray(labels, dtype=np.uint32)
         if len(labels) != len(points):
             problems.append(f"frame {index}: topic '{self.values['labels_topic']}', field 'labels': {len(labels)} "
                             f"labels for {len(points)} points; frame written unlabelled")
             labels = np.zeros(len(points), np.uint32)
         per_cloud = split_labels(labels, points["lidar_id"], points["point_index"], frame.source_point_counts)
+        xyzi = np.ascontiguousarray(structured_to_unstructured(points[["x", "y", "z", "intensity"]]),
+                                    dtype=np.float32)  # one strided copy (np.stack of the fields: four)
+        unique = np.unique(labels)  # once: the segment count and the SemanticKITTI writer's compact ids
         if self._bag():
-            self._write_mcap(frame, labels, per_cloud)
+            self._write_mcap(frame, labels, per_cloud, xyzi)
         if self.kitti:
-            xyzi = np.stack([points["x"], points["y"], points["z"], points["intensity"]], axis=1)
-            self.kitti.write_frame(index, xyzi, labels, frame.pose, frame.stamp_ns / 1e9)
+            self.kitti.write_frame(index, xyzi, labels, frame.pose, frame.stamp_ns / 1e9, unique=unique)
         self.frames_done += 1
         self.problems.extend(problems)
         self.frame_report.append({"frame": index, "points": int(len(points)),
-                                  "segments": int(len(np.unique(labels[labels > 0]))),
+                                  "segments": int(np.count_nonzero(unique)),
                                   "clouds": {t: int(n) for t, n in zip(frame.source_topics, frame.source_point_counts,
                                                                         strict=True)},
                                   "warnings": problems})
 
-    def _write_mcap(self, frame: OdometryFrame, labels: np.ndarray, per_cloud: list[np.ndarray]) -> None:
-        points = frame.points
+    def _write_mcap(self, frame: OdometryFrame, labels: np.ndarray, per_cloud: list[np.ndarray],
+                    xyzi: np.ndarray) -> None:
         for topic, stamp_ns, raw, cloud_labels in zip(frame.source_topics, frame.source_stamps_ns, frame.raw_clouds,
                                                       per_cloud, strict=True):
             label_topic = f"{graph_topics.LIDAR_LABELS_PREFIX}{lidar_name(topic)}"
@@ -110,7 +115,9 @@ class ComposedWriter:
             self.bag.write_raw(topic, "sensor_msgs/msg/PointCloud2", stamp_ns, self.raw.pop(id(raw)))
             self.bag.write(label_topic, "salt_msgs/msg/PointLabels", stamp_ns, make_point_labels(
                 cloud_labels, header_ns, raw.header.frame_id, frame.frame_index, topic, "segment_id"))
-        labeled = structured(x=points["x"], y=points["y"], z=points["z"], intensity=points["intensity"], label=labels)
+        labeled = np.empty(len(labels), LABELED_DTYPE)
+        labeled.view(np.float32).reshape(-1, 5)[:, :4] = xyzi
+        labeled["label"] = labels
         self.bag.write(graph_topics.LABELED_CLOUD, "sensor_msgs/msg/PointCloud2", frame.stamp_ns,
                        make_pointcloud2(labeled, frame.stamp_ns, self.base_frame))
         self._write_tf(frame)

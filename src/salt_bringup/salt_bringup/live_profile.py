@@ -4,7 +4,9 @@ The batch profile (the paper's: a superframe, eight renders and a segmentation f
 slow for a 10 Hz LiDAR on two cores. Here, in one process (the composed stages, no DDS):
 
 * per frame, at once: odometry, ground split, ground ids (the region segmentation every
-  ``ground_every_frames`` frames, in between the ids the region map holds for the frame's cells), object
+  ``ground_every_frames`` frames, in between the ids the region map holds for the frame's cells; split on
+  the merged cloud before its registration, ``live_ground``, which can run both in a process of their own),
+  object
   ids from the world voxel map (``salt_segmentation.live_map``: known voxels keep their id, new ones grow
   from their neighbours or get a provisional id), labels out (``on_labels``, the latency counted there),
   then written to the run folder on a writer thread of their own (``writer_thread``; in order, every frame);
@@ -34,7 +36,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from salt_aggregation.superframe import SuperframeConfig
 from salt_aggregation.sync import FrameSynchroniser, PendingFrame
@@ -42,14 +43,13 @@ from salt_alignment.pseudo_camera import PseudoCameraConfig
 from salt_bringup.composed import ComposedGraph, node_values, odometry_stage, replay, wire_pose
 from salt_bringup.composed_threads import EndOfFrames, StageThread
 from salt_bringup.composed_writer import ComposedWriter, StageClock
+from salt_bringup.live_ground import FrameGround, GroundSetup, world_of
 from salt_bringup.live_heavy import HeavyConfigs, HeavyWindow, HeavyWorker
 from salt_common.config import check_knobs, config_from_params, knob, param_specs
 from salt_common.params import values_from_mapping
 from salt_common.pointcloud import field_as, xyz_of
-from salt_common.wire import POINT_GROUND, POINT_OBJECT
-from salt_ground.ground_cluster import transform_points
-from salt_ground.ground_regions import GroundRegions
-from salt_ground.ground_stages import GroundClusterStage, GroundSplitStage, segment_labels, split_config
+from salt_common.wire import POINT_OBJECT
+from salt_ground.ground_stages import split_config
 from salt_segmentation.label_space import LabelSpace
 from salt_segmentation.live_map import LiveMapConfig, LiveObjectMap
 from salt_segmentation.segmentation_stage import pipeline_config
@@ -87,6 +87,11 @@ class LiveProfileConfig:
     odometry_points_per_voxel: int = knob(5, "points KISS-ICP's local map keeps per voxel (the batch profile: its "
                                           "default 20; fewer: each registration step searches fewer)",
                                           min_value=1, max_value=100)
+    ground_process: bool = knob(False, "the ground split (Patchwork++) and the ground ids in a process of their "
+                                "own, the split of a frame beside its registration (the same labels as inline): "
+                                "for machines with free cores; on the 2-vCPU machine it was slower (KISS-ICP "
+                                "23 -> 43 ms a frame beside a Patchwork++ loop: the two vCPUs share one core's "
+                                "caches)")
     writer_thread: bool = knob(True, "write the run folder on a thread of its own: a frame's labels go out "
                                "(published, latency counted) before its files are written")
     map: LiveMapConfig = field(default_factory=LiveMapConfig)
@@ -118,61 +123,6 @@ def live_section(user: dict, live: bool) -> dict:
     return section
 
 
-class LiveGround:
-    """Ground ids of every frame: the region segmentation on every n-th frame, a lookup in between."""
-
-    max_grid_cells = 1 << 22  # the lookup's dense grid of the frame's cells (a wider frame: a sort)
-
-    def __init__(self, stage: GroundClusterStage, every: int, unclustered_id: int) -> None:
-        self.stage, self.every, self.unclustered_id = stage, every, np.uint32(unclustered_id)
-        self.regions = stage.clusterer if isinstance(stage.clusterer, GroundRegions) else None
-        self._has_cells = False  # the region map holds a cell (from then on it always does)
-
-    def push(self, frame_index: int, points: np.ndarray, ground: np.ndarray, pose: np.ndarray,
-             world: np.ndarray) -> np.ndarray:
-        """Segment ids of one split cloud (``world``: its points in the odometry frame)."""
-        if self.regions is not None and not self._has_cells:
-            self._has_cells = self.regions.n_cells > 0
-        if self.regions is None or frame_index % self.every == 0 or not self._has_cells:
-            return self.stage.push(points, ground, pose)
-        ids = self.lookup(world[ground == POINT_GROUND])
-        ids[ids == 0] = self.unclustered_id
-        return segment_labels(ground, ids)
-
-    def lookup(self, world: np.ndarray) -> np.ndarray:
-        """Region ids of ground points (world frame) from the region map; a cell the map has not seen yet
-        takes the id of the nearest known cell of this frame (cells by their first point); 0 where the frame
-        knows none.
-
-        The frame's cells come from a dense grid over its extent (no sort of the points), the map is asked
-        once per cell, the nearest known cell once per unknown cell."""
-        if len(world) == 0:
-            return np.zeros(0, np.uint32)
-        size = self.regions.config.cell_size_m
-        i, j = (np.floor(world[:, axis] / size).astype(np.int64) for axis in (0, 1))  # contiguous: fast min/max
-        i -= i.min()
-        j -= j.min()
-        rows, width = int(i.max()) + 1, int(j.max()) + 1
-        if rows * width > self.max_grid_cells:  # a frame wider than ~400 m: cells by a sort
-            _, first, point_cell = np.unique((i << 32) + j, return_index=True, return_inverse=True)
-            point_cell = point_cell.reshape(-1)
-        else:
-            key = i * width + j
-            grid = np.full(rows * width, -1, np.int32)
-            grid[key[::-1]] = np.arange(len(key) - 1, -1, -1, dtype=np.int32)  # the last write wins: first point
-            cells = np.flatnonzero(grid >= 0)
-            first = grid[cells]  # the first point of each cell, cells in key order
-            grid[cells] = np.arange(len(cells), dtype=np.int32)
-            point_cell = grid[key]
-        cell_ids = self.regions.ids_of(world[first])
-        known = cell_ids != 0
-        if not known.all() and known.any():
-            tree = cKDTree(world[first[known], :2], balanced_tree=False, compact_nodes=False)  # built per frame
-            _, nearest = tree.query(world[first[~known], :2], k=1)
-            cell_ids[~known] = cell_ids[known][nearest]
-        return cell_ids[point_cell]
-
-
 class LiveGraph(ComposedGraph):
     """The composed graph's intake (clouds synchronised, IMU, odometry) with the live per-frame path."""
 
@@ -197,10 +147,10 @@ class LiveGraph(ComposedGraph):
         kiss_icp.prevoxel_m = self.config.odometry_prevoxel_voxels * kiss_icp.map_voxel_m
         kiss_icp.points_per_voxel = self.config.odometry_points_per_voxel
         split = node_values(params, "ground_split", "salt_ground.ground_split_node")
-        self.split = GroundSplitStage(split_config(split))
         space = LabelSpace()
-        self.ground = LiveGround(GroundClusterStage(cluster["method"], cluster), self.config.ground_every_frames,
-                                 space.unclustered_ground_id)
+        self.ground_setup = GroundSetup(split_config(split), cluster["method"], cluster,
+                                        self.config.ground_every_frames, space.unclustered_ground_id)
+        self.ground: FrameGround | None = None  # started by start()
         self.objects = LiveObjectMap(self.config.map, space.allocator().allocate, space.unsegmented_object_id)
         self.clock = StageClock()
         self.writer = ComposedWriter(out, node_values(params, "writer", "salt_bringup.writer_node"), odometry)
@@ -229,6 +179,7 @@ class LiveGraph(ComposedGraph):
         return HeavyConfigs(superframe, camera, pipeline, self.config.optimise_every_windows)
 
     def start(self) -> None:
+        self.ground = FrameGround(self.ground_setup, self.config.ground_process)
         if self.config.heavy:
             self.heavy = HeavyWorker(self.heavy_configs, wait=self.config.heavy_wait_start)
         if self.config.writer_thread:
@@ -237,7 +188,7 @@ class LiveGraph(ComposedGraph):
 
     def stop(self) -> None:
         self._join_writer()  # what was labelled is written
-        self._close_heavy()
+        self._close_workers()
         self.writer.interrupt(self.odometry.frame_index, self.clock)
         self._add_summary()
 
@@ -259,11 +210,15 @@ class LiveGraph(ComposedGraph):
         for warning in self.sync.unmatched:
             print(f"salt label: odometry: {warning}", file=sys.stderr)
         self._join_writer()
-        self._close_heavy()
+        self._close_workers()
         self.writer.finish(self.odometry.frame_index, self.clock)
         self._add_summary()
 
-    def _close_heavy(self) -> None:
+    def _close_workers(self) -> None:
+        if self.ground is not None:
+            self.ground.close()
+            self.writer.problems.extend(self.ground.problems)
+            self.ground = None
         if self.heavy is not None:
             self.heavy.abandon()  # what would come back now labels no frame any more: only the process ends
             for error in self.heavy.errors:
@@ -288,18 +243,20 @@ class LiveGraph(ComposedGraph):
     # --- one frame --------------------------------------------------------------------------
     def _run_frame(self, pending: PendingFrame) -> None:
         arrival = self.arrival_s.pop(id(pending), time.monotonic())
-        frame = self.clock.timed("odometry", self.odometry.push, pending)
+        frame = self.clock.timed("odometry", self.odometry.push, pending, self.ground.begin)
         for warning in frame.warnings:
             print(f"salt label: odometry: {warning}", file=sys.stderr)
         frame.pose = wire_pose(frame.pose)
-        ground, problem = self.clock.timed("ground_split", self.split.push, frame.points)
+        # with the ground process: the time waited for it (its split ran while the odometry registered)
+        ground, problem = self.clock.timed("ground_split", self.ground.split)
         if problem:
             print(f"salt label: ground_split: frame {frame.frame_index}: {problem}", file=sys.stderr)
-        xyz = np.ascontiguousarray(xyz_of(frame.points), dtype=np.float64)
-        world = transform_points(frame.pose, xyz)
-        labels = self.clock.timed("ground_cluster", self.ground.push, frame.frame_index, frame.points, ground,
-                                  frame.pose, world)
-        labels = self.clock.timed("live_map", self._object_labels, frame, ground, labels, xyz, world)
+        world = world_of(frame.points, frame.pose)
+        self.ground.post_ids(frame.frame_index, frame.points, frame.pose, world)
+        objects = ground == POINT_OBJECT
+        object_ids = self.clock.timed("live_map", self._object_ids, frame, objects, world)
+        labels = self.clock.timed("ground_cluster", self.ground.ids)  # ran beside the live map
+        labels[objects] = object_ids
         if self.write_thread is None:
             self.clock.timed("writer", self.writer.write_frame, frame, labels)
         if self.on_labels is not None:
@@ -309,18 +266,16 @@ class LiveGraph(ComposedGraph):
             self.write_thread.hand_over((frame, labels))
         self._feed_heavy()
 
-    def _object_labels(self, frame: Any, ground: np.ndarray, labels: np.ndarray, xyz: np.ndarray,
-                       world: np.ndarray) -> np.ndarray:
+    def _object_ids(self, frame: Any, objects: np.ndarray, world: np.ndarray) -> np.ndarray:
         for result in self.heavy.poll() if self.heavy is not None else []:
             self.objects.apply_heavy(result.frame_index, result.world_centres, result.voxel_labels)
             self.heavy_applied += 1
             self.heavy_lag_frames.append(frame.frame_index - result.frame_index)
-        objects = ground == POINT_OBJECT
-        labels = labels.copy()
-        labels[objects] = self.objects.label_points(frame.frame_index, world[objects])
-        self.window.append((frame.frame_index, frame.pose, xyz[objects].astype(np.float32),
-                            field_as(frame.points, "intensity", np.float32)[objects]))
-        return labels
+        ids = self.objects.label_points(frame.frame_index, world[objects])
+        if self.heavy is not None:  # the frames the next heavy window is made of
+            self.window.append((frame.frame_index, frame.pose, xyz_of(frame.points)[objects].astype(np.float32),
+                                field_as(frame.points, "intensity", np.float32)[objects]))
+        return ids
 
     def _feed_heavy(self) -> None:
         """The newest complete window to the heavy pass when it is free."""
@@ -338,6 +293,7 @@ class LiveGraph(ComposedGraph):
             "mode": "composed", "profile": "live",
             "latency_ms": {"p50": round(float(np.percentile(latency, 50)), 1),
                            "p95": round(float(np.percentile(latency, 95)), 1), "max": round(float(latency.max()), 1)},
+            "ground_process": self.config.ground_process,
             "heavy_windows": self.heavy.windows if self.heavy else 0, "heavy_applied": self.heavy_applied,
             "heavy_lag_frames_median": float(np.median(self.heavy_lag_frames)) if self.heavy_lag_frames else None,
             "live_map": {"voxels": len(self.objects), **self.objects.stats},

@@ -190,9 +190,11 @@ class SemanticKittiWriter:
         return current
 
     def write_frame(self, index: int, xyzi: np.ndarray, segment_ids: np.ndarray, pose: np.ndarray,
-                    stamp_s: float) -> None:
+                    stamp_s: float, unique: np.ndarray | None = None) -> None:
+        """``unique``: np.unique(segment_ids) when the caller has it."""
         segment_ids = np.asarray(segment_ids, dtype=np.uint32)
-        unique = np.unique(segment_ids)  # once a frame: the sequence choice and the compact ids both need it
+        if unique is None:  # once a frame: the sequence choice and the compact ids both need it
+            unique = np.unique(segment_ids)
         part = self._sequence_for(index, unique)
         local = part.local(index)
         instance = part.compact_ids(segment_ids, unique)
