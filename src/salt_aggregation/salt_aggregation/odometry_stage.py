@@ -117,6 +117,7 @@ class OdometryFrame:
     source_stamps_ns: list[int] = field(default_factory=list)
     source_point_counts: list[int] = field(default_factory=list)
     raw_clouds: list[Any] = field(default_factory=list)  # the frame's messages, in source_topics order
+    xyz: np.ndarray | None = None  # (N, 3) float32: the points' x, y, z contiguous (None: read them off points)
 
 
 def parse_extrinsics(topics: list[str], flat: list[float]) -> dict[str, np.ndarray]:
@@ -154,10 +155,10 @@ class OdometryStage:
         return min(frame.clouds, key=lambda topic: frame.clouds[topic][0]) if frame.clouds else self.topics[0]
 
     def push(self, frame: PendingFrame,
-             on_merged: Callable[[int, np.ndarray], None] | None = None) -> OdometryFrame:
-        """The frame merged, registered and deskewed. ``on_merged(frame_index, points)``, when given, sees the
-        merged points before the registration (e.g. to start the ground split on them elsewhere meanwhile);
-        the deskew then moves them in place."""
+             on_merged: Callable[[int, np.ndarray, np.ndarray], None] | None = None) -> OdometryFrame:
+        """The frame merged, registered and deskewed. ``on_merged(frame_index, points, xyz)``, when given, sees
+        the merged points (and their coordinates contiguous) before the registration (e.g. to split the ground
+        on the cloud as swept); the deskew then moves the points in place."""
         index = self.frame_index
         self.frame_index += 1
         out = OdometryFrame(index, frame.stamp_ns, np.zeros(0), np.eye(4), False, [])
@@ -168,14 +169,15 @@ class OdometryStage:
         out.warnings.extend(merged.warnings)
         xyz = merged.xyz
         if on_merged is not None:
-            on_merged(index, merged.points)
+            on_merged(index, merged.points, xyz)
         pose, valid = self.odometry.register(xyz, merged.points["time"], self._imu_prior(frame.stamp_ns))
         if valid and self.deskew_cloud and len(xyz):
             moved = self.odometry.deskewed(xyz)
             merged.points["x"], merged.points["y"], merged.points["z"] = moved[:, 0], moved[:, 1], moved[:, 2]
+            xyz = np.ascontiguousarray(moved, dtype=np.float32)
         if not valid:
             out.warnings.append(f"frame {index}: only {len(xyz)} points; pose kept from the previous frame")
-        out.points, out.pose, out.pose_valid = merged.points, pose, valid
+        out.points, out.pose, out.pose_valid, out.xyz = merged.points, pose, valid, xyz
         return out
 
     def _source_clouds(self, frame: PendingFrame, out: OdometryFrame) -> list[SourceCloud]:

@@ -103,9 +103,10 @@ class GroundSetup:
     unclustered_id: int
 
 
-def world_of(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """The points' coordinates in the odometry frame, float64 (what the live map and the ground ids read)."""
-    return transform_points(pose, np.ascontiguousarray(xyz_of(points), dtype=np.float64))
+def world_of(points: np.ndarray, pose: np.ndarray, xyz: np.ndarray | None = None) -> np.ndarray:
+    """The points' coordinates in the odometry frame, float64 (what the live map and the ground ids read);
+    ``xyz``: their (N, 3) float32 coordinates when the caller has them."""
+    return transform_points(pose, np.ascontiguousarray(xyz_of(points) if xyz is None else xyz, dtype=np.float64))
 
 
 class InlineGround:
@@ -118,8 +119,8 @@ class InlineGround:
         self._split: tuple[np.ndarray, str | None] = (np.zeros(0, np.uint8), None)
         self._ids = np.zeros(0, np.uint32)
 
-    def begin(self, frame_index: int, points: np.ndarray) -> None:
-        self._split = self.split_stage.push(points)
+    def begin(self, frame_index: int, points: np.ndarray, xyz: np.ndarray | None = None) -> None:
+        self._split = self.split_stage.push(points, xyz=xyz)
 
     def split(self) -> tuple[np.ndarray, str | None]:
         return self._split
@@ -256,7 +257,7 @@ class GroundProcess:
             raise GroundProcessLost(f"answered {reply!r} to {kind!r}")
         return detail
 
-    def begin(self, frame_index: int, points: np.ndarray) -> None:
+    def begin(self, frame_index: int, points: np.ndarray, xyz: np.ndarray | None = None) -> None:
         self._count = len(points)
         names = self._blocks(points.nbytes)
         np.ndarray(points.shape, points.dtype, buffer=self._request.memory.buf)[:] = points
@@ -320,12 +321,13 @@ class FrameGround:
         self.stage = InlineGround(self.setup)
         return self.stage
 
-    def begin(self, frame_index: int, points: np.ndarray) -> None:
+    def begin(self, frame_index: int, points: np.ndarray, xyz: np.ndarray | None = None) -> None:
+        """The split of a merged cloud starts (``xyz``: its coordinates contiguous, when the caller has them)."""
         self._frame = (frame_index, points)
         try:
-            self.stage.begin(frame_index, points)
+            self.stage.begin(frame_index, points, xyz)
         except GroundProcessLost as error:
-            self._go_inline(frame_index, error).begin(frame_index, points)
+            self._go_inline(frame_index, error).begin(frame_index, points, xyz)
 
     def split(self) -> tuple[np.ndarray, str | None]:
         try:

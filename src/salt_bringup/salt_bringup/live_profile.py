@@ -61,8 +61,9 @@ __all__ = ["LiveGraph", "LiveProfileConfig", "live_config", "live_section", "run
 class LiveProfileConfig:
     """The live profile's own knobs (ROS: ``live.<name>``)."""
 
-    ground_every_frames: int = knob(5, "the ground region segmentation runs on every n-th frame; the frames "
-                                    "between take the ids the region map holds for their cells", min_value=1)
+    ground_every_frames: int = knob(8, "the ground region segmentation (~80 ms on a 64-beam frame) runs on every "
+                                    "n-th frame; the frames between take the ids the region map holds for their "
+                                    "cells (5 -> 8: PQ within 0.1 on the simulated drives)", min_value=1)
     heavy_window_frames: int = knob(0, "frames of a heavy pass's superframe window (odd; 0 = the superframe "
                                     "stage's window_frames)", min_value=0, max_value=99)
     fusion_window_frames: int = knob(4, "the heavy pass's 4D NMS makes a frame final this many frames later "
@@ -251,7 +252,7 @@ class LiveGraph(ComposedGraph):
         ground, problem = self.clock.timed("ground_split", self.ground.split)
         if problem:
             print(f"salt label: ground_split: frame {frame.frame_index}: {problem}", file=sys.stderr)
-        world = world_of(frame.points, frame.pose)
+        world = world_of(frame.points, frame.pose, frame.xyz)
         self.ground.post_ids(frame.frame_index, frame.points, frame.pose, world)
         objects = ground == POINT_OBJECT
         object_ids = self.clock.timed("live_map", self._object_ids, frame, objects, world)

@@ -62,10 +62,12 @@ class GroundSplitStage:
     def __init__(self, config: GroundSplitConfig) -> None:
         self.splitter = GroundSplitter(config)
 
-    def push(self, points: np.ndarray, topic: str = "?") -> tuple[np.ndarray, str | None]:
-        """(labels, problem): a split that fails counts every point as an object and says why."""
+    def push(self, points: np.ndarray, topic: str = "?",
+             xyz: np.ndarray | None = None) -> tuple[np.ndarray, str | None]:
+        """(labels, problem): a split that fails counts every point as an object and says why. ``xyz``: the
+        points' (N, 3) float32 coordinates when the caller has them."""
         try:
-            return self.splitter.classify(xyz_of(points, topic)), None
+            return self.splitter.classify(xyz_of(points, topic) if xyz is None else xyz), None
         except (PointCloudError, ValueError, RuntimeError) as error:
             return np.zeros(len(points), np.uint8), f"ground split failed ({error}); every point counted as an object"
 
