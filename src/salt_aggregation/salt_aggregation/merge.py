@@ -66,7 +66,10 @@ def merge_clouds(sources: list[SourceCloud], extrinsics: dict[str, np.ndarray],
     A source that cannot be read (missing x/y/z, wrong type) contributes no points
     and a warning that names the topic, frame and field; the others go on.
     """
-    parts, coordinates, warnings = [], [], []
+    # first each source's points (a cloud with gaps: its finite ones), then one pass each into its slice of
+    # the merged arrays (no concatenation of the parts: a copy of every point of a multi-LiDAR frame)
+    pending: list[tuple[int, int, tuple]] = []  # (lidar id, points, how to fill them)
+    warnings: list[str] = []
     for lidar_id, source in enumerate(sources):
         try:
             columns = [field_as(source.points, name, np.float32, source.topic, kinds="f") for name in "xyz"]
@@ -86,25 +89,30 @@ def merge_clouds(sources: list[SourceCloud], extrinsics: dict[str, np.ndarray],
         transform = extrinsics.get(source.topic)
         if any_non_finite(*columns):
             part, xyz_base = _merge_with_gaps(source, intensity, transform, normaliser, frame_index, warnings)
+            pending.append((lidar_id, len(part), ("gaps", part, xyz_base)))
         else:  # dense clouds (the usual case): one compiled pass, no gathers
-            part = np.empty(len(intensity), dtype=MERGED_DTYPE)
-            xyz_base = np.empty((len(intensity), 3), dtype=np.float32)
+            pending.append((lidar_id, len(intensity), ("dense", source, columns, intensity, transform)))
+    total = sum(count for _, count, _ in pending)
+    points = np.empty(total, dtype=MERGED_DTYPE)
+    coordinates = np.empty((total, 3), dtype=np.float32)
+    start = 0
+    for lidar_id, count, fill in pending:
+        part, xyz_base = points[start:start + count], coordinates[start:start + count]
+        if fill[0] == "gaps":
+            part[...], xyz_base[...] = fill[1], fill[2]
+        else:
+            _, source, columns, intensity, transform = fill
             if transform is not None:  # a LiDAR mounted off the base frame
                 moved = transform_points(transform, np.stack(columns, axis=1))
                 columns = [moved[:, 0], moved[:, 1], moved[:, 2]]
             merge_dense(*columns, intensity, np.float32(normaliser.scale_for(source.topic, intensity)),
                         part["x"], part["y"], part["z"], part["intensity"], xyz_base)
-            part["point_index"] = np.arange(len(part), dtype=np.uint32)
+            part["point_index"] = np.arange(count, dtype=np.uint32)
             part["ring"] = _optional(source.points, "ring", np.uint16, slice(None))
             part["time"] = _optional(source.points, "time", np.float32, slice(None))
         part["lidar_id"] = lidar_id
-        parts.append(part)
-        coordinates.append(xyz_base)
-    if not parts:
-        return MergeResult(np.zeros(0, dtype=MERGED_DTYPE), warnings, np.zeros((0, 3), np.float32))
-    if len(parts) == 1:
-        return MergeResult(parts[0], warnings, coordinates[0])
-    return MergeResult(np.concatenate(parts), warnings, np.concatenate(coordinates))
+        start += count
+    return MergeResult(points, warnings, coordinates)
 
 
 def _merge_with_gaps(source: SourceCloud, intensity: np.ndarray, transform: np.ndarray | None,
