@@ -11,8 +11,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from ros_helpers import free_domain, wait_for
+from rosbags.highlevel import AnyReader
 
 pytestmark = pytest.mark.faults
 BAG = Path(__file__).resolve().parents[2] / "bags" / "urban64.mcap"
@@ -56,6 +58,15 @@ def test_live_profile_labels_every_cloud_of_a_10hz_robot_and_publishes_them(tmp_
     assert "frames labelled" in stderr and "latency p50" in stderr
     # no extrinsics given: the LiDAR's mount from the robot's /tf_static, by the clouds' frame id
     assert "topic '/lidar/hdl64/points': frame 'hdl64' at (0.000, 0.000, 1.730) m in 'base_link'" in stderr
+    # labels.mcap stores the labelled clouds the node published (their bytes kept): the frames' labels
+    sequence = tmp_path / "run" / "semantic_kitti" / "sequences" / "00" / "presegments"
+    with AnyReader([tmp_path / "run" / "labels.mcap"]) as reader:
+        clouds = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(
+            connections=[c for c in reader.connections if c.topic == "/salt/labeled_cloud"])]
+    assert len(clouds) == sent
+    for index, cloud in enumerate(clouds):
+        labels = np.frombuffer(cloud.data, np.uint32).reshape(-1, 5)[:, 4]
+        assert (labels == np.fromfile(sequence / f"{index:06d}.label", np.uint32)).all(), index
 
 
 def test_live_is_the_default_profile_and_warns_about_a_silent_topic(tmp_path):

@@ -18,7 +18,9 @@ from salt_common import topics as graph_topics
 from salt_common.bag import BagWriter
 from salt_common.typestore import TF_MESSAGE, make_point_labels, make_pointcloud2, tf_message
 
-__all__ = ["ComposedWriter", "StageClock"]
+CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
+
+__all__ = ["ComposedWriter", "StageClock", "labeled_cloud"]
 
 IDENTITY = np.eye(4)
 LABELED_DTYPE = np.dtype([("x", np.float32), ("y", np.float32), ("z", np.float32), ("intensity", np.float32),
@@ -47,6 +49,18 @@ def lidar_name(topic: str) -> str:
     return parts[1] if len(parts) >= 3 and parts[0] == "lidar" else "_".join(parts) or "lidar"
 
 
+def labeled_cloud(frame: OdometryFrame, labels: np.ndarray, base_frame: str,
+                  xyzi: np.ndarray | None = None) -> Any:
+    """The frame's labelled PointCloud2 (x, y, z, intensity, label; ``xyzi``: the first four contiguous, when
+    the caller has them), as labels.mcap and the live node's labelled-cloud topic carry it."""
+    if xyzi is None:
+        xyzi = structured_to_unstructured(frame.points[["x", "y", "z", "intensity"]])
+    labeled = np.empty(len(labels), LABELED_DTYPE)
+    labeled.view(np.float32).reshape(-1, 5)[:, :4] = xyzi
+    labeled["label"] = labels
+    return make_pointcloud2(labeled, frame.stamp_ns, base_frame)
+
+
 class ComposedWriter:
     """``write_frame(frame, labels)`` per labelled frame in order; ``finish`` writes run.json."""
 
@@ -63,6 +77,7 @@ class ComposedWriter:
         self.tf_static: dict[str, tuple[str, np.ndarray]] = {}
         self.first_stamp_ns: int | None = None
         self.raw: dict[int, bytes] = {}  # id of a deserialised cloud -> its CDR bytes from the bag
+        self.labeled_cdr: dict[int, bytes] = {}  # frame index -> its labelled cloud, serialised for a publisher
         self.inputs: dict[str, int] = {}
         self.frames_done = 0
         self.frame_report: list[dict] = []
@@ -82,6 +97,12 @@ class ComposedWriter:
         if self.bag is None and self.values["write_mcap"]:
             self.bag = BagWriter(self.run_dir / "labels.mcap", compression=self.values["mcap_compression"]).__enter__()
         return self.bag
+
+    def keep_labeled_cloud(self, frame: OdometryFrame, cdr: bytes) -> None:
+        """The frame's labelled cloud as a publisher serialised it: labels.mcap takes these bytes (the same
+        message) instead of making it again."""
+        if self.values["write_mcap"]:
+            self.labeled_cdr[frame.frame_index] = cdr
 
     def write_frame(self, frame: OdometryFrame, labels: np.ndarray) -> None:
         index, points, problems = frame.frame_index, frame.points, list(frame.warnings)
@@ -115,11 +136,10 @@ class ComposedWriter:
             self.bag.write_raw(topic, "sensor_msgs/msg/PointCloud2", stamp_ns, self.raw.pop(id(raw)))
             self.bag.write(label_topic, "salt_msgs/msg/PointLabels", stamp_ns, make_point_labels(
                 cloud_labels, header_ns, raw.header.frame_id, frame.frame_index, topic, "segment_id"))
-        labeled = np.empty(len(labels), LABELED_DTYPE)
-        labeled.view(np.float32).reshape(-1, 5)[:, :4] = xyzi
-        labeled["label"] = labels
-        self.bag.write(graph_topics.LABELED_CLOUD, "sensor_msgs/msg/PointCloud2", frame.stamp_ns,
-                       make_pointcloud2(labeled, frame.stamp_ns, self.base_frame))
+        cdr = self.labeled_cdr.pop(frame.frame_index, None)
+        if cdr is None:
+            cdr = self.bag.serialize(labeled_cloud(frame, labels, self.base_frame, xyzi), CLOUD_TYPE)
+        self.bag.write_raw(graph_topics.LABELED_CLOUD, CLOUD_TYPE, frame.stamp_ns, cdr)
         self._write_tf(frame)
 
     def _write_tf(self, frame: OdometryFrame) -> None:

@@ -26,12 +26,12 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, PointCloud2
 
 from salt_aggregation.tf_extrinsics import TfExtrinsics
+from salt_bringup.composed_writer import labeled_cloud
 from salt_bringup.live_profile import LiveGraph
 from salt_bringup.monitor import TopicWatch, publisher_reliabilities
 from salt_common import topics as graph_topics
-from salt_common.pointcloud import structured
 from salt_common.ros_stage import data_qos, sensor_qos, tf_static_qos
-from salt_common.typestore import get_typestore, make_point_labels, make_pointcloud2
+from salt_common.typestore import get_typestore, make_point_labels
 from salt_msgs.msg import PointLabels
 
 __all__ = ["LiveProfileNode", "run_live_profile_node", "run_on_robot"]
@@ -113,13 +113,13 @@ class LiveProfileNode(Node):
             self.failure = error
 
     def _publish(self, frame: Any, labels: np.ndarray) -> None:
-        points, base = frame.points, self.graph.writer.base_frame
+        base = self.graph.writer.base_frame
         self.labels_pub.publish(bytes(self.store.serialize_cdr(make_point_labels(
             labels, frame.stamp_ns, base, frame.frame_index, graph_topics.SCAN, "segment_id"),
             "salt_msgs/msg/PointLabels")))
-        labeled = structured(x=points["x"], y=points["y"], z=points["z"], intensity=points["intensity"], label=labels)
-        self.cloud_pub.publish(bytes(self.store.serialize_cdr(make_pointcloud2(labeled, frame.stamp_ns, base),
-                                                              CLOUD_TYPE)))
+        cdr = bytes(self.store.serialize_cdr(labeled_cloud(frame, labels, base), CLOUD_TYPE))
+        self.cloud_pub.publish(cdr)
+        self.graph.writer.keep_labeled_cloud(frame, cdr)  # labels.mcap stores the same bytes
 
 
 def run_live_profile_node(params: dict, out: Path, reliability: str, domain_id: int

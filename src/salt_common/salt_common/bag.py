@@ -83,7 +83,11 @@ class BagWriter:
             shutil.rmtree(self._folder)
 
     def write(self, topic: str, msgtype: str, stamp_ns: int, msg: Any) -> None:
-        self.write_raw(topic, msgtype, stamp_ns, self._store.serialize_cdr(msg, msgtype))
+        self.write_raw(topic, msgtype, stamp_ns, self.serialize(msg, msgtype))
+
+    def serialize(self, msg: Any, msgtype: str) -> memoryview:
+        """The CDR bytes ``write`` would store for ``msg``."""
+        return self._store.serialize_cdr(msg, msgtype)
 
     def write_raw(self, topic: str, msgtype: str, stamp_ns: int, cdr: bytes | memoryview) -> None:
         connection = self._connections.get(topic)
