@@ -79,8 +79,10 @@ class LiveProfileConfig:
     odometry_threads: int = knob(1, "threads of KISS-ICP's preprocessing and registration (0 = one per core; "
                                  "the writer thread and the heavy pass, when on, have the other core)",
                                  min_value=0, max_value=64)
-    odometry_convergence: float = knob(1e-3, "KISS-ICP's registration stops when an update is below this (m / rad; "
-                                       "the batch profile: KISS-ICP's default 1e-4)", min_value=1e-6, max_value=0.1)
+    odometry_convergence: float = knob(3e-3, "KISS-ICP's registration stops when an update is below this (m / rad; "
+                                       "the batch profile: KISS-ICP's default 1e-4; 1e-3 -> 3e-3: odometry 3-5 ms "
+                                       "less a frame, PQ +0.3 / +0.4 / -0.6 on the dense urban / campus / indoor "
+                                       "drives)", min_value=1e-6, max_value=0.1)
     odometry_prevoxel_voxels: float = knob(0.5, "> 0: each cloud thinned to its first point per cell of this many "
                                            "odometry voxels (odometry.voxel_size_m) before KISS-ICP copies it in "
                                            "(0.5: the cell KISS-ICP keeps one point of anyway); 0: all points, as "
