@@ -40,6 +40,9 @@ class StageClock:
         finally:
             self.ms.setdefault(stage, []).append((time.perf_counter() - started) * 1e3)
 
+    def record(self, stage: str, ms: float) -> None:
+        self.ms.setdefault(stage, []).append(ms)
+
     def medians(self) -> dict[str, float]:
         return {stage: float(np.median(values)) for stage, values in sorted(self.ms.items()) if stage != "writer"}
 

@@ -168,6 +168,7 @@ class LiveGraph(ComposedGraph):
         self.heavy_lag_frames: list[int] = []
         self.on_labels: Callable[[Any, np.ndarray], None] | None = None  # e.g. publish them (live_node)
         self.write_thread: StageThread | None = None  # started by start() (writer_thread)
+        self._split_ms = 0.0  # the current frame's ground split so far (started within the odometry's push)
 
     def _heavy_configs(self, params: dict) -> HeavyConfigs:
         superframe: SuperframeConfig = config_from_params(
@@ -246,19 +247,28 @@ class LiveGraph(ComposedGraph):
     # --- one frame --------------------------------------------------------------------------
     def _run_frame(self, pending: PendingFrame) -> None:
         arrival = self.arrival_s.pop(id(pending), time.monotonic())
-        frame = self.clock.timed("odometry", self.odometry.push, pending, self.ground.begin)
+        started = time.perf_counter()
+        self._split_ms = 0.0
+        frame = self.odometry.push(pending, self._begin_split)
+        split_started = time.perf_counter()
+        ground, problem = self.ground.split()  # with the ground process: waits for it (it ran beside the odometry)
+        split_ms = self._split_ms + (time.perf_counter() - split_started) * 1e3
+        self.clock.record("odometry", (split_started - started) * 1e3 - self._split_ms)
+        self.clock.record("ground_split", split_ms)
         for warning in frame.warnings:
             print(f"salt label: odometry: {warning}", file=sys.stderr)
         frame.pose = wire_pose(frame.pose)
-        # with the ground process: the time waited for it (its split ran while the odometry registered)
-        ground, problem = self.clock.timed("ground_split", self.ground.split)
         if problem:
             print(f"salt label: ground_split: frame {frame.frame_index}: {problem}", file=sys.stderr)
         world = world_of(frame.points, frame.pose, frame.xyz)
+        ids_started = time.perf_counter()
         self.ground.post_ids(frame.frame_index, frame.points, frame.pose, world)
+        ids_ms = (time.perf_counter() - ids_started) * 1e3
         objects = ground == POINT_OBJECT
         object_ids = self.clock.timed("live_map", self._object_ids, frame, objects, world)
-        labels = self.clock.timed("ground_cluster", self.ground.ids)  # ran beside the live map
+        ids_started = time.perf_counter()
+        labels = self.ground.ids()  # with the ground process: ran beside the live map
+        self.clock.record("ground_cluster", ids_ms + (time.perf_counter() - ids_started) * 1e3)
         labels[objects] = object_ids
         if self.write_thread is None:
             self.clock.timed("writer", self.writer.write_frame, frame, labels)
@@ -268,6 +278,12 @@ class LiveGraph(ComposedGraph):
         if self.write_thread is not None:
             self.write_thread.hand_over((frame, labels))
         self._feed_heavy()
+
+    def _begin_split(self, frame_index: int, points: np.ndarray, xyz: np.ndarray) -> None:
+        """The odometry's merged cloud to the ground split (its time counted as the split's, not the odometry's)."""
+        started = time.perf_counter()
+        self.ground.begin(frame_index, points, xyz)
+        self._split_ms = (time.perf_counter() - started) * 1e3
 
     def _object_ids(self, frame: Any, objects: np.ndarray, world: np.ndarray) -> np.ndarray:
         for result in self.heavy.poll() if self.heavy is not None else []:
