@@ -12,9 +12,11 @@ each loop's header stamps moved on by the bag's duration (a soak longer than the
 from __future__ import annotations
 
 import argparse
+import struct
 import time
+from typing import Any
 
-__all__ = ["main"]
+__all__ = ["main", "shifted"]
 
 TYPES = {"sensor_msgs/msg/PointCloud2": ("sensor_msgs.msg", "PointCloud2"),
          "sensor_msgs/msg/Imu": ("sensor_msgs.msg", "Imu"),
@@ -22,6 +24,21 @@ TYPES = {"sensor_msgs/msg/PointCloud2": ("sensor_msgs.msg", "PointCloud2"),
          "sensor_msgs/msg/CompressedImage": ("sensor_msgs.msg", "CompressedImage"),
          "sensor_msgs/msg/CameraInfo": ("sensor_msgs.msg", "CameraInfo"),
          "tf2_msgs/msg/TFMessage": ("tf2_msgs.msg", "TFMessage")}  # /tf_static: transient local, published once
+HEADER_FIRST = {msgtype for msgtype in TYPES if not msgtype.startswith("tf2_msgs")}
+
+
+def shifted(store: Any, data: bytes, msgtype: str, shift_ns: int) -> bytes:
+    """The message with its header stamp ``shift_ns`` later. Little-endian CDR whose first field is a
+    std_msgs/Header (clouds, IMU): the stamp patched in place at bytes 4..12; otherwise a round trip."""
+    if data[:2] == b"\x00\x01" and msgtype in HEADER_FIRST:
+        sec, nanosec = struct.unpack_from("<iI", data, 4)
+        out = bytearray(data)
+        struct.pack_into("<iI", out, 4, *divmod(sec * 1_000_000_000 + nanosec + shift_ns, 1_000_000_000))
+        return bytes(out)
+    msg = store.deserialize_cdr(data, msgtype)
+    stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec + shift_ns
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
+    return bytes(store.serialize_cdr(msg, msgtype))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -57,12 +74,13 @@ def main(argv: list[str] | None = None) -> int:
         qos = tf_static_qos() if msgtype.startswith("tf2_msgs") else keep_all
         publishers[topic] = node.create_publisher(getattr(importlib.import_module(module), name), topic, qos)
     heard = {"labels": 0, "clouds": 0}
+    # counted, not read: raw subscriptions (no message conversion on the machine the labeller shares)
     node.create_subscription(PointLabels, graph_topics.LABELS,
-                             lambda _: heard.__setitem__("labels", heard["labels"] + 1), keep_all)
+                             lambda _: heard.__setitem__("labels", heard["labels"] + 1), keep_all, raw=True)
     from sensor_msgs.msg import PointCloud2
 
     node.create_subscription(PointCloud2, graph_topics.LABELED_CLOUD,
-                             lambda _: heard.__setitem__("clouds", heard["clouds"] + 1), keep_all)
+                             lambda _: heard.__setitem__("clouds", heard["clouds"] + 1), keep_all, raw=True)
     clouds = [t for t, m in types.items() if m == "sensor_msgs/msg/PointCloud2"]
     awaited = args.awaited or clouds
     unknown = sorted(set(awaited) - set(publishers))
@@ -82,12 +100,7 @@ def main(argv: list[str] | None = None) -> int:
             due = started + (log_ns - first_ns + shift) / 1e9
             while time.monotonic() < due:
                 rclpy.spin_once(node, timeout_sec=min(0.002, max(due - time.monotonic(), 0.0)))
-            data = bytes(raw)
-            if shift:
-                msg = store.deserialize_cdr(data, msgtype)
-                stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec + shift
-                msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 1_000_000_000)
-                data = bytes(store.serialize_cdr(msg, msgtype))
+            data = shifted(store, bytes(raw), msgtype, shift) if shift else bytes(raw)
             publishers[topic].publish(data)
             sent += topic in clouds
     print(f"sent {sent}", flush=True)
