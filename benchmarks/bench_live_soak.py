@@ -3,7 +3,7 @@
 A bag is played as a robot would publish it (`python -m salt_bringup.robot_replay`, the recorded CDR
 bytes at the recorded rate, looped with shifted stamps for longer soaks); `salt live --profile live`
 labels what arrives until the publisher has heard the labels of every cloud back (or gave up), then
-Ctrl-C. Printed: clouds sent, frames labelled, labels heard back on /salt/labels, frames dropped
+Ctrl-C. Printed: frames sent (a cloud of each LiDAR), frames labelled, labels heard back on /salt/labels, frames dropped
 (sent - labelled), latency p50 / p95 / max (run.json), and the RSS of the `salt` process tree at each
 tenth of the run (flat, or growing with a backlog when the machine cannot keep up).
 
@@ -47,6 +47,8 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=100)
     parser.add_argument("--seed", type=int, default=11)
     parser.add_argument("--loops", type=int, default=10, help="times the bag is played (frames x loops in all)")
+    parser.add_argument("--indoor", action="store_true", help="the indoor ground split (floor and ceiling; implied by "
+                        "--scenario indoor)")
     parser.add_argument("--work", type=Path)
     args = parser.parse_args()
     work = args.work or Path(tempfile.mkdtemp(prefix="salt-soak-"))
@@ -64,7 +66,9 @@ def main() -> None:
     lease.release()
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(lease.domain_id))
     params = work / "live.yaml"
-    indoor = "    indoor: true\n" if args.scenario == "indoor" else ""
+    indoor = "    indoor: true\n" if args.indoor or args.scenario == "indoor" else ""
+    # the robot's mounts too, as a robot publishes them (without them salt live merges the clouds unmoved)
+    static = [t for t, kind in summary.topics.items() if kind == "tf2_msgs/msg/TFMessage" and t == "/tf_static"]
     params.write_text("odometry:\n  ros__parameters:\n    lidar_topics: [" + ", ".join(summary.lidar_topics) + "]\n"
                       + (f"    imu_topic: {imu[0]}\n" if imu else "") + "    sensor_reliability: reliable\n"
                       + (f"ground_split:\n  ros__parameters:\n{indoor}" if indoor else ""))
@@ -87,7 +91,8 @@ def main() -> None:
     started = time.monotonic()
     with open(robot_log, "w") as handle:
         robot = subprocess.run([sys.executable, "-m", "salt_bringup.robot_replay", str(bag), "--topics",
-                                *summary.lidar_topics, *imu, "--loops", str(args.loops), "--wait-s", "1800"],
+                                *summary.lidar_topics, *imu, *static, "--loops", str(args.loops), "--wait-s",
+                                "1800"],
                                env=env, stdout=handle, stderr=subprocess.STDOUT)
     salt.send_signal(signal.SIGINT)
     code = salt.wait(timeout=1800)
@@ -100,7 +105,7 @@ def main() -> None:
     latency = run.get("latency_ms") or {}
     tenths = [rss[min(len(rss) - 1, round(i * (len(rss) - 1) / 10))][1] for i in range(11)] if rss else []
     print(f"{bag.name}: salt exit {code}, publisher exit {robot.returncode}, {time.monotonic() - started:.0f} s")
-    print(f"clouds sent {sent}, frames labelled {run['frames_out']}, labels heard back {heard[0]} (labelled clouds "
+    print(f"frames sent {sent}, frames labelled {run['frames_out']}, labels heard back {heard[0]} (labelled clouds "
           f"{heard[1]}), frames dropped {sent - run['frames_out']}")
     print(f"latency p50 {latency.get('p50')} ms, p95 {latency.get('p95')} ms, max {latency.get('max')} ms; "
           f"heavy windows {run.get('heavy_windows')}, landed {run.get('heavy_applied')}")

@@ -20,7 +20,10 @@ pytestmark = pytest.mark.faults
 BAG = Path(__file__).resolve().parents[2] / "bags" / "urban64.mcap"
 LIDAR, IMU = "/lidar/hdl64/points", "/imu"
 
-def test_live_profile_labels_every_cloud_of_a_10hz_robot_and_publishes_them(tmp_path):
+@pytest.mark.parametrize("labels_only", [False, True], ids=["cloud-listener", "no-cloud-listener"])
+def test_live_profile_labels_every_cloud_of_a_10hz_robot_and_publishes_them(tmp_path, labels_only):
+    """With no subscriber on /salt/labeled_cloud the node makes no labelled cloud; labels.mcap gets it all the
+    same (the writer makes it)."""
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_DOMAIN_ID=str(free_domain()))
     params = tmp_path / "live.yaml"
     params.write_text(f"odometry:\n  ros__parameters:\n    lidar_topics: [{LIDAR}]\n    imu_topic: {IMU}\n"
@@ -32,7 +35,7 @@ def test_live_profile_labels_every_cloud_of_a_10hz_robot_and_publishes_them(tmp_
                                 stdout=subprocess.DEVNULL, env=env)
     with open(robot_log, "w") as handle:
         robot = subprocess.Popen([sys.executable, "-m", "salt_bringup.robot_replay", str(BAG), "--topics", LIDAR, IMU,
-                                  "/tf_static"],
+                                  "/tf_static", *(["--labels-only"] if labels_only else [])],
                                  env=env, stdout=handle, stderr=subprocess.STDOUT)
     try:
         wait_for(lambda: "heard" in robot_log.read_text() or robot.poll() is not None, 480,
@@ -46,7 +49,8 @@ def test_live_profile_labels_every_cloud_of_a_10hz_robot_and_publishes_them(tmp_
                 process.wait()
     said = robot_log.read_text()
     sent = int(said.split("sent ")[1].split()[0])
-    labels_heard, clouds_heard = (int(v) for v in said.split("heard ")[1].split()[:2])
+    labels_heard, clouds_heard = said.split("heard ")[1].split()[:2]
+    labels_heard, clouds_heard = int(labels_heard), (int(labels_heard) if labels_only else int(clouds_heard))
     stderr = log.read_text()
     assert code == 0, stderr[-3000:]
     assert sent == 20

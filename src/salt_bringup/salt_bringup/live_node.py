@@ -117,6 +117,8 @@ class LiveProfileNode(Node):
         self.labels_pub.publish(bytes(self.store.serialize_cdr(make_point_labels(
             labels, frame.stamp_ns, base, frame.frame_index, graph_topics.SCAN, "segment_id"),
             "salt_msgs/msg/PointLabels")))
+        if self.cloud_pub.get_subscription_count() == 0:
+            return  # nobody shows the labelled cloud now (no RViz / Foxglove): labels.mcap's writer makes it
         cdr = bytes(self.store.serialize_cdr(labeled_cloud(frame, labels, base), CLOUD_TYPE))
         self.cloud_pub.publish(cdr)
         self.graph.writer.keep_labeled_cloud(frame, cdr)  # labels.mcap stores the same bytes

@@ -4,7 +4,8 @@ it sent and heard (for the live tests and the live soak benchmark).
 
     python -m salt_bringup.robot_replay BAG --topics /lidar/hdl64/points /imu [--loops N] [--wait-s 240]
 
-Prints ``sent N`` once everything is published and ``heard L C`` (PointLabels on /salt/labels, labelled
+Prints ``sent N`` once everything is published (N frames: the clouds of the LiDAR that sent most; a
+multi-LiDAR rig's frame is one cloud of each) and ``heard L C`` (PointLabels on /salt/labels, labelled
 clouds on /salt/labeled_cloud) when both reached N or the wait ran out. ``--loops N`` plays the bag N times,
 each loop's header stamps moved on by the bag's duration (a soak longer than the bag).
 """
@@ -57,6 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("bag")
     parser.add_argument("--topics", nargs="+", required=True)
     parser.add_argument("--loops", type=int, default=1)
+    parser.add_argument("--labels-only", action="store_true", help="listen for the labels only, not the labelled "
+                        "clouds (no subscriber on /salt/labeled_cloud: `heard L -`)")
     parser.add_argument("--wait-s", type=float, default=240.0, help="how long to wait for salt, and for the labels")
     parser.add_argument("--await", dest="awaited", nargs="+", default=[], help="topics whose subscribers must be "
                         "there before the first message (default: the clouds'; a short bag of images is lost "
@@ -79,8 +82,11 @@ def main(argv: list[str] | None = None) -> int:
                              lambda _: heard.__setitem__("labels", heard["labels"] + 1), keep_all, raw=True)
     from sensor_msgs.msg import PointCloud2
 
-    node.create_subscription(PointCloud2, graph_topics.LABELED_CLOUD,
-                             lambda _: heard.__setitem__("clouds", heard["clouds"] + 1), keep_all, raw=True)
+    if args.labels_only:
+        del heard["clouds"]
+    else:
+        node.create_subscription(PointCloud2, graph_topics.LABELED_CLOUD,
+                                 lambda _: heard.__setitem__("clouds", heard["clouds"] + 1), keep_all, raw=True)
     clouds = [t for t, m in types.items() if m == "sensor_msgs/msg/PointCloud2"]
     awaited = args.awaited or clouds
     unknown = sorted(set(awaited) - set(publishers))
@@ -91,23 +97,26 @@ def main(argv: list[str] | None = None) -> int:
         rclpy.spin_once(node, timeout_sec=0.1)
     first_ns, last_ns = messages[0][2], messages[-1][2]
     period_ns = max(last_ns - first_ns, 0) + 100_000_000  # a loop lasts the bag and one frame
-    started, sent = time.monotonic(), 0
+    started = time.monotonic()
+    sent_per_topic = dict.fromkeys(clouds, 0)
     for loop in range(args.loops):
         shift = loop * period_ns
         for topic, msgtype, log_ns, raw in messages:
             if loop and msgtype.startswith("tf2_msgs"):
                 continue  # static transforms once
             due = started + (log_ns - first_ns + shift) / 1e9
-            while time.monotonic() < due:
-                rclpy.spin_once(node, timeout_sec=min(0.002, max(due - time.monotonic(), 0.0)))
+            while (remaining := due - time.monotonic()) > 0:  # woken by what it hears, else at the due time
+                rclpy.spin_once(node, timeout_sec=remaining)
             data = shifted(store, bytes(raw), msgtype, shift) if shift else bytes(raw)
             publishers[topic].publish(data)
-            sent += topic in clouds
+            if topic in sent_per_topic:
+                sent_per_topic[topic] += 1
+    sent = max(sent_per_topic.values(), default=0)  # frames: one cloud of each LiDAR, one label message back
     print(f"sent {sent}", flush=True)
     deadline = time.monotonic() + args.wait_s
     while min(heard.values()) < sent and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.1)
-    print(f"heard {heard['labels']} {heard['clouds']}", flush=True)
+    print(f"heard {heard['labels']} {heard.get('clouds', '-')}", flush=True)
     node.destroy_node()
     rclpy.shutdown()
     return 0
