@@ -16,7 +16,6 @@ said once; the frame and the rest go on inline, the region map restarted.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
 import signal
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
+from salt_bringup.worker_process import spawn_worker
 from salt_common.pointcloud import xyz_of
 from salt_common.wire import POINT_GROUND
 from salt_ground.ground_cluster import transform_points
@@ -223,12 +223,7 @@ class GroundProcess:
     """``InlineGround``'s calls answered by a spawned process (see the module's note)."""
 
     def __init__(self, setup: GroundSetup, reply_timeout_s: float = 120.0) -> None:
-        context = multiprocessing.get_context("spawn")  # no fork of a process with threads
-        self._connection, child = context.Pipe()
-        self.process = context.Process(target=_worker_main, args=(child, setup), name="salt-live-ground",
-                                       daemon=True)
-        self.process.start()
-        child.close()
+        self._connection, self.process = spawn_worker(_worker_main, setup, "salt-live-ground")
         self.reply_timeout_s = reply_timeout_s
         self._request, self._reply = _Block(), _Block()
         self._ready = False

@@ -12,7 +12,6 @@ never waited for.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
 import os
 import time
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ import numpy as np
 
 from salt_aggregation.superframe import SuperframeConfig, window_superframe
 from salt_alignment.pseudo_camera import PseudoCameraConfig, PseudoCameraStage
+from salt_bringup.worker_process import spawn_worker
 from salt_segmentation.pipeline import PipelineConfig, RenderedView, SuperframeInput, ZeroShotSegmentation
 
 __all__ = ["HeavyConfigs", "HeavyPass", "HeavyResult", "HeavyWindow", "HeavyWorker"]
@@ -138,12 +138,7 @@ class HeavyWorker:
     started (its imports take seconds); ``poll`` notices when it is ready."""
 
     def __init__(self, configs: HeavyConfigs, start_timeout_s: float = 300.0, wait: bool = True) -> None:
-        context = multiprocessing.get_context("spawn")  # no fork of a process with threads
-        self._connection, child = context.Pipe()
-        self.process = context.Process(target=_worker_main, args=(child, configs), name="salt-live-heavy",
-                                       daemon=True)
-        self.process.start()
-        child.close()
+        self._connection, self.process = spawn_worker(_worker_main, configs, "salt-live-heavy")
         self.errors: list[str] = []
         self.windows = 0
         self.ready = False
