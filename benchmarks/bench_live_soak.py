@@ -5,7 +5,8 @@ bytes at the recorded rate, looped with shifted stamps for longer soaks); `salt 
 labels what arrives until the publisher has heard the labels of every cloud back (or gave up), then
 Ctrl-C. Printed: frames sent (a cloud of each LiDAR), frames labelled, labels heard back on /salt/labels, frames dropped
 (sent - labelled), latency p50 / p95 / max (run.json), and the RSS of the `salt` process tree at each
-tenth of the run (flat, or growing with a backlog when the machine cannot keep up).
+tenth of the run (flat, or growing with a backlog when the machine cannot keep up). A 1,000-frame soak of
+the dense drive writes ~8 GB of run folder: mind the disk.
 
     .venv/bin/python benchmarks/bench_live_soak.py --scenario urban --lidar hdl64 --frames 100 --loops 10
     .venv/bin/python benchmarks/bench_live_soak.py --scenario indoor --lidar vlp16 --frames 100 --loops 10
@@ -47,6 +48,8 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=100)
     parser.add_argument("--seed", type=int, default=11)
     parser.add_argument("--loops", type=int, default=10, help="times the bag is played (frames x loops in all)")
+    parser.add_argument("--ground-process", action="store_true", help="live.ground_process: true (the ground "
+                        "split and ids in a process of their own)")
     parser.add_argument("--indoor", action="store_true", help="the indoor ground split (floor and ceiling; implied by "
                         "--scenario indoor)")
     parser.add_argument("--work", type=Path)
@@ -71,7 +74,8 @@ def main() -> None:
     static = [t for t, kind in summary.topics.items() if kind == "tf2_msgs/msg/TFMessage" and t == "/tf_static"]
     params.write_text("odometry:\n  ros__parameters:\n    lidar_topics: [" + ", ".join(summary.lidar_topics) + "]\n"
                       + (f"    imu_topic: {imu[0]}\n" if imu else "") + "    sensor_reliability: reliable\n"
-                      + (f"ground_split:\n  ros__parameters:\n{indoor}" if indoor else ""))
+                      + (f"ground_split:\n  ros__parameters:\n{indoor}" if indoor else "")
+                      + ("live:\n  ros__parameters:\n    ground_process: true\n" if args.ground_process else ""))
     out = work / "run"
     salt_log, robot_log = work / "salt.stderr", work / "robot.stdout"
     with open(salt_log, "w") as handle:

@@ -92,9 +92,9 @@ class LiveProfileConfig:
                                           min_value=1, max_value=100)
     ground_process: bool = knob(False, "the ground split (Patchwork++) and the ground ids in a process of their "
                                 "own, the split of a frame beside its registration (the same labels as inline): "
-                                "for machines with free cores; on the 2-vCPU machine it was slower (KISS-ICP "
-                                "23 -> 43 ms a frame beside a Patchwork++ loop: the two vCPUs share one core's "
-                                "caches)")
+                                "for machines with free cores; on the 2-vCPU machine it was slower or no faster, "
+                                "as the host scheduled the vCPUs (benchmarks/bench_core_sharing.py), and its "
+                                "first frame waits ~1 s for the process)")
     writer_thread: bool = knob(True, "write the run folder on a thread of its own: a frame's labels go out "
                                "(published, latency counted) before its files are written")
     map: LiveMapConfig = field(default_factory=LiveMapConfig)
