@@ -207,7 +207,7 @@ def _worker_main(connection: Connection, setup: GroundSetup) -> None:
             else:  # "ids": the deskewed coordinates and the pose
                 xyz = np.ndarray((count, 3), np.float32, buffer=request_block.buf)
                 points["x"], points["y"], points["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
-                ground.post_ids(frame_index, points, payload, world_of(points, payload))
+                ground.post_ids(frame_index, points, payload, world_of(points, payload, xyz))
                 labels = ground.ids()
                 np.ndarray((count,), np.uint32, buffer=reply_block.buf, offset=_labels_offset(count))[:] = labels
                 connection.send(("ids", None))

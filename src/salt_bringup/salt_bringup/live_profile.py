@@ -47,7 +47,7 @@ from salt_bringup.live_ground import FrameGround, GroundSetup, world_of
 from salt_bringup.live_heavy import HeavyConfigs, HeavyWindow, HeavyWorker
 from salt_common.config import check_knobs, config_from_params, knob, param_specs
 from salt_common.params import values_from_mapping
-from salt_common.pointcloud import field_as, xyz_of
+from salt_common.pointcloud import field_as
 from salt_common.wire import POINT_OBJECT
 from salt_ground.ground_stages import split_config
 from salt_segmentation.label_space import LabelSpace
@@ -292,7 +292,7 @@ class LiveGraph(ComposedGraph):
             self.heavy_lag_frames.append(frame.frame_index - result.frame_index)
         ids = self.objects.label_points(frame.frame_index, world[objects])
         if self.heavy is not None:  # the frames the next heavy window is made of
-            self.window.append((frame.frame_index, frame.pose, xyz_of(frame.points)[objects].astype(np.float32),
+            self.window.append((frame.frame_index, frame.pose, frame.xyz[objects],
                                 field_as(frame.points, "intensity", np.float32)[objects]))
         return ids
 
